@@ -1,0 +1,1 @@
+"""Reinforcement-learning agents (stable-baselines3) and their comparison with the baselines."""

@@ -1,0 +1,1 @@
+"""Optimal-control baselines: the LGL pseudospectral optimum and the LQR tracker."""
