@@ -1,1 +1,32 @@
-"""towcable_env: the towed cable-body model and the CableRendezvous-v0 Gymnasium environment."""
+"""towcable_env: the towed cable-body model and the ``CableRendezvous-v0`` Gymnasium environment.
+
+Importing the package registers the environment::
+
+    import gymnasium as gym
+    import towcable_env
+
+    env = gym.make("CableRendezvous-v0")
+    envs = gym.make_vec("CableRendezvous-v0", num_envs=64, vectorization_mode="vector_entry_point")
+
+``gym.make("towcable_env:CableRendezvous-v0")`` imports it for you.
+"""
+from gymnasium.envs.registration import register, registry
+
+from .gusts import Gust, GustSampler, GustSchedule
+from .model import CableParams, state_derivative, tip_position
+from .observation import observation_from_state, state_from_observation
+
+__all__ = [
+    "CableParams", "Gust", "GustSampler", "GustSchedule", "observation_from_state", "state_derivative",
+    "state_from_observation", "tip_position",
+]
+
+MAX_EPISODE_STEPS = 600  # 60 s at the default 0.1 s control period
+
+if "CableRendezvous-v0" not in registry:
+    register(
+        id="CableRendezvous-v0",
+        entry_point="towcable_env.env:CableRendezvousEnv",
+        vector_entry_point="towcable_env.vector_env:CableRendezvousVectorEnv",
+        max_episode_steps=MAX_EPISODE_STEPS,
+    )

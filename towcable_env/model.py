@@ -116,7 +116,9 @@ DEFAULT_PARAMS = CableParams()
 def _make_equations(sin, cos, sqrt):
     """Build the equations of motion over the given elementary functions.
 
-    The returned function takes indexable ``state`` (10), ``control`` (3), ``wind``
+    Returns ``(equations, equations_given_trig)``; the latter takes
+    ``sin theta1, cos theta1, sin theta2, cos theta2`` after the state. The first
+    takes indexable ``state`` (10), ``control`` (3), ``wind``
     (2), ``wind_rate`` (2) and ``p`` (:data:`PARAM_VECTOR_NAMES`) and returns the 10
     components of the state derivative as a tuple. Kane's equations for the
     generalized speeds ``theta1d, theta2d`` give ``K [theta1dd, theta2dd] = G`` with
@@ -125,7 +127,15 @@ def _make_equations(sin, cos, sqrt):
     """
 
     def equations(state, control, wind, wind_rate, p):
-        theta1, theta2, l = state[2], state[3], state[4]
+        return equations_given_trig(
+            state, sin(state[2]), cos(state[2]), sin(state[3]), cos(state[3]), control, wind, wind_rate, p
+        )
+
+    # The body takes the link angles' sines and cosines ready-made, so that the
+    # compiled vector kernel can compute them in a loop of their own and run the
+    # rest of the arithmetic in SIMD lanes.
+    def equations_given_trig(state, s1, c1, s2, c2, control, wind, wind_rate, p):
+        l = state[4]
         xd, yd, theta1d, theta2d, ld = state[5], state[6], state[7], state[8], state[9]
         g, mu, mp, l2, cable_drag, payload_drag, eps = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
 
@@ -134,7 +144,6 @@ def _make_equations(sin, cos, sqrt):
         axy = control[1] + wind_rate[1]
         ldd = control[2]
 
-        s1, c1, s2, c2 = sin(theta1), cos(theta1), sin(theta2), cos(theta2)
         # Link unit vectors e_i = (-sin, -cos) and normals n_i = (-cos, sin).
         e1x, e1y, n1x, n1y = -s1, -c1, -c1, s1
         e2x, e2y, n2x, n2y = -s2, -c2, -c2, s2
@@ -193,17 +202,17 @@ def _make_equations(sin, cos, sqrt):
         theta2dd = (k11 * g2 - k21 * g1) / determinant
         return (xd, yd, theta1d, theta2d, ld, axx, axy, theta1dd, theta2dd, ldd)
 
-    return equations
+    return equations, equations_given_trig
 
 
-equations_math = _make_equations(math.sin, math.cos, math.sqrt)
-equations_numpy = _make_equations(np.sin, np.cos, np.sqrt)
+equations_math = _make_equations(math.sin, math.cos, math.sqrt)[0]
+equations_numpy = _make_equations(np.sin, np.cos, np.sqrt)[0]
 
 
 def _casadi_equations():
     import casadi
 
-    return _make_equations(casadi.sin, casadi.cos, casadi.sqrt)
+    return _make_equations(casadi.sin, casadi.cos, casadi.sqrt)[0]
 
 
 def _is_casadi(*values: Any) -> bool:
@@ -258,7 +267,35 @@ def _as_float_array(value, name: str, size: int, batch: tuple[int, ...] | None =
 
 
 # ---------------------------------------------------------------------------
-# Kinematics everybody needs (NumPy arrays, batched over leading axes).
+# Kinematics everybody needs.
+
+def _make_tip_kinematics(sin, cos):
+    """Tip (payload) position and velocity over the given ``sin``/``cos``, like the equations."""
+
+    def tip_kinematics(state, lower_link_length):
+        x, y, theta1, theta2, l = state[0], state[1], state[2], state[3], state[4]
+        xd, yd, theta1d, theta2d, ld = state[5], state[6], state[7], state[8], state[9]
+        s1, c1, s2, c2 = sin(theta1), cos(theta1), sin(theta2), cos(theta2)
+        # C = A + l e1 + l2 e2, e_i = (-sin, -cos); its rate adds ld e1 + l theta1d n1 + l2 theta2d n2.
+        tip_x = x - l * s1 - lower_link_length * s2
+        tip_y = y - l * c1 - lower_link_length * c2
+        tip_vx = xd - ld * s1 - l * theta1d * c1 - lower_link_length * theta2d * c2
+        tip_vy = yd - ld * c1 + l * theta1d * s1 + lower_link_length * theta2d * s2
+        return tip_x, tip_y, tip_vx, tip_vy
+
+    return tip_kinematics
+
+
+tip_kinematics_math = _make_tip_kinematics(math.sin, math.cos)
+_tip_kinematics_numpy = _make_tip_kinematics(np.sin, np.cos)
+
+
+def tip_kinematics_casadi(state, params: CableParams | None = None):
+    """Tip position and velocity ``(x, y, vx, vy)`` of a CasADi state (for the optimizer)."""
+    import casadi
+
+    return _make_tip_kinematics(casadi.sin, casadi.cos)(state, (params or DEFAULT_PARAMS).lower_link_length)
+
 
 def link_vectors(theta):
     """Unit vector along a link, ``e = (-sin theta, -cos theta)``, and its normal ``n``."""
@@ -268,18 +305,25 @@ def link_vectors(theta):
     return e, n
 
 
-def joint_position(state, params: CableParams | None = None) -> np.ndarray:
+def tip_position(state, params: CableParams | None = None) -> np.ndarray:
+    """Payload position ``C = A + l e1 + l2 e2`` (m); ``state`` of shape ``(..., 10)``."""
+    state = np.asarray(state, dtype=float)
+    kinematics = _tip_kinematics_numpy(np.moveaxis(state, -1, 0), (params or DEFAULT_PARAMS).lower_link_length)
+    return np.stack(kinematics[:2], axis=-1)
+
+
+def tip_velocity(state, params: CableParams | None = None) -> np.ndarray:
+    """Payload velocity (m/s); ``state`` of shape ``(..., 10)``."""
+    state = np.asarray(state, dtype=float)
+    kinematics = _tip_kinematics_numpy(np.moveaxis(state, -1, 0), (params or DEFAULT_PARAMS).lower_link_length)
+    return np.stack(kinematics[2:], axis=-1)
+
+
+def joint_position(state) -> np.ndarray:
+    """Joint ``B = A + l e1`` between the links (m)."""
     state = np.asarray(state, dtype=float)
     e1, _ = link_vectors(state[..., 2])
     return state[..., 0:2] + state[..., 4:5] * e1
-
-
-def tip_position(state, params: CableParams | None = None) -> np.ndarray:
-    """Payload position ``C = A + l e1 + l2 e2`` (m)."""
-    params = params or DEFAULT_PARAMS
-    state = np.asarray(state, dtype=float)
-    e2, _ = link_vectors(state[..., 3])
-    return joint_position(state) + params.lower_link_length * e2
 
 
 def joint_velocity(state) -> np.ndarray:
@@ -288,21 +332,13 @@ def joint_velocity(state) -> np.ndarray:
     return state[..., 5:7] + state[..., 9:10] * e1 + state[..., 4:5] * state[..., 7:8] * n1
 
 
-def tip_velocity(state, params: CableParams | None = None) -> np.ndarray:
-    params = params or DEFAULT_PARAMS
-    state = np.asarray(state, dtype=float)
-    _, n2 = link_vectors(state[..., 3])
-    return joint_velocity(state) + params.lower_link_length * state[..., 8:9] * n2
-
-
 def link_centre_positions(state, params: CableParams | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Centres of the upper and the lower link (m)."""
     params = params or DEFAULT_PARAMS
     state = np.asarray(state, dtype=float)
     e1, _ = link_vectors(state[..., 2])
     e2, _ = link_vectors(state[..., 3])
-    aircraft = state[..., 0:2]
-    return aircraft + 0.5 * state[..., 4:5] * e1, joint_position(state) + 0.5 * params.lower_link_length * e2
+    return state[..., 0:2] + 0.5 * state[..., 4:5] * e1, joint_position(state) + 0.5 * params.lower_link_length * e2
 
 
 def link_centre_velocities(state, params: CableParams | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,123 @@
+"""The episodes an environment runs, as arrays: shared by the single and the vector env.
+
+Row ``i`` holds one episode: its state, tip, target, gusts, parameters, time and
+running cost. :meth:`EpisodeBatch.step` advances all rows with the compiled
+kernel; the single environment is a batch of one, so both environments run the
+same code on every step.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import kernel
+from .model import GROUND_HEIGHT
+from .observation import OBSERVATION_DIM, observation_entries
+from .scenario import EnvConfig, Scenario
+
+SUBSTEPS = 2  # RK4 steps per control period (see towcable_env.integrator)
+MIN_ALTITUDE = 100.0  # m above ground: the aircraft's floor and its pull-out margin
+MAX_CLIMB_ACCELERATION = 7.5  # m/s^2, the |ydd| bound, for the pull-out distance
+CABLE_LENGTH_RANGE = (10.0, 3000.0)  # m, the upper link
+
+
+class EpisodeBatch:
+    """``n`` episodes under one :class:`EnvConfig`."""
+
+    def __init__(self, n: int, config: EnvConfig):
+        self.config = config
+        slots = config.gust_slots
+        self.states = np.zeros((n, 10))
+        self.tips = np.zeros((n, 4))
+        self.targets = np.zeros((n, 2))
+        self.gust_rows = np.zeros((n, slots, 4))
+        self.gust_codes = np.zeros((n, slots), dtype=np.int64)
+        self.params = np.zeros((n, 7))
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.times = np.zeros(n)
+        self.cost = np.zeros(n)
+        self.scenarios: list[Scenario | None] = [None] * n
+        self.limits = np.array([GROUND_HEIGHT, MIN_ALTITUDE, MAX_CLIMB_ACCELERATION, *CABLE_LENGTH_RANGE,
+                                config.capture_radius])
+        self.weights = config.reward_weights.as_tuple()
+        # Outputs of the last step.
+        self.observations = np.zeros((n, OBSERVATION_DIM), dtype=np.float32)
+        self.rewards = np.zeros(n)
+        self.reasons = np.zeros(n, dtype=np.int64)
+        self.successes = np.zeros(n, dtype=np.bool_)
+        self.miss_distances = np.zeros(n)
+        self.cost_increments = np.zeros(n)
+        self.winds = np.zeros((n, 2))
+
+    def load(self, i: int, scenario: Scenario) -> None:
+        """Start episode ``i`` from ``scenario``."""
+        self.scenarios[i] = scenario
+        self.states[i] = scenario.initial_state
+        self.targets[i] = scenario.target
+        self.gust_rows[i], self.gust_codes[i] = scenario.gusts.as_arrays(self.config.gust_slots)
+        self.params[i] = scenario.params.as_vector()
+        self.steps[i] = 0
+        self.times[i] = 0.0
+        self.cost[i] = 0.0
+        self.reasons[i] = kernel.RUNNING
+        self.successes[i] = False
+        self.miss_distances[i] = 0.0
+        self.rewards[i] = 0.0
+        row = slice(i, i + 1)
+        kernel.tip_batch(self.states[row], self.params[row], self.tips[row])
+        kernel.wind_batch(self.times[row], self.gust_rows[row], self.gust_codes[row], self.winds[row])
+        self.observations[i] = _observe(self.states[i], 0.0, self.tips[i], self.targets[i])
+        if not np.all(np.isfinite(self.states[i])):
+            raise ValueError(f"initial state must be finite, got {self.states[i]}")
+
+    def step(self, actions: np.ndarray) -> None:
+        """Advance every row by one control period under ``actions`` (n, 3) in [-1, 1]."""
+        period = self.config.control_period
+        start_times = self.steps * period  # from the step count, so that time does not drift
+        kernel.step_batch(
+            self.states, self.tips, actions, start_times, self.targets, self.gust_rows, self.gust_codes,
+            self.params, period, SUBSTEPS, self.limits, self.weights, self.observations, self.rewards,
+            self.reasons, self.successes, self.miss_distances, self.cost_increments,
+        )
+        self.steps += 1
+        self.times = self.steps * period
+        self.cost += self.cost_increments
+        kernel.wind_batch(self.times, self.gust_rows, self.gust_codes, self.winds)
+
+    def info(self, i: int) -> dict:
+        """The ``info`` of row ``i`` (the single environment's)."""
+        reason = int(self.reasons[i])
+        info = {
+            "time": float(self.times[i]),
+            "tip_position": self.tips[i, :2].copy(),
+            "distance_to_target": float(np.hypot(*(self.targets[i] - self.tips[i, :2]))),
+            "is_success": bool(self.successes[i]),
+            "cost_J": float(self.cost[i]),
+            "wind": self.winds[i].copy(),
+            "termination_reason": kernel.TERMINATION_REASONS[reason],
+        }
+        if reason != kernel.RUNNING:
+            info["miss_distance"] = float(self.miss_distances[i])
+        return info
+
+    def infos(self) -> dict:
+        """The ``info`` of every row, as arrays (the vector environment's).
+
+        ``miss_distance`` is set where an episode ended, as ``_miss_distance`` marks
+        (Gymnasium's convention for entries that only some rows have).
+        """
+        ended = self.reasons != kernel.RUNNING
+        return {
+            "time": self.times.copy(),
+            "tip_position": self.tips[:, :2].copy(),
+            "distance_to_target": np.hypot(*(self.targets - self.tips[:, :2]).T),
+            "miss_distance": np.where(ended, self.miss_distances, 0.0),
+            "_miss_distance": ended,
+            "is_success": self.successes.copy(),
+            "cost_J": self.cost.copy(),
+            "wind": self.winds.copy(),
+            "termination_reason": np.array(kernel.TERMINATION_REASONS, dtype=object)[self.reasons],
+        }
+
+
+def _observe(state, time, tip, target) -> np.ndarray:
+    return np.array(observation_entries(state, time, tip, target), dtype=np.float32)

@@ -1,0 +1,169 @@
+"""Wind gusts: MODEL.md's pulse shapes, the paper's two-gust preset and a random sampler.
+
+A gust of amplitude ``(Wx, Wy)``, onset ``t0`` and duration ``T`` blows
+``(Wx, Wy) * shape((t - t0) / T)`` for ``t0 <= t <= t0 + T`` and nothing outside;
+gusts add. The wind is uniform in space. Shapes (``phase = (t - t0) / T``):
+
+* ``"half-sine"`` (default, MODEL.md's reading of the paper): ``sin(pi phase)``,
+  one positive lobe;
+* ``"full-sine"``: ``sin(2 pi phase)``, a whole period with zero mean;
+* ``"one-minus-cosine"``: ``(1 - cos(2 pi phase)) / 2``, the standard discrete gust.
+
+The scalar functions :func:`gust_shape`, :func:`wind_and_rate` and
+:func:`next_breakpoint` are the one source of the wind; the integrator compiles
+them with Numba.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+GUST_SHAPES = ("half-sine", "full-sine", "one-minus-cosine")
+
+
+def gust_shape(shape_code: int, phase: float) -> tuple[float, float]:
+    """Shape value and its derivative with respect to ``phase`` (the formula, unclamped)."""
+    if shape_code == 0:
+        return math.sin(math.pi * phase), math.pi * math.cos(math.pi * phase)
+    if shape_code == 1:
+        return math.sin(2.0 * math.pi * phase), 2.0 * math.pi * math.cos(2.0 * math.pi * phase)
+    return 0.5 - 0.5 * math.cos(2.0 * math.pi * phase), math.pi * math.sin(2.0 * math.pi * phase)
+
+
+def wind_and_rate(time: float, gusts: np.ndarray, shapes: np.ndarray, active_time: float) -> tuple[float, float, float, float]:
+    """Sum of gusts at ``time``: ``(wx, wy, dwx/dt, dwy/dt)``.
+
+    ``gusts`` is an ``(n, 4)`` array of rows ``(Wx, Wy, t0, T)``; ``shapes`` the
+    matching shape codes (indices into :data:`GUST_SHAPES`). Rows with ``T = 0``
+    are unused slots. A gust counts when ``t0 <= active_time <= t0 + T``: the wind
+    rate jumps at a gust's ends, and an integrator that steps up to a jump
+    evaluates the side its step lies on by passing the step's midpoint.
+    """
+    wx = wy = rate_x = rate_y = 0.0
+    for k in range(gusts.shape[0]):
+        onset, duration = gusts[k, 2], gusts[k, 3]
+        if duration <= 0.0 or active_time < onset or active_time > onset + duration:
+            continue
+        value, slope = gust_shape(shapes[k], (time - onset) / duration)
+        wx += gusts[k, 0] * value
+        wy += gusts[k, 1] * value
+        rate_x += gusts[k, 0] * slope / duration
+        rate_y += gusts[k, 1] * slope / duration
+    return wx, wy, rate_x, rate_y
+
+
+def next_breakpoint(start: float, end: float, gusts: np.ndarray) -> float:
+    """The first gust onset or end strictly inside ``(start, end)``, else ``end``."""
+    margin = 1e-9 * max(1.0, abs(end))
+    first = end
+    for k in range(gusts.shape[0]):
+        if gusts[k, 3] <= 0.0:
+            continue
+        for edge in (gusts[k, 2], gusts[k, 2] + gusts[k, 3]):
+            if start + margin < edge < first - margin:
+                first = edge
+    return first
+
+
+@dataclasses.dataclass(frozen=True)
+class Gust:
+    """One gust: amplitude ``(wx, wy)`` in m/s, ``onset`` and ``duration`` in s."""
+
+    amplitude: tuple[float, float]
+    onset: float
+    duration: float
+    shape: str = "half-sine"
+
+    def __post_init__(self) -> None:
+        if self.shape not in GUST_SHAPES:
+            raise ValueError(f"gust shape must be one of {GUST_SHAPES}, got {self.shape!r}")
+        amplitude = tuple(float(a) for a in self.amplitude)
+        if len(amplitude) != 2 or not all(math.isfinite(a) for a in amplitude):
+            raise ValueError(f"gust amplitude must be two finite numbers (m/s), got {self.amplitude!r}")
+        object.__setattr__(self, "amplitude", amplitude)
+        if not (math.isfinite(self.onset) and self.onset >= 0):
+            raise ValueError(f"gust onset must be a finite time >= 0 s, got {self.onset!r}")
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise ValueError(f"gust duration must be a finite time > 0 s, got {self.duration!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class GustSchedule:
+    """A sum of gusts, evaluated at any time."""
+
+    gusts: tuple[Gust, ...] = ()
+
+    @classmethod
+    def paper(cls, shape: str = "half-sine") -> "GustSchedule":
+        """The paper's scenario: (-2.5, 3.75) m/s at 2.5 s for 7.5 s, (1.5, -3.0) m/s at 15 s for 5 s."""
+        return cls((Gust((-2.5, 3.75), 2.5, 7.5, shape), Gust((1.5, -3.0), 15.0, 5.0, shape)))
+
+    def as_arrays(self, max_gusts: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(rows, shape_codes)`` as :func:`wind_and_rate` takes them, padded to ``max_gusts``."""
+        size = len(self.gusts) if max_gusts is None else max_gusts
+        if len(self.gusts) > size:
+            raise ValueError(f"schedule has {len(self.gusts)} gusts, more than the {size} slots allowed")
+        rows = np.zeros((size, 4))
+        codes = np.zeros(size, dtype=np.int64)
+        for k, gust in enumerate(self.gusts):
+            rows[k] = (*gust.amplitude, gust.onset, gust.duration)
+            codes[k] = GUST_SHAPES.index(gust.shape)
+        return rows, codes
+
+    def wind(self, time: float) -> np.ndarray:
+        """Wind velocity ``(wx, wy)`` at ``time`` (m/s)."""
+        rows, codes = self.as_arrays()
+        return np.array(wind_and_rate(float(time), rows, codes, float(time))[:2])
+
+    def wind_rate(self, time: float) -> np.ndarray:
+        """Time derivative of the wind at ``time`` (m/s^2)."""
+        rows, codes = self.as_arrays()
+        return np.array(wind_and_rate(float(time), rows, codes, float(time))[2:])
+
+
+@dataclasses.dataclass(frozen=True)
+class GustSampler:
+    """Random gust schedules for domain randomization, drawn from a ``np.random.Generator``.
+
+    Defaults: 0 to 3 gusts, each component of the amplitude uniform in
+    ``[-4, 4]`` m/s (the paper's gusts reach 3.75 m/s), onsets uniform in
+    ``[0, 30]`` s, durations uniform in ``[3, 10]`` s, all of ``shape``.
+    """
+
+    count_range: tuple[int, int] = (0, 3)
+    amplitude_max: tuple[float, float] = (4.0, 4.0)
+    onset_range: tuple[float, float] = (0.0, 30.0)
+    duration_range: tuple[float, float] = (3.0, 10.0)
+    shape: str = "half-sine"
+
+    def __post_init__(self) -> None:
+        low, high = self.count_range
+        if not (0 <= low <= high):
+            raise ValueError(f"count_range must satisfy 0 <= low <= high, got {self.count_range!r}")
+        if any(not (math.isfinite(a) and a >= 0) for a in self.amplitude_max):
+            raise ValueError(f"amplitude_max must be finite and >= 0, got {self.amplitude_max!r}")
+        for name in ("onset_range", "duration_range"):
+            low_t, high_t = getattr(self, name)
+            if not (math.isfinite(low_t) and math.isfinite(high_t) and 0 <= low_t <= high_t):
+                raise ValueError(f"{name} must satisfy 0 <= low <= high (s), got {getattr(self, name)!r}")
+        if self.duration_range[0] <= 0:
+            raise ValueError(f"duration_range must be > 0 s, got {self.duration_range!r}")
+        if self.shape not in GUST_SHAPES:
+            raise ValueError(f"gust shape must be one of {GUST_SHAPES}, got {self.shape!r}")
+
+    def sample(self, rng: np.random.Generator) -> GustSchedule:
+        count = int(rng.integers(self.count_range[0], self.count_range[1] + 1))
+        gusts = []
+        for _ in range(count):
+            amplitude = rng.uniform(-1.0, 1.0, size=2) * np.asarray(self.amplitude_max)
+            gusts.append(
+                Gust(
+                    (float(amplitude[0]), float(amplitude[1])),
+                    float(rng.uniform(*self.onset_range)),
+                    float(rng.uniform(*self.duration_range)),
+                    self.shape,
+                )
+            )
+        return GustSchedule(tuple(gusts))

@@ -1,0 +1,186 @@
+"""Fixed-step integration of the cable model, compiled with Numba from model.py's equations.
+
+Each action is held for one control period and integrated with the classical
+fourth-order Runge-Kutta scheme in ``substeps`` equal steps, the gusts evaluated
+at every stage. A step that contains a gust's onset or end is split there: the
+aircraft's acceleration jumps at those instants, and RK4 straddling the jump
+would be only first-order accurate.
+
+Why RK4 at 0.05 s: the fastest motion in the reachable states is the upper link's
+swing when it is reeled in to its 10 m minimum (5 to 10 rad/s, the linearization
+at 30 to 120 m/s shows: the payload's weight tensions a link that carries only a
+few kg of cable), so ``h |lambda|`` stays below 0.5, far inside RK4's stability
+interval (2.8); tests/test_integrator.py bounds the error against ``solve_ivp``.
+
+Speed: the rows whose period holds no gust edge (nearly all) are integrated in
+blocks laid out component-major, the sines and cosines in a loop of their own and
+the rest of the equations in a loop LLVM turns into SIMD code; the others take a
+row-by-row path that splits the step. Both evaluate the same compiled equations
+with the same IEEE operations, so a row's result does not depend on the batch it
+is in (the single environment is a batch of one).
+"""
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from .gusts import gust_shape, next_breakpoint, wind_and_rate
+from .model import _make_equations
+
+_jit = numba.njit(error_model="numpy")  # IEEE division (inf/nan) instead of raising, which keeps loops vectorizable
+# Inlined at the Numba level, so that LLVM sees the whole loop body and vectorizes it.
+_equations_given_trig = numba.njit(error_model="numpy", inline="always")(_make_equations(math.sin, math.cos, math.sqrt)[1])
+_gust_shape = _jit(gust_shape)
+# gusts.py's own function, its callee bound to the compiled shape.
+_wind_and_rate = _jit(
+    type(wind_and_rate)(wind_and_rate.__code__, {**wind_and_rate.__globals__, "gust_shape": _gust_shape})
+)
+_next_breakpoint = _jit(next_breakpoint)
+
+BLOCK = 64  # rows per SIMD block
+
+
+@_jit
+def _derivative_into(out, state, control, time, active_time, gust_rows, gust_codes, params):
+    wx, wy, rate_x, rate_y = _wind_and_rate(time, gust_rows, gust_codes, active_time)
+    derivative = _equations_given_trig(
+        state, math.sin(state[2]), math.cos(state[2]), math.sin(state[3]), math.cos(state[3]),
+        control, (wx, wy), (rate_x, rate_y), params,
+    )
+    for j in range(10):
+        out[j] = derivative[j]
+
+
+@_jit
+def _rk4_row(state, control, t, h, gust_rows, gust_codes, params, k1, k2, k3, k4, stage):
+    middle = t + 0.5 * h
+    _derivative_into(k1, state, control, t, middle, gust_rows, gust_codes, params)
+    for j in range(10):
+        stage[j] = state[j] + 0.5 * h * k1[j]
+    _derivative_into(k2, stage, control, middle, middle, gust_rows, gust_codes, params)
+    for j in range(10):
+        stage[j] = state[j] + 0.5 * h * k2[j]
+    _derivative_into(k3, stage, control, middle, middle, gust_rows, gust_codes, params)
+    for j in range(10):
+        stage[j] = state[j] + h * k3[j]
+    _derivative_into(k4, stage, control, t + h, middle, gust_rows, gust_codes, params)
+    for j in range(10):
+        state[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+
+
+@_jit
+def _integrate_row(state, control, start, period, substeps, gust_rows, gust_codes, params):
+    """One row, each substep split at the gust edges inside it."""
+    h = period / substeps
+    k1, k2, k3, k4, stage = np.empty(10), np.empty(10), np.empty(10), np.empty(10), np.empty(10)
+    for step in range(substeps):
+        t = start + step * h
+        end = start + (step + 1) * h
+        while True:
+            split = _next_breakpoint(t, end, gust_rows)
+            _rk4_row(state, control, t, split - t, gust_rows, gust_codes, params, k1, k2, k3, k4, stage)
+            if split >= end:
+                break
+            t = split
+
+
+@_jit
+def _block_derivative(out, stage, trig, controls, wind, params, count):
+    for b in range(count):  # sines and cosines: library calls, kept out of the SIMD loop
+        trig[0, b] = math.sin(stage[2, b])
+        trig[1, b] = math.cos(stage[2, b])
+        trig[2, b] = math.sin(stage[3, b])
+        trig[3, b] = math.cos(stage[3, b])
+    for b in range(count):
+        derivative = _equations_given_trig(
+            (stage[0, b], stage[1, b], stage[2, b], stage[3, b], stage[4, b],
+             stage[5, b], stage[6, b], stage[7, b], stage[8, b], stage[9, b]),
+            trig[0, b], trig[1, b], trig[2, b], trig[3, b],
+            (controls[0, b], controls[1, b], controls[2, b]),
+            (wind[0, b], wind[1, b]), (wind[2, b], wind[3, b]),
+            (params[0, b], params[1, b], params[2, b], params[3, b], params[4, b], params[5, b], params[6, b]),
+        )
+        # Written out: a loop over the tuple would put it in memory and stop the vectorizer.
+        out[0, b], out[1, b], out[2, b], out[3, b], out[4, b] = derivative[:5]
+        out[5, b], out[6, b], out[7, b], out[8, b], out[9, b] = derivative[5:]
+
+
+@_jit
+def _block_wind(wind, times, offset, active_offset, rows, gust_rows, gust_codes, count):
+    for b in range(count):
+        i = rows[b]
+        wx, wy, rate_x, rate_y = _wind_and_rate(times[i] + offset, gust_rows[i], gust_codes[i], times[i] + active_offset)
+        wind[0, b], wind[1, b], wind[2, b], wind[3, b] = wx, wy, rate_x, rate_y
+
+
+@_jit
+def _integrate_block(states, controls, times, gust_rows, gust_codes, params, period, substeps, rows, count):
+    """Rows ``rows[:count]`` (no gust edge inside their period), component-major in SIMD lanes."""
+    h = period / substeps
+    state = np.empty((10, BLOCK))
+    stage = np.empty((10, BLOCK))
+    k1, k2, k3, k4 = np.empty((10, BLOCK)), np.empty((10, BLOCK)), np.empty((10, BLOCK)), np.empty((10, BLOCK))
+    trig = np.empty((4, BLOCK))
+    wind = np.empty((4, BLOCK))
+    block_controls = np.empty((3, BLOCK))
+    block_params = np.empty((7, BLOCK))
+    for b in range(count):
+        i = rows[b]
+        for j in range(10):
+            state[j, b] = states[i, j]
+        for j in range(3):
+            block_controls[j, b] = controls[i, j]
+        for j in range(7):
+            block_params[j, b] = params[i, j]
+    for step in range(substeps):
+        t = step * h
+        middle = t + 0.5 * h
+        _block_wind(wind, times, t, middle, rows, gust_rows, gust_codes, count)
+        _block_derivative(k1, state, trig, block_controls, wind, block_params, count)
+        for j in range(10):
+            for b in range(count):
+                stage[j, b] = state[j, b] + 0.5 * h * k1[j, b]
+        _block_wind(wind, times, middle, middle, rows, gust_rows, gust_codes, count)
+        _block_derivative(k2, stage, trig, block_controls, wind, block_params, count)
+        for j in range(10):
+            for b in range(count):
+                stage[j, b] = state[j, b] + 0.5 * h * k2[j, b]
+        _block_derivative(k3, stage, trig, block_controls, wind, block_params, count)
+        for j in range(10):
+            for b in range(count):
+                stage[j, b] = state[j, b] + h * k3[j, b]
+        _block_wind(wind, times, t + h, middle, rows, gust_rows, gust_codes, count)
+        _block_derivative(k4, stage, trig, block_controls, wind, block_params, count)
+        for j in range(10):
+            for b in range(count):
+                state[j, b] += h / 6.0 * (k1[j, b] + 2.0 * k2[j, b] + 2.0 * k3[j, b] + k4[j, b])
+    for b in range(count):
+        for j in range(10):
+            states[rows[b], j] = state[j, b]
+
+
+@_jit
+def rk4_step_batch(states, controls, times, gust_rows, gust_codes, params, period, substeps):
+    """Advance every row of ``states`` (n, 10) in place by ``period`` seconds.
+
+    ``controls`` (n, 3) are held (SI); ``times`` (n,) the rows' times at the
+    start; ``gust_rows`` (n, G, 4) and ``gust_codes`` (n, G) their gusts
+    (:func:`towcable_env.gusts.wind_and_rate`); ``params`` (n, 7) their parameter
+    vectors (``CableParams.as_vector``).
+    """
+    rows = np.empty(BLOCK, dtype=np.int64)
+    count = 0
+    for i in range(states.shape[0]):
+        end = times[i] + period
+        if _next_breakpoint(times[i], end, gust_rows[i]) < end:
+            _integrate_row(states[i], controls[i], times[i], period, substeps, gust_rows[i], gust_codes[i], params[i])
+            continue
+        rows[count] = i
+        count += 1
+        if count == BLOCK:
+            _integrate_block(states, controls, times, gust_rows, gust_codes, params, period, substeps, rows, count)
+            count = 0
+    if count > 0:
+        _integrate_block(states, controls, times, gust_rows, gust_codes, params, period, substeps, rows, count)

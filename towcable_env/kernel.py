@@ -1,0 +1,152 @@
+"""One environment step for a batch of episodes, compiled with Numba.
+
+Integrates the held action (:mod:`towcable_env.integrator`), then observes,
+rewards (:func:`towcable_env.reward.step_reward`) and checks how the episode
+ends. The single environment calls it with a batch of one, the vector
+environment with all its sub-environments, so both step identically.
+
+The touchdown is located inside the step: the tip moves about 6.5 m per 0.1 s
+step at flight speed, so the miss distance is measured where the cubic Hermite
+interpolant of the tip's path (positions and velocities at both ends of the
+step) crosses the ground.
+"""
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from .integrator import _wind_and_rate, rk4_step_batch
+from .model import ACCELERATION_SCALE, CONTROL_BOUNDS, TIME_SCALE, tip_kinematics_math
+from .observation import OBSERVATION_HIGH, OBSERVATION_LOW, observation_entries
+from .reward import step_reward
+
+#: Why an episode ended (``info["termination_reason"]``); index = code.
+TERMINATION_REASONS = ("", "touchdown", "aircraft_too_low", "cable_too_short", "cable_too_long", "non_finite_state", "out_of_bounds")
+RUNNING, TOUCHDOWN, AIRCRAFT_TOO_LOW, CABLE_TOO_SHORT, CABLE_TOO_LONG, NON_FINITE, OUT_OF_BOUNDS = range(7)
+
+#: Limits of the episode, in the order of the ``limits`` vector the kernel takes.
+LIMIT_NAMES = ("ground_height", "min_altitude", "max_climb_acceleration", "min_cable_length", "max_cable_length", "capture_radius")
+
+_tip_kinematics = numba.njit(tip_kinematics_math)
+_observation_entries = numba.njit(observation_entries)
+_step_reward = numba.njit(step_reward)
+
+
+@numba.njit
+def _touchdown_fraction(y0, vy0, y1, vy1, ground, period):
+    """Fraction of the step at which the Hermite interpolant of the tip height meets the ground."""
+    fraction = (y0 - ground) / (y0 - y1) if y0 != y1 else 1.0
+    fraction = min(max(fraction, 0.0), 1.0)
+    for _ in range(8):  # Newton on the cubic, from the linear guess
+        s = fraction
+        h00 = 2 * s**3 - 3 * s**2 + 1
+        h10 = s**3 - 2 * s**2 + s
+        h01 = -2 * s**3 + 3 * s**2
+        h11 = s**3 - s**2
+        value = h00 * y0 + h10 * period * vy0 + h01 * y1 + h11 * period * vy1 - ground
+        slope = (6 * s**2 - 6 * s) * (y0 - y1) + (3 * s**2 - 4 * s + 1) * period * vy0 + (3 * s**2 - 2 * s) * period * vy1
+        if slope == 0.0:
+            break
+        fraction = min(max(s - value / slope, 0.0), 1.0)
+    return fraction
+
+
+@numba.njit
+def _hermite(s, p0, v0, p1, v1, period):
+    return ((2 * s**3 - 3 * s**2 + 1) * p0 + (s**3 - 2 * s**2 + s) * period * v0
+            + (-2 * s**3 + 3 * s**2) * p1 + (s**3 - s**2) * period * v1)
+
+
+@numba.njit
+def tip_batch(states, params, tips):
+    """Tip position and velocity of each row into ``tips`` (n, 4)."""
+    for i in range(states.shape[0]):
+        tips[i, 0], tips[i, 1], tips[i, 2], tips[i, 3] = _tip_kinematics(states[i], params[i, 3])
+
+
+@numba.njit
+def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, params, period, substeps, limits,
+               weights, observations, rewards, reasons, successes, miss_distances, cost_increments):
+    """Advance each episode by one control period; write the outputs in place.
+
+    ``states`` (n, 10) and ``tips`` (n, 4, tip position and velocity, as
+    :func:`tip_batch` gives them) are updated; ``actions`` are the agent's
+    actions in [-1, 1] (clipped here); ``times`` the start times of the step.
+    Outputs: ``observations`` (n, 13) float32, ``rewards``,
+    ``reasons`` (code into :data:`TERMINATION_REASONS`, 0 while running),
+    ``successes``, ``miss_distances`` (m, at touchdown or at any other end) and
+    ``cost_increments`` (the step's share of the paper's cost J).
+    """
+    ground, min_altitude, max_climb, min_length, max_length, capture_radius = (
+        limits[0], limits[1], limits[2], limits[3], limits[4], limits[5])
+    n = states.shape[0]
+    controls = np.empty((n, 3))
+    for i in range(n):
+        for j in range(3):
+            controls[i, j] = min(max(actions[i, j], -1.0), 1.0) * CONTROL_BOUNDS[j]
+    before = states.copy()
+    rk4_step_batch(states, controls, times, gust_rows, gust_codes, params, period, substeps)
+    for i in range(n):
+        state = states[i]
+        l2 = params[i, 3]
+        target = targets[i]
+        x0, y0, vx0, vy0 = tips[i, 0], tips[i, 1], tips[i, 2], tips[i, 3]
+        distance_before = math.sqrt((target[0] - x0) ** 2 + (target[1] - y0) ** 2)
+        effort = 0.0
+        for j in range(3):
+            effort += (controls[i, j] / ACCELERATION_SCALE) ** 2
+        cost_increments[i] = period / TIME_SCALE * (1.0 + 0.5 * effort)
+
+        finite = True
+        for j in range(10):
+            if not math.isfinite(state[j]):
+                finite = False
+        if not finite:  # report, and keep the last finite state for the observation
+            state[:] = before[i]
+        x1, y1, vx1, vy1 = _tip_kinematics(state, l2)
+        tips[i, 0], tips[i, 1], tips[i, 2], tips[i, 3] = x1, y1, vx1, vy1
+        distance_after = math.sqrt((target[0] - x1) ** 2 + (target[1] - y1) ** 2)
+        reason = RUNNING
+        miss = distance_after
+        if not finite:
+            reason = NON_FINITE
+        elif y1 <= ground:
+            reason = TOUCHDOWN
+            s = _touchdown_fraction(y0, vy0, y1, vy1, ground, period)
+            miss_x = target[0] - _hermite(s, x0, vx0, x1, vx1, period)
+            miss_y = target[1] - _hermite(s, y0, vy0, y1, vy1, period)
+            miss = math.sqrt(miss_x * miss_x + miss_y * miss_y)
+        elif state[1] - ground < min_altitude:
+            reason = AIRCRAFT_TOO_LOW
+        elif state[4] < min_length:
+            reason = CABLE_TOO_SHORT
+        elif state[4] > max_length:
+            reason = CABLE_TOO_LONG
+
+        entries = _observation_entries(state, times[i] + period, (x1, y1), target)
+        for j in range(13):
+            value = entries[j]
+            if value < OBSERVATION_LOW[j] or value > OBSERVATION_HIGH[j]:
+                if reason == RUNNING:
+                    reason = OUT_OF_BOUNDS
+                value = min(max(value, OBSERVATION_LOW[j]), OBSERVATION_HIGH[j])
+            observations[i, j] = value
+
+        descent = min(state[6], 0.0)
+        can_pull_out = state[1] - ground - descent * descent / (2.0 * max_climb) >= min_altitude
+        success = reason == TOUCHDOWN and miss <= capture_radius and can_pull_out
+        successes[i] = success
+        miss_distances[i] = miss
+        reasons[i] = reason
+        rewards[i] = _step_reward(cost_increments[i], distance_before, distance_after, reason == TOUCHDOWN,
+                                  success, reason > TOUCHDOWN, miss, weights)
+
+
+@numba.njit
+def wind_batch(times, gust_rows, gust_codes, winds):
+    """Wind velocity of each row at its time into ``winds`` (n, 2)."""
+    for i in range(times.shape[0]):
+        wx, wy, _, _ = _wind_and_rate(times[i], gust_rows[i], gust_codes[i], times[i])
+        winds[i, 0], winds[i, 1] = wx, wy
