@@ -187,7 +187,7 @@ class CableRenderer:
         surface.blit(self._sky, (0, 0))
         self._draw_ground(pygame, gfxdraw, surface, view)
         if target_in_view:
-            self._draw_target(pygame, gfxdraw, surface, view, target)
+            self._draw_target(pygame, gfxdraw, surface, view, target, tip)
         else:
             self._draw_target_arrow(pygame, gfxdraw, surface, view, target, tip)
         if trail is not None and len(trail) >= 2:
@@ -248,7 +248,7 @@ class CableRenderer:
             self._fonts = {
                 "label": pygame.font.SysFont(faces, 11),
                 "value": pygame.font.SysFont(faces, 15, bold=True),
-                "small": pygame.font.SysFont(faces, 10),
+                "small": pygame.font.SysFont(faces, 11),
                 "tag": pygame.font.SysFont(faces, 12, bold=True),
             }
 
@@ -323,10 +323,12 @@ class CableRenderer:
             sx = int(round(view(x, GROUND_HEIGHT)[0]))
             pygame.draw.line(surface, GROUND_TICK, (sx, ground_y + 5), (sx, ground_y + 12))
             label = font.render(_format_length(x), True, (246, 238, 224))
-            surface.blit(label, (sx - label.get_width() // 2, ground_y + 15))
+            label_x = sx - label.get_width() // 2
+            if 0 <= label_x and label_x + label.get_width() <= width:  # no labels cut by the edge
+                surface.blit(label, (label_x, ground_y + 15))
             x += step
 
-    def _draw_target(self, pygame, gfxdraw, surface, view: _View, target) -> None:
+    def _draw_target(self, pygame, gfxdraw, surface, view: _View, target, tip) -> None:
         tx, ty = view(*target)
         tx, ty = int(round(tx)), int(round(ty))
         # A cross on the ground and a flag above it.
@@ -334,12 +336,20 @@ class CableRenderer:
         for sign in (-1, 1):
             self._thick_line(pygame, gfxdraw, surface, (tx - size, ty - size * sign), (tx + size, ty + size * sign), 3.0, TARGET)
         pole_top = ty - 34
+        label = self._fonts["tag"].render("target", True, TARGET)
+        # Flag and label on the side away from the payload, unless that leaves the screen.
+        width = self.screen_size[0]
+        side = -1 if view(*tip)[0] > tx else 1
+        if side > 0 and tx + 22 + label.get_width() > width - 2:
+            side = -1
+        elif side < 0 and tx - 22 - label.get_width() < 2:
+            side = 1
         pygame.draw.line(surface, TEXT_DARK, (tx, ty), (tx, pole_top), 2)
-        flag = [(tx + 1, pole_top), (tx + 19, pole_top + 6), (tx + 1, pole_top + 12)]
+        flag = [(tx + side, pole_top), (tx + 19 * side, pole_top + 6), (tx + side, pole_top + 12)]
         gfxdraw.aapolygon(surface, flag, TARGET)
         gfxdraw.filled_polygon(surface, flag, TARGET)
-        label = self._fonts["tag"].render("target", True, TARGET)
-        surface.blit(label, (tx + 22, pole_top - 1))
+        label_x = tx + 22 if side > 0 else tx - 22 - label.get_width()
+        surface.blit(label, (label_x, pole_top - 1))
 
     def _draw_target_arrow(self, pygame, gfxdraw, surface, view: _View, target, tip) -> None:
         width, _ = self.screen_size

@@ -1,0 +1,91 @@
+import math
+
+import numpy as np
+import pytest
+
+from towcable_env.gusts import GUST_SHAPES, Gust, GustSampler, GustSchedule, gust_shape, next_breakpoint, wind_and_rate
+
+
+@pytest.mark.parametrize("code", range(len(GUST_SHAPES)))
+def test_shape_slope_is_the_derivative_of_the_value(code):
+    for phase in np.linspace(0.01, 0.99, 17):
+        step = 1e-6
+        numeric = (gust_shape(code, phase + step)[0] - gust_shape(code, phase - step)[0]) / (2 * step)
+        assert gust_shape(code, phase)[1] == pytest.approx(numeric, rel=1e-7, abs=1e-7)
+
+
+def test_shapes_match_model_md():
+    assert gust_shape(0, 0.5)[0] == pytest.approx(1.0)  # half-sine peaks mid-gust
+    assert gust_shape(0, 0.0)[0] == pytest.approx(0.0) and gust_shape(0, 1.0)[0] == pytest.approx(0.0, abs=1e-15)
+    assert gust_shape(1, 0.25)[0] == pytest.approx(1.0) and gust_shape(1, 0.75)[0] == pytest.approx(-1.0)
+    assert gust_shape(2, 0.5)[0] == pytest.approx(1.0) and gust_shape(2, 0.0)[0] == pytest.approx(0.0)
+
+
+def test_paper_schedule_values():
+    schedule = GustSchedule.paper()
+    np.testing.assert_allclose(schedule.wind(2.5 + 7.5 / 2), [-2.5, 3.75])
+    np.testing.assert_allclose(schedule.wind(15 + 2.5), [1.5, -3.0])
+    np.testing.assert_allclose(schedule.wind(1.0), [0.0, 0.0])
+    np.testing.assert_allclose(schedule.wind(12.0), [0.0, 0.0])
+    np.testing.assert_allclose(schedule.wind(30.0), [0.0, 0.0])
+    # At onset the half-sine's rate is amplitude * pi / T.
+    np.testing.assert_allclose(schedule.wind_rate(2.5), [-2.5 * math.pi / 7.5, 3.75 * math.pi / 7.5])
+
+
+def test_gusts_add():
+    first, second = Gust((1.0, 2.0), 0.0, 10.0), Gust((-0.5, 0.25), 2.0, 4.0, "one-minus-cosine")
+    both = GustSchedule((first, second))
+    for t in (1.0, 3.0, 4.5, 9.0):
+        np.testing.assert_allclose(both.wind(t), GustSchedule((first,)).wind(t) + GustSchedule((second,)).wind(t))
+
+
+def test_active_time_picks_the_side_of_a_gust_edge():
+    rows, codes = GustSchedule.paper().as_arrays()
+    inside = wind_and_rate(10.0, rows, codes, 9.99)
+    outside = wind_and_rate(10.0, rows, codes, 10.01)
+    assert inside[2] == pytest.approx(2.5 * math.pi / 7.5)  # -(-2.5) pi / T: the rate just before the end
+    assert outside == (0.0, 0.0, 0.0, 0.0)
+
+
+def test_next_breakpoint():
+    rows, _ = GustSchedule.paper().as_arrays()
+    assert next_breakpoint(2.4, 2.6, rows) == 2.5
+    assert next_breakpoint(2.5, 2.6, rows) == 2.6  # an edge at the start does not split
+    assert next_breakpoint(9.95, 10.05, rows) == 10.0
+    assert next_breakpoint(11.0, 12.0, rows) == 12.0
+
+
+def test_bad_gusts_raise():
+    with pytest.raises(ValueError, match="shape"):
+        Gust((1.0, 1.0), 0.0, 1.0, "square")
+    with pytest.raises(ValueError, match="duration"):
+        Gust((1.0, 1.0), 0.0, 0.0)
+    with pytest.raises(ValueError, match="onset"):
+        Gust((1.0, 1.0), float("nan"), 1.0)
+    with pytest.raises(ValueError, match="amplitude"):
+        Gust((1.0, float("inf")), 0.0, 1.0)
+    with pytest.raises(ValueError, match="count_range"):
+        GustSampler(count_range=(3, 1))
+    with pytest.raises(ValueError, match="duration_range"):
+        GustSampler(duration_range=(0.0, 1.0))
+    with pytest.raises(ValueError, match="slots"):
+        GustSchedule.paper().as_arrays(1)
+
+
+def test_sampler_is_seeded_and_respects_its_ranges():
+    sampler = GustSampler()
+    a = [sampler.sample(np.random.default_rng(7)) for _ in range(2)]
+    assert a[0] == a[1]
+    amplitudes, counts = [], []
+    rng = np.random.default_rng(0)
+    for _ in range(400):
+        schedule = sampler.sample(rng)
+        counts.append(len(schedule.gusts))
+        for gust in schedule.gusts:
+            amplitudes.append(gust.amplitude)
+            assert 0.0 <= gust.onset <= 30.0 and 3.0 <= gust.duration <= 10.0
+    amplitudes = np.abs(np.array(amplitudes))
+    assert set(counts) == {0, 1, 2, 3}
+    assert amplitudes.max() <= 4.0
+    # The default ranges cover the paper's amplitudes (up to 3.75 m/s per component).
+    assert (amplitudes[:, 0] > 2.5).any() and (amplitudes[:, 1] > 3.75).any()

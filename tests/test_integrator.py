@@ -1,0 +1,66 @@
+"""The environment's fixed-step integration against scipy's adaptive solve_ivp."""
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from towcable_env.env import CableRendezvousEnv
+from towcable_env.gusts import Gust, GustSchedule
+from towcable_env.integrator import rk4_step_batch
+from towcable_env.model import CONTROL_BOUNDS, DEFAULT_PARAMS, INITIAL_STATE, state_derivative, tip_position
+
+
+def reference_trajectory(initial_state, controls, schedule, period):
+    """solve_ivp at rtol 1e-10, one hold interval at a time, split at the gust edges."""
+    edges = sorted({edge for g in schedule.gusts for edge in (g.onset, g.onset + g.duration)})
+    state = np.array(initial_state, dtype=float)
+    states = [state]
+    for k, control in enumerate(controls):
+        start, end = k * period, (k + 1) * period
+        cuts = [start] + [e for e in edges if start < e < end] + [end]
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            middle = 0.5 * (a + b)
+            rows, codes = schedule.as_arrays()
+
+            def rhs(t, s):
+                from towcable_env.gusts import wind_and_rate
+
+                wx, wy, rx, ry = wind_and_rate(t, rows, codes, middle)
+                return state_derivative(s, control, (wx, wy), (rx, ry))
+
+            state = solve_ivp(rhs, (a, b), state, method="DOP853", rtol=1e-10, atol=1e-10).y[:, -1]
+        states.append(state)
+    return np.array(states)
+
+
+def test_env_episode_agrees_with_solve_ivp():
+    rng = np.random.default_rng(3)
+    steps = 300  # 30 s
+    actions = np.clip(rng.normal(0.0, 0.3, (steps, 3)), -1, 1)
+    # The paper's gusts and one whose edges fall inside a step.
+    schedule = GustSchedule((*GustSchedule.paper().gusts, Gust((1.0, 2.0), 20.537, 4.21)))
+    env = CableRendezvousEnv(gusts="none")
+    env.reset(seed=0, options={"gusts": schedule})
+    tips = []
+    for action in actions:
+        _, _, terminated, _, info = env.step(action.astype(np.float32))
+        assert not terminated
+        tips.append(info["tip_position"])
+    controls = actions.astype(np.float32).astype(float) * CONTROL_BOUNDS
+    reference = reference_trajectory(INITIAL_STATE, controls, schedule, 0.1)
+    error = np.linalg.norm(np.array(tips) - tip_position(reference[1:]), axis=1)
+    assert error.max() < 1e-3
+    assert np.linalg.norm(reference[-1, :2] - reference[0, :2]) > 1000  # it went somewhere
+
+
+@pytest.mark.parametrize("length, speed", [(10.0, 120.0), (10.0, 30.0), (3000.0, 120.0)])
+def test_stable_and_accurate_where_the_cable_is_shortest_and_longest(length, speed):
+    """60 s of free swing at the stiff end (10 m upper link) and the slow end (3000 m)."""
+    start = np.array([0.0, 0.0, 0.5, 0.3, length, speed, 0.0, 0.3, -0.1, 0.0])
+    state = start[None].copy()
+    rows, codes = np.zeros((1, 1, 4)), np.zeros((1, 1), dtype=np.int64)
+    params = DEFAULT_PARAMS.as_vector()[None]
+    for k in range(600):
+        rk4_step_batch(state, np.zeros((1, 3)), np.array([0.1 * k]), rows, codes, params, 0.1, 2)
+    reference = solve_ivp(lambda t, s: state_derivative(s, np.zeros(3)), (0, 60), start,
+                          method="DOP853", rtol=1e-11, atol=1e-11).y[:, -1]
+    assert np.linalg.norm(tip_position(state[0]) - tip_position(reference)) < 0.05

@@ -1,0 +1,128 @@
+"""The native vector version of ``CableRendezvous-v0``: all sub-environments in one batch.
+
+``gym.make_vec("CableRendezvous-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+builds it. Every step advances all episodes with one call of the compiled kernel
+(:mod:`towcable_env.kernel`), the code the single environment runs on its batch of
+one. Sub-environment ``i`` draws its scenarios from its own generator, seeded
+``seed + i`` as Gymnasium's ``SyncVectorEnv`` seeds its copies, so ``N`` vector
+sub-environments follow exactly the trajectories of ``N`` single environments
+with the same seeds and actions.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from .batch import EpisodeBatch
+from .env import CableRendezvousEnv, validate_actions
+from .kernel import RUNNING
+from .observation import OBSERVATION_HIGH, OBSERVATION_LOW
+from .scenario import EnvConfig, sample_scenario
+
+
+class CableRendezvousVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`~towcable_env.env.CableRendezvousEnv` in one batch.
+
+    Arguments are the single environment's, plus ``num_envs`` and
+    ``max_episode_steps`` (600 by default; the truncation the single environment
+    gets from ``TimeLimit``). Autoreset is ``NEXT_STEP``: the step after an
+    episode ends resets that sub-environment, ignores its action and returns its
+    first observation with reward 0. ``info`` holds an array per key, for every
+    sub-environment; ``miss_distance`` is marked by ``_miss_distance``.
+    Rendering (``"rgb_array"``) draws the first sub-environment.
+    """
+
+    metadata = {
+        "render_modes": ["rgb_array"],
+        "render_fps": CableRendezvousEnv.metadata["render_fps"],
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int = 600, render_mode: str | None = None, **kwargs: Any):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1:
+            raise ValueError(f"max_episode_steps must be an integer >= 1, got {max_episode_steps!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.num_envs = int(num_envs)
+        self.max_episode_steps = int(max_episode_steps)
+        self.render_mode = render_mode
+        self.config = EnvConfig.from_kwargs(**kwargs)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
+        self.single_observation_space = spaces.Box(OBSERVATION_LOW, OBSERVATION_HIGH, dtype=np.float32)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self._batch = EpisodeBatch(self.num_envs, self.config)
+        self._generators = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
+        self._options: dict | None = None
+        self._done = np.zeros(self.num_envs, dtype=np.bool_)
+        self._started = False
+        self._renderer = None
+
+    @property
+    def np_random_generators(self) -> list[np.random.Generator]:
+        """Each sub-environment's generator."""
+        return self._generators
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        """Reset every sub-environment; ``seed`` an int (``seed + i`` for sub-environment ``i``) or a list."""
+        if seed is None:
+            seeds = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed must be an int, None or a list of {self.num_envs} seeds, got {len(seeds)}")
+        if seed is not None:
+            self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
+        for i, sub_seed in enumerate(seeds):
+            if sub_seed is not None or not self._started:
+                self._generators[i] = seeding.np_random(sub_seed)[0]
+        self._options = dict(options) if options else None
+        for i in range(self.num_envs):
+            self._batch.load(i, sample_scenario(self._generators[i], self.config, self._options))
+        self._done[:] = False
+        self._started = True
+        return self._batch.observations.copy(), self._batch.infos()
+
+    def step(self, actions):
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        batch = self._batch
+        batch.step(validate_actions(actions, (self.num_envs, 3)))
+        rewards = batch.rewards.copy()
+        terminated = batch.reasons != RUNNING
+        truncated = (batch.steps >= self.max_episode_steps) & ~terminated
+        for i in np.flatnonzero(self._done):  # NEXT_STEP autoreset of the episodes that ended last step
+            batch.load(i, sample_scenario(self._generators[i], self.config, self._options))
+        rewards[self._done] = 0.0
+        terminated[self._done] = False
+        truncated[self._done] = False
+        self._done = terminated | truncated
+        return batch.observations.copy(), rewards, terminated, truncated, batch.infos()
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("You are calling render method without specifying any render mode.")
+            return None
+        if self._renderer is None:
+            from .rendering import CableRenderer
+
+            self._renderer = CableRenderer(self.render_mode, self.metadata["render_fps"])
+        batch = self._batch
+        return self._renderer.render(
+            batch.states[0], batch.targets[0], float(batch.times[0]), batch.winds[0], batch.scenarios[0].params
+        )
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
