@@ -1,0 +1,95 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import towcable_env  # noqa: F401
+from towcable_env.env import CableRendezvousEnv
+from towcable_env.vector_env import CableRendezvousVectorEnv
+
+KWARGS = dict(randomize_target=True, randomize_initial_state=True, randomize_physics=True)
+
+
+def make_vec(num_envs, **kwargs):
+    return gym.make_vec("CableRendezvous-v0", num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
+
+
+def test_make_vec_builds_the_native_vector_env():
+    envs = make_vec(8)
+    assert isinstance(envs.unwrapped, CableRendezvousVectorEnv)
+    assert envs.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    assert envs.observation_space.shape == (8, 13) and envs.action_space.shape == (8, 3)
+    assert envs.unwrapped.max_episode_steps == 600
+
+
+def test_vector_sub_envs_follow_single_envs_exactly_through_autoresets():
+    """N vector sub-environments = N single environments with seeds seed + i, NEXT_STEP autoreset."""
+    num_envs, steps, seed = 5, 260, 11
+    rng = np.random.default_rng(0)
+    # Dive and reel: episodes end at different times, then autoreset.
+    actions = np.clip(rng.normal([0.0, -0.6, 0.4], 0.5, (steps, num_envs, 3)), -1, 1).astype(np.float32)
+    envs = make_vec(num_envs, max_episode_steps=120, **KWARGS)
+    singles = [gym.make("CableRendezvous-v0", max_episode_steps=120, **KWARGS) for _ in range(num_envs)]
+
+    vector_observation, _ = envs.reset(seed=seed)
+    single_done = [False] * num_envs
+    for i, env in enumerate(singles):
+        observation, _ = env.reset(seed=seed + i)
+        np.testing.assert_array_equal(vector_observation[i], observation)
+    ends = 0
+    for t in range(steps):
+        vector_observation, rewards, terminated, truncated, infos = envs.step(actions[t])
+        for i, env in enumerate(singles):
+            if single_done[i]:
+                observation, info = env.reset()
+                reward, term, trunc = 0.0, False, False
+            else:
+                observation, reward, term, trunc, info = env.step(actions[t, i])
+            single_done[i] = term or trunc
+            ends += single_done[i]
+            np.testing.assert_array_equal(vector_observation[i], observation)
+            assert rewards[i] == reward and terminated[i] == term and truncated[i] == trunc
+            assert infos["cost_J"][i] == info["cost_J"] and infos["is_success"][i] == info["is_success"]
+            assert infos["termination_reason"][i] == info["termination_reason"]
+            np.testing.assert_array_equal(infos["wind"][i], info["wind"])
+            if "miss_distance" in info:
+                assert infos["_miss_distance"][i] and infos["miss_distance"][i] == info["miss_distance"]
+    assert ends >= 2 * num_envs  # the comparison went through autoresets
+
+
+def test_vector_actions_are_validated():
+    envs = make_vec(3)
+    envs.reset(seed=0)
+    with pytest.raises(ValueError, match=r"shape \(3, 3\)"):
+        envs.step(np.zeros((2, 3)))
+    bad = np.zeros((3, 3))
+    bad[1, 2] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        envs.step(bad)
+
+
+def test_vector_arguments_are_validated():
+    with pytest.raises(ValueError, match="unknown keyword"):
+        make_vec(2, gust="paper")
+    with pytest.raises(ValueError, match="num_envs"):
+        CableRendezvousVectorEnv(num_envs=0)
+    with pytest.raises(ValueError, match="seed"):
+        make_vec(2).reset(seed=[1, 2, 3])
+
+
+def test_reset_options_apply_to_every_sub_env():
+    envs = make_vec(3)
+    observations, _ = envs.reset(seed=0, options={"gusts": "paper", "target": [2500.0, -1500.0]})
+    single = CableRendezvousEnv()
+    expected, _ = single.reset(seed=0, options={"gusts": "paper", "target": [2500.0, -1500.0]})
+    for row in observations:
+        np.testing.assert_array_equal(row, expected)
+
+
+def test_vector_render_rgb_array(monkeypatch):
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    envs = make_vec(2, render_mode="rgb_array")
+    envs.reset(seed=0)
+    frame = envs.render()
+    assert frame.ndim == 3 and frame.dtype == np.uint8
+    envs.close()
