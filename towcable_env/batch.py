@@ -11,9 +11,10 @@ import numpy as np
 
 from . import kernel
 from .model import GROUND_HEIGHT
-from .observation import OBSERVATION_DIM, observation_entries
+from .observation import OBSERVATION_DIM
 from .scenario import EnvConfig, Scenario
 
+_REASON_NAMES = np.array(kernel.TERMINATION_REASONS, dtype=object)
 SUBSTEPS = 2  # RK4 steps per control period (see towcable_env.integrator)
 MIN_ALTITUDE = 100.0  # m above ground: the aircraft's floor and its pull-out margin
 MAX_CLIMB_ACCELERATION = 7.5  # m/s^2, the |ydd| bound, for the pull-out distance
@@ -47,27 +48,33 @@ class EpisodeBatch:
         self.miss_distances = np.zeros(n)
         self.cost_increments = np.zeros(n)
         self.winds = np.zeros((n, 2))
+        self.distances = np.zeros(n)
 
-    def load(self, i: int, scenario: Scenario) -> None:
-        """Start episode ``i`` from ``scenario``."""
-        self.scenarios[i] = scenario
-        self.states[i] = scenario.initial_state
-        self.targets[i] = scenario.target
-        self.gust_rows[i], self.gust_codes[i] = scenario.gusts.as_arrays(self.config.gust_slots)
-        self.params[i] = scenario.params.as_vector()
-        self.steps[i] = 0
-        self.times[i] = 0.0
-        self.cost[i] = 0.0
-        self.reasons[i] = kernel.RUNNING
-        self.successes[i] = False
-        self.miss_distances[i] = 0.0
-        self.rewards[i] = 0.0
-        row = slice(i, i + 1)
-        kernel.tip_batch(self.states[row], self.params[row], self.tips[row])
-        kernel.wind_batch(self.times[row], self.gust_rows[row], self.gust_codes[row], self.winds[row])
-        self.observations[i] = _observe(self.states[i], 0.0, self.tips[i], self.targets[i])
-        if not np.all(np.isfinite(self.states[i])):
-            raise ValueError(f"initial state must be finite, got {self.states[i]}")
+    def load(self, rows, scenarios) -> None:
+        """Start the episodes ``rows`` (indices) from ``scenarios`` (one each)."""
+        rows = np.asarray(rows, dtype=np.int64)
+        for i, scenario in zip(rows, scenarios):
+            self.scenarios[i] = scenario
+            self.states[i] = scenario.initial_state
+            self.targets[i] = scenario.target
+            gust_rows, gust_codes = scenario.gusts.arrays
+            if len(gust_codes) > self.gust_codes.shape[1]:
+                raise ValueError(f"at most {self.gust_codes.shape[1]} gusts per episode, got {len(gust_codes)}")
+            self.gust_rows[i] = 0.0
+            self.gust_rows[i, : len(gust_codes)] = gust_rows
+            self.gust_codes[i, : len(gust_codes)] = gust_codes
+            self.params[i] = scenario.params._vector
+        if not np.all(np.isfinite(self.states[rows])):
+            raise ValueError(f"initial state must be finite, got {self.states[rows]}")
+        self.steps[rows] = 0
+        self.times[rows] = 0.0
+        self.cost[rows] = 0.0
+        self.reasons[rows] = kernel.RUNNING
+        self.successes[rows] = False
+        self.miss_distances[rows] = 0.0
+        self.rewards[rows] = 0.0
+        kernel.start_rows(rows, self.states, self.targets, self.gust_rows, self.gust_codes, self.params, self.tips,
+                          self.distances, self.winds, self.observations)
 
     def step(self, actions: np.ndarray) -> None:
         """Advance every row by one control period under ``actions`` (n, 3) in [-1, 1]."""
@@ -76,12 +83,11 @@ class EpisodeBatch:
         kernel.step_batch(
             self.states, self.tips, actions, start_times, self.targets, self.gust_rows, self.gust_codes,
             self.params, period, SUBSTEPS, self.limits, self.weights, self.observations, self.rewards,
-            self.reasons, self.successes, self.miss_distances, self.cost_increments,
+            self.reasons, self.successes, self.miss_distances, self.cost_increments, self.distances, self.winds,
         )
         self.steps += 1
         self.times = self.steps * period
         self.cost += self.cost_increments
-        kernel.wind_batch(self.times, self.gust_rows, self.gust_codes, self.winds)
 
     def info(self, i: int) -> dict:
         """The ``info`` of row ``i`` (the single environment's)."""
@@ -89,7 +95,7 @@ class EpisodeBatch:
         info = {
             "time": float(self.times[i]),
             "tip_position": self.tips[i, :2].copy(),
-            "distance_to_target": float(np.hypot(*(self.targets[i] - self.tips[i, :2]))),
+            "distance_to_target": float(self.distances[i]),
             "is_success": bool(self.successes[i]),
             "cost_J": float(self.cost[i]),
             "wind": self.winds[i].copy(),
@@ -109,15 +115,11 @@ class EpisodeBatch:
         return {
             "time": self.times.copy(),
             "tip_position": self.tips[:, :2].copy(),
-            "distance_to_target": np.hypot(*(self.targets - self.tips[:, :2]).T),
+            "distance_to_target": self.distances.copy(),
             "miss_distance": np.where(ended, self.miss_distances, 0.0),
             "_miss_distance": ended,
             "is_success": self.successes.copy(),
             "cost_J": self.cost.copy(),
             "wind": self.winds.copy(),
-            "termination_reason": np.array(kernel.TERMINATION_REASONS, dtype=object)[self.reasons],
+            "termination_reason": _REASON_NAMES[self.reasons],
         }
-
-
-def _observe(state, time, tip, target) -> np.ndarray:
-    return np.array(observation_entries(state, time, tip, target), dtype=np.float32)

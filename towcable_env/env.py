@@ -161,7 +161,7 @@ class CableRendezvousEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self._batch.load(0, sample_scenario(self.np_random, self.config, options))
+        self._batch.load([0], [sample_scenario(self.np_random, self.config, options)])
         self._tip_trail = [self._batch.tips[0, :2].copy()]
         if self.render_mode == "human":
             self.render()

@@ -16,6 +16,7 @@ them with Numba.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -100,6 +101,13 @@ class GustSchedule:
         """The paper's scenario: (-2.5, 3.75) m/s at 2.5 s for 7.5 s, (1.5, -3.0) m/s at 15 s for 5 s."""
         return cls((Gust((-2.5, 3.75), 2.5, 7.5, shape), Gust((1.5, -3.0), 15.0, 5.0, shape)))
 
+    @functools.cached_property
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(rows, shape_codes)`` as :func:`wind_and_rate` takes them (read-only)."""
+        rows, codes = self.as_arrays()
+        rows.flags.writeable = codes.flags.writeable = False
+        return rows, codes
+
     def as_arrays(self, max_gusts: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(rows, shape_codes)`` as :func:`wind_and_rate` takes them, padded to ``max_gusts``."""
         size = len(self.gusts) if max_gusts is None else max_gusts
@@ -114,12 +122,12 @@ class GustSchedule:
 
     def wind(self, time: float) -> np.ndarray:
         """Wind velocity ``(wx, wy)`` at ``time`` (m/s)."""
-        rows, codes = self.as_arrays()
+        rows, codes = self.arrays
         return np.array(wind_and_rate(float(time), rows, codes, float(time))[:2])
 
     def wind_rate(self, time: float) -> np.ndarray:
         """Time derivative of the wind at ``time`` (m/s^2)."""
-        rows, codes = self.as_arrays()
+        rows, codes = self.arrays
         return np.array(wind_and_rate(float(time), rows, codes, float(time))[2:])
 
 
@@ -154,16 +162,16 @@ class GustSampler:
             raise ValueError(f"gust shape must be one of {GUST_SHAPES}, got {self.shape!r}")
 
     def sample(self, rng: np.random.Generator) -> GustSchedule:
+        """Draw a schedule: the count, then one row ``(wx, wy, onset, duration)`` per gust."""
         count = int(rng.integers(self.count_range[0], self.count_range[1] + 1))
-        gusts = []
-        for _ in range(count):
-            amplitude = rng.uniform(-1.0, 1.0, size=2) * np.asarray(self.amplitude_max)
-            gusts.append(
-                Gust(
-                    (float(amplitude[0]), float(amplitude[1])),
-                    float(rng.uniform(*self.onset_range)),
-                    float(rng.uniform(*self.duration_range)),
-                    self.shape,
-                )
-            )
-        return GustSchedule(tuple(gusts))
+        if count == 0:
+            return GustSchedule()
+        unit = rng.random((count, 4))
+        amplitude_max = np.asarray(self.amplitude_max)
+        amplitudes = (2.0 * unit[:, :2] - 1.0) * amplitude_max
+        onsets = self.onset_range[0] + unit[:, 2] * (self.onset_range[1] - self.onset_range[0])
+        durations = self.duration_range[0] + unit[:, 3] * (self.duration_range[1] - self.duration_range[0])
+        return GustSchedule(tuple(
+            Gust((float(a[0]), float(a[1])), float(t0), float(T), self.shape)
+            for a, t0, T in zip(amplitudes, onsets, durations)
+        ))

@@ -13,11 +13,11 @@ few kg of cable), so ``h |lambda|`` stays below 0.5, far inside RK4's stability
 interval (2.8); tests/test_integrator.py bounds the error against ``solve_ivp``.
 
 Speed: the rows whose period holds no gust edge (nearly all) are integrated in
-blocks laid out component-major, the sines and cosines in a loop of their own and
-the rest of the equations in a loop LLVM turns into SIMD code; the others take a
-row-by-row path that splits the step. Both evaluate the same compiled equations
-with the same IEEE operations, so a row's result does not depend on the batch it
-is in (the single environment is a batch of one).
+blocks laid out component-major, in loops LLVM turns into SIMD code (the sines
+and cosines too: :mod:`towcable_env.sincos`); the others take a row-by-row path
+that splits the step. Both evaluate the same compiled equations with the same
+IEEE operations, so a row's result does not depend on the batch it is in (the
+single environment is a batch of one).
 """
 from __future__ import annotations
 
@@ -28,10 +28,12 @@ import numpy as np
 
 from .gusts import gust_shape, next_breakpoint, wind_and_rate
 from .model import _make_equations
+from .sincos import sincos
 
 _jit = numba.njit(error_model="numpy")  # IEEE division (inf/nan) instead of raising, which keeps loops vectorizable
 # Inlined at the Numba level, so that LLVM sees the whole loop body and vectorizes it.
 _equations_given_trig = numba.njit(error_model="numpy", inline="always")(_make_equations(math.sin, math.cos, math.sqrt)[1])
+_sincos = numba.njit(error_model="numpy", inline="always")(sincos)
 _gust_shape = _jit(gust_shape)
 # gusts.py's own function, its callee bound to the compiled shape.
 _wind_and_rate = _jit(
@@ -45,10 +47,9 @@ BLOCK = 64  # rows per SIMD block
 @_jit
 def _derivative_into(out, state, control, time, active_time, gust_rows, gust_codes, params):
     wx, wy, rate_x, rate_y = _wind_and_rate(time, gust_rows, gust_codes, active_time)
-    derivative = _equations_given_trig(
-        state, math.sin(state[2]), math.cos(state[2]), math.sin(state[3]), math.cos(state[3]),
-        control, (wx, wy), (rate_x, rate_y), params,
-    )
+    sin1, cos1 = _sincos(state[2])
+    sin2, cos2 = _sincos(state[3])
+    derivative = _equations_given_trig(state, sin1, cos1, sin2, cos2, control, (wx, wy), (rate_x, rate_y), params)
     for j in range(10):
         out[j] = derivative[j]
 
@@ -86,25 +87,29 @@ def _integrate_row(state, control, start, period, substeps, gust_rows, gust_code
             t = split
 
 
+# The block arrays are flat, component-major (entry ``j`` of row ``b`` at ``j * BLOCK + b``):
+# with the stride a compile-time constant, LLVM vectorizes the loops over ``b``.
+
 @_jit
 def _block_derivative(out, stage, trig, controls, wind, params, count):
-    for b in range(count):  # sines and cosines: library calls, kept out of the SIMD loop
-        trig[0, b] = math.sin(stage[2, b])
-        trig[1, b] = math.cos(stage[2, b])
-        trig[2, b] = math.sin(stage[3, b])
-        trig[3, b] = math.cos(stage[3, b])
+    for b in range(count):
+        trig[b], trig[BLOCK + b] = _sincos(stage[2 * BLOCK + b])
+        trig[2 * BLOCK + b], trig[3 * BLOCK + b] = _sincos(stage[3 * BLOCK + b])
     for b in range(count):
         derivative = _equations_given_trig(
-            (stage[0, b], stage[1, b], stage[2, b], stage[3, b], stage[4, b],
-             stage[5, b], stage[6, b], stage[7, b], stage[8, b], stage[9, b]),
-            trig[0, b], trig[1, b], trig[2, b], trig[3, b],
-            (controls[0, b], controls[1, b], controls[2, b]),
-            (wind[0, b], wind[1, b]), (wind[2, b], wind[3, b]),
-            (params[0, b], params[1, b], params[2, b], params[3, b], params[4, b], params[5, b], params[6, b]),
+            (stage[b], stage[BLOCK + b], stage[2 * BLOCK + b], stage[3 * BLOCK + b], stage[4 * BLOCK + b],
+             stage[5 * BLOCK + b], stage[6 * BLOCK + b], stage[7 * BLOCK + b], stage[8 * BLOCK + b],
+             stage[9 * BLOCK + b]),
+            trig[b], trig[BLOCK + b], trig[2 * BLOCK + b], trig[3 * BLOCK + b],
+            (controls[b], controls[BLOCK + b], controls[2 * BLOCK + b]),
+            (wind[b], wind[BLOCK + b]), (wind[2 * BLOCK + b], wind[3 * BLOCK + b]),
+            (params[b], params[BLOCK + b], params[2 * BLOCK + b], params[3 * BLOCK + b],
+             params[4 * BLOCK + b], params[5 * BLOCK + b], params[6 * BLOCK + b]),
         )
         # Written out: a loop over the tuple would put it in memory and stop the vectorizer.
-        out[0, b], out[1, b], out[2, b], out[3, b], out[4, b] = derivative[:5]
-        out[5, b], out[6, b], out[7, b], out[8, b], out[9, b] = derivative[5:]
+        out[b], out[BLOCK + b], out[2 * BLOCK + b], out[3 * BLOCK + b], out[4 * BLOCK + b] = derivative[:5]
+        out[5 * BLOCK + b], out[6 * BLOCK + b], out[7 * BLOCK + b], out[8 * BLOCK + b], out[9 * BLOCK + b] = (
+            derivative[5:])
 
 
 @_jit
@@ -112,53 +117,56 @@ def _block_wind(wind, times, offset, active_offset, rows, gust_rows, gust_codes,
     for b in range(count):
         i = rows[b]
         wx, wy, rate_x, rate_y = _wind_and_rate(times[i] + offset, gust_rows[i], gust_codes[i], times[i] + active_offset)
-        wind[0, b], wind[1, b], wind[2, b], wind[3, b] = wx, wy, rate_x, rate_y
+        wind[b], wind[BLOCK + b], wind[2 * BLOCK + b], wind[3 * BLOCK + b] = wx, wy, rate_x, rate_y
+
+
+@_jit
+def _block_update(out, state, slope, scale, count):
+    """``out = state + scale * slope`` over the block."""
+    for j in range(10):
+        for b in range(count):
+            out[j * BLOCK + b] = state[j * BLOCK + b] + scale * slope[j * BLOCK + b]
 
 
 @_jit
 def _integrate_block(states, controls, times, gust_rows, gust_codes, params, period, substeps, rows, count):
     """Rows ``rows[:count]`` (no gust edge inside their period), component-major in SIMD lanes."""
     h = period / substeps
-    state = np.empty((10, BLOCK))
-    stage = np.empty((10, BLOCK))
-    k1, k2, k3, k4 = np.empty((10, BLOCK)), np.empty((10, BLOCK)), np.empty((10, BLOCK)), np.empty((10, BLOCK))
-    trig = np.empty((4, BLOCK))
-    wind = np.empty((4, BLOCK))
-    block_controls = np.empty((3, BLOCK))
-    block_params = np.empty((7, BLOCK))
+    state = np.empty(10 * BLOCK)
+    stage = np.empty(10 * BLOCK)
+    k1, k2, k3, k4 = np.empty(10 * BLOCK), np.empty(10 * BLOCK), np.empty(10 * BLOCK), np.empty(10 * BLOCK)
+    trig = np.empty(4 * BLOCK)
+    wind = np.empty(4 * BLOCK)
+    block_controls = np.empty(3 * BLOCK)
+    block_params = np.empty(7 * BLOCK)
     for b in range(count):
         i = rows[b]
         for j in range(10):
-            state[j, b] = states[i, j]
+            state[j * BLOCK + b] = states[i, j]
         for j in range(3):
-            block_controls[j, b] = controls[i, j]
+            block_controls[j * BLOCK + b] = controls[i, j]
         for j in range(7):
-            block_params[j, b] = params[i, j]
+            block_params[j * BLOCK + b] = params[i, j]
     for step in range(substeps):
         t = step * h
         middle = t + 0.5 * h
         _block_wind(wind, times, t, middle, rows, gust_rows, gust_codes, count)
         _block_derivative(k1, state, trig, block_controls, wind, block_params, count)
-        for j in range(10):
-            for b in range(count):
-                stage[j, b] = state[j, b] + 0.5 * h * k1[j, b]
+        _block_update(stage, state, k1, 0.5 * h, count)
         _block_wind(wind, times, middle, middle, rows, gust_rows, gust_codes, count)
         _block_derivative(k2, stage, trig, block_controls, wind, block_params, count)
-        for j in range(10):
-            for b in range(count):
-                stage[j, b] = state[j, b] + 0.5 * h * k2[j, b]
+        _block_update(stage, state, k2, 0.5 * h, count)
         _block_derivative(k3, stage, trig, block_controls, wind, block_params, count)
-        for j in range(10):
-            for b in range(count):
-                stage[j, b] = state[j, b] + h * k3[j, b]
+        _block_update(stage, state, k3, h, count)
         _block_wind(wind, times, t + h, middle, rows, gust_rows, gust_codes, count)
         _block_derivative(k4, stage, trig, block_controls, wind, block_params, count)
         for j in range(10):
             for b in range(count):
-                state[j, b] += h / 6.0 * (k1[j, b] + 2.0 * k2[j, b] + 2.0 * k3[j, b] + k4[j, b])
+                k = j * BLOCK + b
+                state[k] += h / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k])
     for b in range(count):
         for j in range(10):
-            states[rows[b], j] = state[j, b]
+            states[rows[b], j] = state[j * BLOCK + b]
 
 
 @_jit

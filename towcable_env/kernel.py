@@ -60,24 +60,32 @@ def _hermite(s, p0, v0, p1, v1, period):
 
 
 @numba.njit
-def tip_batch(states, params, tips):
-    """Tip position and velocity of each row into ``tips`` (n, 4)."""
-    for i in range(states.shape[0]):
-        tips[i, 0], tips[i, 1], tips[i, 2], tips[i, 3] = _tip_kinematics(states[i], params[i, 3])
+def start_rows(rows, states, targets, gust_rows, gust_codes, params, tips, distances, winds, observations):
+    """Tip, distance, wind and observation at time 0 of the episodes ``rows`` (just loaded)."""
+    for i in rows:
+        x, y, vx, vy = _tip_kinematics(states[i], params[i, 3])
+        tips[i, 0], tips[i, 1], tips[i, 2], tips[i, 3] = x, y, vx, vy
+        distances[i] = math.sqrt((targets[i, 0] - x) ** 2 + (targets[i, 1] - y) ** 2)
+        wx, wy, _, _ = _wind_and_rate(0.0, gust_rows[i], gust_codes[i], 0.0)
+        winds[i, 0], winds[i, 1] = wx, wy
+        entries = _observation_entries(states[i], 0.0, (x, y), targets[i])
+        for j in range(13):
+            observations[i, j] = entries[j]
 
 
 @numba.njit
 def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, params, period, substeps, limits,
-               weights, observations, rewards, reasons, successes, miss_distances, cost_increments):
+               weights, observations, rewards, reasons, successes, miss_distances, cost_increments, distances, winds):
     """Advance each episode by one control period; write the outputs in place.
 
     ``states`` (n, 10) and ``tips`` (n, 4, tip position and velocity, as
-    :func:`tip_batch` gives them) are updated; ``actions`` are the agent's
+    :func:`start_rows` gives them) are updated; ``actions`` are the agent's
     actions in [-1, 1] (clipped here); ``times`` the start times of the step.
     Outputs: ``observations`` (n, 13) float32, ``rewards``,
     ``reasons`` (code into :data:`TERMINATION_REASONS`, 0 while running),
-    ``successes``, ``miss_distances`` (m, at touchdown or at any other end) and
-    ``cost_increments`` (the step's share of the paper's cost J).
+    ``successes``, ``miss_distances`` (m, at touchdown or at any other end),
+    ``cost_increments`` (the step's share of the paper's cost J), ``distances``
+    (tip to target, m) and ``winds`` (n, 2) at the end of the step.
     """
     ground, min_altitude, max_climb, min_length, max_length, capture_radius = (
         limits[0], limits[1], limits[2], limits[3], limits[4], limits[5])
@@ -139,14 +147,11 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
         success = reason == TOUCHDOWN and miss <= capture_radius and can_pull_out
         successes[i] = success
         miss_distances[i] = miss
+        distances[i] = distance_after
+        end_time = times[i] + period
+        wx, wy, _, _ = _wind_and_rate(end_time, gust_rows[i], gust_codes[i], end_time)
+        winds[i, 0], winds[i, 1] = wx, wy
         reasons[i] = reason
         rewards[i] = _step_reward(cost_increments[i], distance_before, distance_after, reason == TOUCHDOWN,
                                   success, reason > TOUCHDOWN, miss, weights)
 
-
-@numba.njit
-def wind_batch(times, gust_rows, gust_codes, winds):
-    """Wind velocity of each row at its time into ``winds`` (n, 2)."""
-    for i in range(times.shape[0]):
-        wx, wy, _, _ = _wind_and_rate(times[i], gust_rows[i], gust_codes[i], times[i])
-        winds[i, 0], winds[i, 1] = wx, wy

@@ -22,6 +22,7 @@ air-relative accelerations and the reel acceleration.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any
 
@@ -96,6 +97,10 @@ class CableParams:
 
     def as_vector(self) -> np.ndarray:
         """The derived constants the equations use, in :data:`PARAM_VECTOR_NAMES` order."""
+        return self._vector.copy()
+
+    @functools.cached_property
+    def _vector(self) -> np.ndarray:
         return np.array(
             [
                 self.gravity,

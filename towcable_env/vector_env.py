@@ -87,8 +87,7 @@ class CableRendezvousVectorEnv(VectorEnv):
             if sub_seed is not None or not self._started:
                 self._generators[i] = seeding.np_random(sub_seed)[0]
         self._options = dict(options) if options else None
-        for i in range(self.num_envs):
-            self._batch.load(i, sample_scenario(self._generators[i], self.config, self._options))
+        self._batch.load(range(self.num_envs), [sample_scenario(g, self.config, self._options) for g in self._generators])
         self._done[:] = False
         self._started = True
         return self._batch.observations.copy(), self._batch.infos()
@@ -101,8 +100,9 @@ class CableRendezvousVectorEnv(VectorEnv):
         rewards = batch.rewards.copy()
         terminated = batch.reasons != RUNNING
         truncated = (batch.steps >= self.max_episode_steps) & ~terminated
-        for i in np.flatnonzero(self._done):  # NEXT_STEP autoreset of the episodes that ended last step
-            batch.load(i, sample_scenario(self._generators[i], self.config, self._options))
+        resets = np.flatnonzero(self._done)  # NEXT_STEP autoreset of the episodes that ended last step
+        if len(resets):
+            batch.load(resets, [sample_scenario(self._generators[i], self.config, self._options) for i in resets])
         rewards[self._done] = 0.0
         terminated[self._done] = False
         truncated[self._done] = False

@@ -1,0 +1,74 @@
+"""Steps per second of CableRendezvous-v0, single and vectorized, against Pendulum-v1.
+
+Run by hand:  python benchmarks/bench_env.py  [--seconds 3]
+
+BLAS threads are pinned to one before NumPy loads (the machine is shared). The
+figures are ratios against Pendulum-v1 measured in the same run; the native
+vector env is reported at 64, 1024 and 4096 sub-environments (one core).
+"""
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import platform  # noqa: E402
+import time  # noqa: E402
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+
+import towcable_env  # noqa: E402,F401
+
+
+def single_env_rate(env_id: str, seconds: float) -> float:
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).uniform(-1, 1, (4096,) + env.action_space.shape).astype(np.float32)
+    actions *= env.action_space.high
+    for action in actions[:100]:  # warm-up (and the JIT)
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        for action in actions:
+            _, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                env.reset()
+        steps += len(actions)
+    return steps / (time.perf_counter() - start)
+
+
+def vector_env_rate(num_envs: int, seconds: float) -> float:
+    envs = gym.make_vec("CableRendezvous-v0", num_envs=num_envs, vectorization_mode="vector_entry_point")
+    envs.reset(seed=0)
+    actions = np.random.default_rng(0).uniform(-1, 1, (64, num_envs, 3)).astype(np.float32)
+    envs.step(actions[0])
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        for batch in actions:
+            envs.step(batch)
+        steps += len(actions) * num_envs
+    return steps / (time.perf_counter() - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
+    args = parser.parse_args()
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}, uniform random actions")
+    pendulum = single_env_rate("Pendulum-v1", args.seconds)
+    rows = [("Pendulum-v1 (peer)", pendulum), ("CableRendezvous-v0 single", single_env_rate("CableRendezvous-v0", args.seconds))]
+    for num_envs in (64, 1024, 4096):
+        rows.append((f"CableRendezvous-v0 vector x{num_envs}", vector_env_rate(num_envs, args.seconds)))
+    print(f"{'environment':34s} {'steps/s':>12s} {'x Pendulum-v1':>14s}")
+    for name, rate in rows:
+        print(f"{name:34s} {rate:12,.0f} {rate / pendulum:14.2f}")
+    print("bars: single >= 0.33 x Pendulum-v1; vector x4096 >= 1,000,000 steps/s")
+
+
+if __name__ == "__main__":
+    main()
