@@ -643,16 +643,14 @@ def test_nondimensional_scales():
 
 
 def test_tip_kinematics_forms_agree(samples):
-    """The scalar and CasADi tip kinematics (when model.py offers them) match the NumPy helpers."""
-    if not hasattr(model, "tip_kinematics_casadi"):
-        pytest.skip("model.tip_kinematics_casadi is not defined")
-    casadi = pytest.importorskip("casadi")
+    """The scalar and CasADi tip kinematics match the NumPy helpers."""
+    import casadi
+
     params = CableParams(lower_link_length=350.0)
     s = casadi.SX.sym("s", STATE_DIM)
-    function = casadi.Function("tip_kinematics", [s], [casadi.vertcat(*model.tip_kinematics_casadi(s, params))])
+    function = casadi.Function("tip_kinematics", [s], [casadi.vertcat(*model.tip_kinematics_casadi(s, params.lower_link_length))])
     for state in _helper_states(samples):
         expected = np.concatenate([tip_position(state, params), tip_velocity(state, params)])
         np.testing.assert_allclose(np.array(function(state)).ravel(), expected, rtol=1e-13, atol=1e-10)
-        if hasattr(model, "tip_kinematics_math"):
-            scalar = model.tip_kinematics_math(state.tolist(), params.lower_link_length)
-            np.testing.assert_allclose(scalar, expected, rtol=1e-13, atol=1e-10)
+        scalar = model.tip_kinematics_math(state.tolist(), params.lower_link_length)
+        np.testing.assert_allclose(scalar, expected, rtol=1e-13, atol=1e-10)

@@ -295,11 +295,18 @@ tip_kinematics_math = _make_tip_kinematics(math.sin, math.cos)
 _tip_kinematics_numpy = _make_tip_kinematics(np.sin, np.cos)
 
 
-def tip_kinematics_casadi(state, params: CableParams | None = None):
-    """Tip position and velocity ``(x, y, vx, vy)`` of a CasADi state (for the optimizer)."""
+def tip_kinematics_casadi(state, lower_link_length: float):
+    """Tip position and velocity ``(x, y, vx, vy)`` of CasADi states, for the optimizer.
+
+    ``state`` is ``10 x k`` (a column per state; rows are components);
+    ``lower_link_length`` in the state's length unit (the formula is homogeneous
+    in length, so non-dimensional states with ``l2 / 1000`` give the
+    non-dimensional tip).
+    """
     import casadi
 
-    return _make_tip_kinematics(casadi.sin, casadi.cos)(state, (params or DEFAULT_PARAMS).lower_link_length)
+    rows = [state[i, :] for i in range(STATE_DIM)]
+    return _make_tip_kinematics(casadi.sin, casadi.cos)(rows, lower_link_length)
 
 
 def link_vectors(theta):
