@@ -1,0 +1,165 @@
+"""``towcable``: the project's command line (thin: the work is in the packages).
+
+    towcable demo                 one episode of CableRendezvous-v0 flown by the LQR tracker
+    towcable solve                the pseudospectral optimum (the paper's problem, our model)
+    towcable track                the optimum through the paper's two gusts, open loop and LQR
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+
+def _solve(args) -> "RendezvousSolution":  # noqa: F821
+    from baselines.pseudospectral import solve_rendezvous
+
+    return solve_rendezvous(node_counts=tuple(args.nodes), constraints=args.constraints,
+                            final_time_guesses=tuple(args.guesses), processes=args.processes, progress=True)
+
+
+def _load_or_solve(args):
+    from baselines.pseudospectral import RendezvousSolution
+
+    if args.solution and Path(args.solution).exists():
+        print(f"loading {args.solution}")
+        return RendezvousSolution.load(args.solution)
+    return _solve(args)
+
+
+def demo(args) -> int:
+    import gymnasium as gym
+    import numpy as np
+
+    import towcable_env  # noqa: F401
+    from baselines.policies import LQRPolicy
+    from baselines.pseudospectral import solve_rendezvous
+
+    print("solving the rendezvous optimum (one final-time guess) ...")
+    solution = solve_rendezvous(final_time_guesses=(35.0,), progress=False)
+    print(f"optimum: rendezvous at t_f = {solution.final_time:.2f} s, cost J = {solution.cost:.4f}")
+    policy = LQRPolicy(solution)
+    env = gym.make("CableRendezvous-v0", render_mode="rgb_array")
+    observation, info = env.reset(seed=args.seed, options={"gusts": args.gusts})
+    print(f"flying CableRendezvous-v0 with the LQR tracker, gusts: {args.gusts}")
+    total_reward, frame_at = 0.0, None
+    while True:
+        action, _ = policy.predict(observation)
+        observation, reward, terminated, truncated, info = env.step(action)
+        total_reward += reward
+        if info["time"] >= args.frame_time and frame_at is None:
+            frame_at, frame = info["time"], env.render()
+        if terminated or truncated:
+            break
+    if frame_at is None:
+        frame_at, frame = info["time"], env.render()
+    env.close()
+    ending = info["termination_reason"] or "time limit"
+    print(f"episode ended at t = {info['time']:.1f} s: {ending}; miss distance "
+          f"{info.get('miss_distance', float('nan')):.2f} m; success: {info['is_success']}; "
+          f"cost J = {info['cost_J']:.4f}; return = {total_reward:.2f}")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    plt.imsave(args.frame, np.asarray(frame))
+    print(f"saved the frame at t = {frame_at:.1f} s to {args.frame}")
+    return 0
+
+
+def solve(args) -> int:
+    from baselines.experiment import PAPER, nominal_flight, plot_paper_figures
+
+    started = time.perf_counter()
+    solution = _solve(args)
+    wall = time.perf_counter() - started
+    print("\nstarts (final-time guess -> outcome):")
+    for start in solution.starts:
+        outcome = (f"t_f = {start['final_time']:.3f} s, J = {start['cost']:.7f}" if start["success"]
+                   else f"failed: {start['status']} at N={start['stage']}")
+        print(f"  {start['final_time_guess']:5.1f} s: {outcome} ({start['wall_time']:.2f} s)")
+    print("\nbest start, per stage:")
+    print(f"  {'N':>4} {'status':24} {'iterations':>10} {'build s':>8} {'solve s':>8}")
+    for stage in solution.stages:
+        print(f"  {stage['node_count']:4d} {stage['status']:24} {stage['iterations']:10d} "
+              f"{stage['build_time']:8.2f} {stage['solve_time']:8.2f}")
+    check = solution.verify()
+    lowest = solution.states[:, 1].min() - (-1500.0)
+    print(f"\n{'':28}{'ours':>14}{'paper':>14}")
+    print(f"{'final time t_f (s)':28}{solution.final_time:14.3f}{PAPER['final_time']:14.2f}")
+    print(f"{'cost J':28}{solution.cost:14.7f}{PAPER['cost']:14.7f}")
+    print(f"{'  time + effort':28}{solution.cost_time:7.4f} + {solution.cost_effort:.4f}")
+    print(f"{'re-integration error (%)':28}{check['max_error_percent']:14.4f}{PAPER['verification_error_percent']:14.2f}")
+    print(f"{'re-integrated tip miss (m)':28}{check['tip_miss']:14.2e}")
+    print(f"{'lowest aircraft altitude (m)':28}{lowest:14.1f}")
+    print(f"{'wall time (s)':28}{wall:14.2f}{PAPER['solve_seconds']:14.2f}")
+    solution.save(args.output)
+    print(f"\nwrote {args.output}")
+    for path in plot_paper_figures([nominal_flight(solution)], args.figures):
+        print(f"wrote {path}")
+    return 0
+
+
+def track(args) -> int:
+    from baselines.experiment import PAPER, fly, nominal_flight, plot_paper_figures
+    from baselines.policies import LQRPolicy, OpenLoopPolicy
+
+    solution = _load_or_solve(args)
+    print(f"optimum: t_f = {solution.final_time:.3f} s, J = {solution.cost:.7f} ({solution.constraints})")
+    flights = [nominal_flight(solution)]
+    for label, policy in (("open loop", OpenLoopPolicy(solution)), ("LQR", LQRPolicy(solution, mode=args.mode))):
+        flights.append(fly(policy, label, gusts="paper"))
+    print(f"\nthe paper's two gusts, CableRendezvous-v0 ({args.mode} LQR, Q = 10 I, R = I):")
+    print(f"  {'':14}{'miss (m)':>10}{'paper (m)':>11}{'touchdown (s)':>15}{'cost J':>9}  end")
+    for flight, paper in zip(flights[1:], (PAPER["open_loop_miss"], PAPER["lqr_miss"])):
+        info = flight.info
+        print(f"  {flight.label:14}{flight.miss_distance:10.2f}{paper:11.2f}{info['time']:15.1f}"
+              f"{info['cost_J']:9.4f}  {info['termination_reason'] or 'time limit'}")
+    for path in plot_paper_figures(flights, args.figures, target=solution.target):
+        print(f"wrote {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="towcable", description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    demo_parser = commands.add_parser("demo", help="one episode flown by the LQR tracker; prints it, saves a frame")
+    demo_parser.add_argument("--gusts", choices=("paper", "none"), default="paper")
+    demo_parser.add_argument("--seed", type=int, default=0)
+    demo_parser.add_argument("--frame", default="demo_frame.png", help="PNG of a rendered frame (default: %(default)s)")
+    demo_parser.add_argument("--frame-time", type=float, default=20.0, help="when to take it, s (default: %(default)s)")
+    demo_parser.set_defaults(run=demo)
+
+    def solver_options(sub):
+        sub.add_argument("--constraints", choices=("operational", "paper"), default="operational",
+                         help="MODEL.md's operational problem, or the paper's bare one (default: %(default)s)")
+        sub.add_argument("--nodes", type=int, nargs="+", default=[30, 50, 70, 90], help="mesh continuation")
+        sub.add_argument("--guesses", type=float, nargs="+", default=[25, 30, 35, 40, 45],
+                         help="final-time guesses, s")
+        sub.add_argument("--processes", type=int, default=None, help="worker processes for the starts")
+        sub.add_argument("--figures", default="figures", help="directory for the PNG figures (default: %(default)s)")
+
+    solve_parser = commands.add_parser("solve", help="the LGL pseudospectral optimum, with the paper's figures")
+    solver_options(solve_parser)
+    solve_parser.add_argument("--output", default="solution.npz", help="solution file (default: %(default)s)")
+    solve_parser.set_defaults(run=solve)
+
+    track_parser = commands.add_parser("track", help="the paper's two gusts, open loop and with the LQR tracker")
+    solver_options(track_parser)
+    track_parser.add_argument("--solution", default="solution.npz",
+                              help="solution file from `towcable solve` (solved afresh if absent)")
+    track_parser.add_argument("--mode", choices=("finite-horizon", "frozen-time"), default="finite-horizon")
+    track_parser.set_defaults(run=track)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.run(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
