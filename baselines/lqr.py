@@ -16,9 +16,13 @@ Two readings of "LQR along the trajectory" are offered (``mode``):
 
 * ``"finite-horizon"`` (default): the time-varying Riccati equation
   ``-dP/dt = A^T P + P A - P B R^-1 B^T P + Q``, ``P(t_f) = Q``, integrated
-  backwards from ``t_f`` to 0 (SciPy ``solve_ivp``, DOP853, tight tolerances) and
-  stored on a grid of at most ``grid_step`` seconds; ``K(t) = R^-1 B(t)^T P(t)``
-  at the grid times, linear in between.
+  backwards from ``t_f`` to 0 (SciPy ``solve_ivp``, DOP853, tight tolerances).
+  ``P(t)`` is the solver's dense output (8th-order, to the integration's
+  tolerance everywhere) and ``K(t) = R^-1 B(t)^T P(t)`` is evaluated exactly at
+  each ``t``: with ``P(t_f) = Q``, ``P`` has a boundary layer about 0.1 s thin
+  before ``t_f`` (and one after 0, from the hanging cable's fast drag mode),
+  where ``K`` changes by a factor 4, too fast for a 0.05 s table. Samples every
+  ``grid_step`` seconds or less are kept in ``times``, ``riccati_solutions`` and ``gains``.
 * ``"frozen-time"``: at each LGL node the infinite-horizon gain of the frozen
   pair ``(A_i, B_i)`` (:func:`scipy.linalg.solve_continuous_are`), linear in time
   between the nodes. A node whose algebraic Riccati equation has no stabilizing
@@ -115,7 +119,7 @@ class LQRTracker:
     mode:
         ``"finite-horizon"`` or ``"frozen-time"`` (module docstring).
     grid_step:
-        Largest spacing (s) of the stored finite-horizon solution (default 0.05 s).
+        Largest spacing (s) of the stored finite-horizon samples (default 0.05 s).
     rtol:
         Relative tolerance of the backward Riccati integration (absolute ``rtol``
         times max(1, max |Q|)).
@@ -123,8 +127,9 @@ class LQRTracker:
     Attributes
     ----------
     times:
-        SI times (s) where the gains are stored: the grid (finite-horizon) or
-        the LGL node times (frozen-time), ascending, from 0 to ``t_f``.
+        SI times (s) of the stored samples: the uniform grid (finite-horizon;
+        :meth:`gain` uses the dense output in between) or the LGL node times
+        (frozen-time; :meth:`gain` is linear in between), ascending, 0 to ``t_f``.
     riccati_solutions, gains:
         ``P`` (len(times), 10, 10) and ``K`` (len(times), 3, 10) there,
         non-dimensional (``du_nd = -K dx_nd``).
@@ -149,6 +154,7 @@ class LQRTracker:
         self._R_inverse = np.linalg.inv(self.R)
         self._weights = lgl.barycentric_weights(solution.nodes)
         self._jacobians = self._jacobian_function(solution.params)
+        self._dense = None
         if mode == "finite-horizon":
             self.times, self.riccati_solutions = self._finite_horizon(grid_step, rtol)
         else:
@@ -203,13 +209,14 @@ class LQRTracker:
         times_nd = times / time_scale
         atol = rtol * max(1.0, float(np.max(np.abs(Q))))
         result = solve_ivp(rhs, (times_nd[-1], 0.0), Q.ravel(), method="DOP853", t_eval=times_nd[::-1],
-                           rtol=rtol, atol=atol)
+                           dense_output=True, rtol=rtol, atol=atol)
         if not result.success:
             raise RiccatiError(f"the backward Riccati integration failed: {result.message}", time=None)
         P = result.y.T[::-1].reshape(count, n, n)
         P = 0.5 * (P + np.swapaxes(P, 1, 2))
         if not np.all(np.isfinite(P)):
             raise RiccatiError("the backward Riccati integration diverged (non-finite P)")
+        self._dense = result.sol
         return times, P
 
     def _frozen_time(self):
@@ -225,25 +232,48 @@ class LQRTracker:
                 raise RiccatiError(f"the algebraic Riccati equation has no stabilizing solution {where}: {error}",
                                    node=node, time=float(time)) from error
             P = 0.5 * (P + P.T)
-            residual = A.T @ P + P @ A - P @ B @ np.linalg.solve(R, B.T @ P) + Q
-            closed_loop = A - B @ np.linalg.solve(R, B.T @ P)
-            if (not np.all(np.isfinite(P))
-                    or np.max(np.abs(residual)) > 1e-6 * max(1.0, float(np.max(np.abs(P))) ** 2)
-                    or np.max(np.linalg.eigvals(closed_loop).real) >= 0.0):
-                raise RiccatiError(f"the algebraic Riccati equation has no stabilizing solution {where} "
-                                   f"(residual {np.max(np.abs(residual)):.3g})", node=node, time=float(time))
+            residual = float(np.max(np.abs(A.T @ P + P @ A - P @ B @ np.linalg.solve(R, B.T @ P) + Q)))
+            if not np.all(np.isfinite(P)) or residual > 1e-6 * max(1.0, float(np.max(np.abs(P)))) ** 2:
+                raise RiccatiError(f"the algebraic Riccati equation was not solved {where} "
+                                   f"(residual {residual:.3g})", node=node, time=float(time))
+            growth = float(np.max(np.linalg.eigvals(A - B @ np.linalg.solve(R, B.T @ P)).real))
+            if growth >= 0.0:
+                raise RiccatiError(f"the algebraic Riccati equation has no stabilizing solution {where}: the "
+                                   f"closed loop keeps an eigenvalue with real part {growth:.3g} >= 0 (is (A, Q) "
+                                   "detectable?)", node=node, time=float(time))
             solutions.append(P)
         return np.array(solution.times, dtype=float), np.array(solutions)
 
     # -- the tracker -------------------------------------------------------------
 
+    def _dense_riccati(self, t: float) -> np.ndarray:
+        t_nd = min(max(t, 0.0), self.final_time) / model.TIME_SCALE
+        P = self._dense(t_nd).reshape(model.STATE_DIM, model.STATE_DIM)
+        return 0.5 * (P + P.T)
+
+    def _per_time(self, t, function, shape) -> np.ndarray:
+        """``function(t)`` over the distinct clamped values of ``t``, shaped ``t.shape + shape``."""
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.final_time)
+        distinct, inverse = np.unique(t.reshape(-1), return_inverse=True)
+        values = np.array([function(float(value)) for value in distinct]).reshape((-1,) + shape)
+        return values[inverse.reshape(-1)].reshape(t.shape + shape)
+
     def gain(self, t) -> np.ndarray:
-        """``K(t)`` (3 x 10, non-dimensional) at SI time(s) ``t``; held outside [0, t_f]. Shape ``t.shape + (3, 10)``."""
-        return _interpolate_linear(self.times, self.gains, t)
+        """``K(t)`` (3 x 10, non-dimensional) at SI time(s) ``t``; held outside [0, t_f]. Shape ``t.shape + (3, 10)``.
+
+        Finite horizon: ``R^-1 B(t)^T P(t)`` from the dense Riccati solution;
+        frozen time: linear in time between the LGL nodes.
+        """
+        if self._dense is None:
+            return _interpolate_linear(self.times, self.gains, t)
+        return self._per_time(t, lambda value: self._R_inverse @ self.linearization(value)[1].T
+                              @ self._dense_riccati(value), (model.CONTROL_DIM, model.STATE_DIM))
 
     def riccati(self, t) -> np.ndarray:
-        """``P(t)`` (10 x 10, non-dimensional), interpolated like :meth:`gain`."""
-        return _interpolate_linear(self.times, self.riccati_solutions, t)
+        """``P(t)`` (10 x 10, non-dimensional) at SI time(s) ``t``, held outside [0, t_f] (dense or linear, as :meth:`gain`)."""
+        if self._dense is None:
+            return _interpolate_linear(self.times, self.riccati_solutions, t)
+        return self._per_time(t, self._dense_riccati, (model.STATE_DIM, model.STATE_DIM))
 
     def nominal(self, t) -> tuple[np.ndarray, np.ndarray]:
         """Nominal state (SI, ``t.shape + (10,)``) and control (m/s^2, ``t.shape + (3,)``) at time(s) ``t``.

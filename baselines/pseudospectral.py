@@ -40,6 +40,11 @@ CONSTRAINT_SETS = ("operational", "paper")
 
 # The operational constraints of MODEL.md (SI).
 MIN_ALTITUDE = 100.0  # m above the ground, aircraft, at every node and after pulling out
+# The optimum rides the pull-out bound at t_f, and the environment checks it exactly at
+# touchdown: a solution on the bound to IPOPT's tolerance (99.99998 m) replayed there
+# (0.1 s holds, gusts) fails the check half the time. The aircraft's bounds are
+# tightened by this much (m) unless solve_rendezvous is told otherwise.
+DEFAULT_SAFETY_MARGIN = 1.0
 PULL_OUT_ACCELERATION = 7.5  # m/s^2, the ydd bound the aircraft pulls out with
 CABLE_LENGTH_RANGE = (10.0, 3000.0)  # m, upper link
 SPEED_RANGE = (30.0, 120.0)  # m/s, aircraft
@@ -144,6 +149,12 @@ class RendezvousSolution:
     def control_at(self, t) -> np.ndarray:
         """Control (m/s^2) at time(s) ``t`` (s), clipped to [0, t_f]; shape ``t.shape + (3,)``."""
         return lgl.interpolate(self.nodes, self.controls, self._tau(t))
+
+    def as_policy(self, control_period: float = 0.1):
+        """This optimum replayed open loop: a :class:`baselines.policies.OpenLoopPolicy`."""
+        from baselines.policies import OpenLoopPolicy
+
+        return OpenLoopPolicy(self, control_period)
 
     def verify(self, rtol: float = 1e-10) -> dict:
         """Re-integrate the dynamics under the interpolated controls (the paper's check).
@@ -253,15 +264,19 @@ class _Transcription:
         n = self.n
         return z[: 10 * n].reshape(n, 10), z[10 * n : 13 * n].reshape(n, 3), float(z[-1])
 
-    def bounds(self, initial_state, target) -> dict:
-        """``lbx, ubx, lbg, ubg`` (non-dimensional) for this initial state and target."""
+    def bounds(self, initial_state, target, safety_margin: float = 0.0) -> dict:
+        """``lbx, ubx, lbg, ubg`` (non-dimensional) for this initial state and target.
+
+        ``safety_margin`` (m) raises the aircraft's altitude and pull-out floors.
+        """
+        floor = model.GROUND_HEIGHT + MIN_ALTITUDE + safety_margin
         n, L = self.n, model.LENGTH_SCALE
         state_lower = np.full((n, 10), -np.inf)
         state_upper = np.full((n, 10), np.inf)
         state_lower[0] = state_upper[0] = initial_state / model.STATE_SCALE
         state_lower[-1, 7:] = state_upper[-1, 7:] = 0.0  # theta1d = theta2d = ld = 0 at t_f
         if self.constraints == "operational":
-            state_lower[1:, 1] = (model.GROUND_HEIGHT + MIN_ALTITUDE) / L
+            state_lower[1:, 1] = floor / L
             state_lower[1:, 4], state_upper[1:, 4] = np.array(CABLE_LENGTH_RANGE) / L
         else:
             state_lower[1:, 4] = MIN_CABLE_LENGTH_PAPER / L
@@ -276,7 +291,7 @@ class _Transcription:
             N = self.node_count
             ground = model.GROUND_HEIGHT / L
             lbg += [np.full(N - 1, ground), np.full(N, (SPEED_RANGE[0] / model.SPEED_SCALE) ** 2),
-                    np.full(N, (model.GROUND_HEIGHT + MIN_ALTITUDE) / L)]
+                    np.full(N, floor / L)]
             ubg += [np.full(N - 1, np.inf), np.full(N, (SPEED_RANGE[1] / model.SPEED_SCALE) ** 2),
                     np.full(N, np.inf)]
         return {"lbx": lbx, "ubx": ubx, "lbg": np.concatenate(lbg), "ubg": np.concatenate(ubg)}
@@ -373,6 +388,7 @@ class _Problem:
     initial_state: tuple
     params: model.CableParams
     ipopt_options: tuple  # (key, value) pairs, user options over the defaults
+    safety_margin: float = DEFAULT_SAFETY_MARGIN
 
 
 def _zero_control_guess(nodes, final_time, initial_state, params):
@@ -407,7 +423,7 @@ def _continuation(problem: _Problem, final_time_guess: float, on_stage=None):
         first = previous is None
         options = {**BASE_IPOPT_OPTIONS, **({} if first else WARM_IPOPT_OPTIONS), **user}
         transcription, build_time = _transcription(node_count, problem.constraints, problem.params, options)
-        bounds = transcription.bounds(initial_state, problem.target)
+        bounds = transcription.bounds(initial_state, problem.target, problem.safety_margin)
         if first:
             guess = _zero_control_guess(transcription.nodes, final_time_guess, initial_state, problem.params)
         else:
@@ -481,7 +497,7 @@ def _worker_initializer() -> None:
 
 
 def _validated(node_counts, constraints, target, initial_state, final_time_guesses, params, processes, progress,
-               ipopt_options):
+               ipopt_options, safety_margin):
     try:
         counts = tuple(node_counts)
     except TypeError:
@@ -517,10 +533,13 @@ def _validated(node_counts, constraints, target, initial_state, final_time_guess
         ipopt_options = {}
     elif not isinstance(ipopt_options, dict) or not all(isinstance(k, str) for k in ipopt_options):
         raise ValueError(f"ipopt_options must be a dict of IPOPT option names to values, got {ipopt_options!r}")
+    if (isinstance(safety_margin, bool) or not isinstance(safety_margin, (int, float))
+            or not math.isfinite(safety_margin) or safety_margin < 0):
+        raise ValueError(f"safety_margin must be a finite number of metres >= 0, got {safety_margin!r}")
     problem = _Problem(
         node_counts=tuple(int(c) for c in counts), constraints=constraints, target=tuple(target.tolist()),
         initial_state=tuple(initial_state.tolist()), params=params,
-        ipopt_options=tuple(sorted(ipopt_options.items())),
+        ipopt_options=tuple(sorted(ipopt_options.items())), safety_margin=float(safety_margin),
     )
     return problem, guesses
 
@@ -536,6 +555,7 @@ def solve_rendezvous(
     processes: int | None = None,
     progress: bool = True,
     ipopt_options: dict[str, Any] | None = None,
+    safety_margin: float = DEFAULT_SAFETY_MARGIN,
 ) -> RendezvousSolution:
     """Solve the rendezvous problem (MODEL.md) by LGL pseudospectral collocation.
 
@@ -552,13 +572,16 @@ def solve_rendezvous(
     2-core development machine two workers were no faster (multi-start 20.5 s in
     one process, 19.1 to 23.1 s in two; two continuations run at once each took
     twice as long), see ``benchmarks/bench_pseudospectral.py``. ``ipopt_options`` (names without
-    the ``ipopt.`` prefix) override the defaults of every stage.
+    the ``ipopt.`` prefix) override the defaults of every stage. ``safety_margin``
+    (m, default 1) raises the operational altitude and pull-out floors above
+    MODEL.md's 100 m, so that the optimum, which rides the pull-out bound, still
+    meets the environment's exact check when replayed; 0 gives MODEL.md's problem.
 
     Raises :class:`SolverError` if no start succeeds; ``ValueError`` for invalid
     arguments.
     """
     problem, guesses = _validated(node_counts, constraints, target, initial_state, final_time_guesses, params,
-                                  processes, progress, ipopt_options)
+                                  processes, progress, ipopt_options, safety_margin)
     processes = 1 if processes is None else min(processes, len(guesses))
     bar = tqdm(total=len(guesses) * len(problem.node_counts), desc="rendezvous stages", disable=not progress)
     try:

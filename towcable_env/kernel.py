@@ -60,6 +60,13 @@ def _hermite(s, p0, v0, p1, v1, period):
 
 
 @numba.njit
+def _hermite_rate(s, p0, v0, p1, v1, period):
+    """Time derivative of :func:`_hermite`."""
+    return ((6 * s**2 - 6 * s) * p0 / period + (3 * s**2 - 4 * s + 1) * v0
+            + (-6 * s**2 + 6 * s) * p1 / period + (3 * s**2 - 2 * s) * v1)
+
+
+@numba.njit
 def start_rows(rows, states, targets, gust_rows, gust_codes, params, tips, distances, winds, observations):
     """Tip, distance, wind and observation at time 0 of the episodes ``rows`` (just loaded)."""
     for i in rows:
@@ -83,7 +90,8 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
     actions in [-1, 1] (clipped here); ``times`` the start times of the step.
     Outputs: ``observations`` (n, 13) float32, ``rewards``,
     ``reasons`` (code into :data:`TERMINATION_REASONS`, 0 while running),
-    ``successes``, ``miss_distances`` (m, at touchdown or at any other end),
+    ``successes`` (touchdown within the capture radius, the aircraft able to pull out
+    at that instant), ``miss_distances`` (m, at touchdown or at any other end),
     ``cost_increments`` (the step's share of the paper's cost J), ``distances``
     (tip to target, m) and ``winds`` (n, 2) at the end of the step.
     """
@@ -118,6 +126,8 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
         distance_after = math.sqrt((target[0] - x1) ** 2 + (target[1] - y1) ** 2)
         reason = RUNNING
         miss = distance_after
+        # The aircraft's height and climb rate where the step ends, or where the tip crosses the ground.
+        aircraft_y, aircraft_yd = state[1], state[6]
         if not finite:
             reason = NON_FINITE
         elif y1 <= ground:
@@ -126,6 +136,10 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
             miss_x = target[0] - _hermite(s, x0, vx0, x1, vx1, period)
             miss_y = target[1] - _hermite(s, y0, vy0, y1, vy1, period)
             miss = math.sqrt(miss_x * miss_x + miss_y * miss_y)
+            # Whether the aircraft can pull out is judged at the crossing too: its height
+            # and climb rate there from the cubic through both ends of the step.
+            aircraft_y = _hermite(s, before[i, 1], before[i, 6], state[1], state[6], period)
+            aircraft_yd = _hermite_rate(s, before[i, 1], before[i, 6], state[1], state[6], period)
         elif state[1] - ground < min_altitude:
             reason = AIRCRAFT_TOO_LOW
         elif state[4] < min_length:
@@ -142,8 +156,8 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
                 value = min(max(value, OBSERVATION_LOW[j]), OBSERVATION_HIGH[j])
             observations[i, j] = value
 
-        descent = min(state[6], 0.0)
-        can_pull_out = state[1] - ground - descent * descent / (2.0 * max_climb) >= min_altitude
+        descent = min(aircraft_yd, 0.0)
+        can_pull_out = aircraft_y - ground - descent * descent / (2.0 * max_climb) >= min_altitude
         success = reason == TOUCHDOWN and miss <= capture_radius and can_pull_out
         successes[i] = success
         miss_distances[i] = miss

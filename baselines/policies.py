@@ -1,0 +1,153 @@
+"""The optimal-control baselines as policies with the call of a Stable-Baselines3 model.
+
+``policy.predict(observation) -> (action, state)`` acts on ``CableRendezvous-v0``
+observations alone: :func:`towcable_env.observation.state_from_observation`
+recovers the SI state and the elapsed time, and the action is the control scaled
+by :data:`towcable_env.model.CONTROL_BOUNDS`, clipped to [-1, 1], float32. One
+observation (13,) gives one action (3,); a batch (n, 13) gives (n, 3), as SB3's
+``predict`` does, so the same evaluation loop serves both baselines and agents.
+
+* :class:`OpenLoopPolicy`: the optimum's control, replayed by time.
+* :class:`LQRPolicy`: the optimum's control plus LQR feedback
+  (:class:`baselines.lqr.LQRTracker`) on the deviation from the nominal state.
+
+The environment holds each action for its control period (a zero-order hold),
+so by default the nominal control is the average of ``u_nom`` over
+``[t, t + control_period]`` (Gauss-Legendre quadrature on the LGL interpolant)
+rather than its value at ``t``: that is the constant which best replaces ``u_nom``
+on the interval (the least-squares fit, and the one that gives the same velocity
+change), and replayed without gusts it lands nearer the target than sampling
+(``tests/test_policies.py`` checks it). ``control_period`` must be the
+environment's (0.1 s by default). After ``t_f`` both policies hold ``u_nom(t_f)``.
+The target entries of the observation are not used: the policies fly to the
+target the solution was computed for.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from towcable_env import model
+from towcable_env.observation import OBSERVATION_DIM, state_from_observation
+
+__all__ = ["BaselinePolicy", "OpenLoopPolicy", "LQRPolicy", "NOMINAL_SAMPLINGS"]
+
+#: How the nominal control is read over one held control period.
+NOMINAL_SAMPLINGS = ("average", "point")
+QUADRATURE_POINTS = 5
+
+
+class BaselinePolicy:
+    """Common ``predict`` of the baselines; a subclass provides :meth:`control` (SI)."""
+
+    def __init__(self, solution, control_period: float = 0.1, nominal: str = "average"):
+        if (isinstance(control_period, bool) or not isinstance(control_period, (int, float))
+                or not math.isfinite(control_period) or control_period <= 0):
+            raise ValueError(f"control_period must be a positive number of seconds, got {control_period!r}")
+        if nominal not in NOMINAL_SAMPLINGS:
+            raise ValueError(f"nominal must be one of {NOMINAL_SAMPLINGS}, got {nominal!r}")
+        self.solution = solution
+        self.control_period = float(control_period)
+        self.nominal = nominal
+        points, weights = np.polynomial.legendre.leggauss(QUADRATURE_POINTS)
+        self._unit_points = 0.5 * (points + 1.0)  # on [0, 1]
+        self._unit_weights = 0.5 * weights  # sum to 1
+
+    def nominal_control(self, t) -> np.ndarray:
+        """The nominal control (m/s^2) the policy holds from time(s) ``t``; shape ``t.shape + (3,)``.
+
+        ``"average"``: the mean of ``u_nom`` over ``[t, t + control_period]``, the
+        part before ``t_f`` by Gauss-Legendre quadrature, the part after it at
+        ``u_nom(t_f)`` (where the interpolant's clamp has a kink); ``"point"``: ``u_nom(t)``.
+        """
+        solution = self.solution
+        t = np.maximum(np.asarray(t, dtype=float), 0.0)
+        if self.nominal == "point":
+            return solution.control_at(t)
+        final_time, period = float(solution.final_time), self.control_period
+        before = np.clip(final_time - t, 0.0, period)  # length of the interval's part before t_f
+        points = t[..., None] + before[..., None] * self._unit_points  # (..., q)
+        values = solution.control_at(points)  # (..., q, 3)
+        integral = np.einsum("q,...qk->...k", self._unit_weights, values) * before[..., None]
+        integral = integral + (period - before)[..., None] * solution.control_at(final_time)
+        return integral / period
+
+    def control(self, state: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Control (m/s^2), shape (n, 3), for SI states (n, 10) at times (n,)."""
+        raise NotImplementedError
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """Action(s) for observation(s), as SB3's ``model.predict``: returns ``(action, state)``.
+
+        ``observation``: (13,) or (n, 13). ``state`` (the recurrent state) is
+        returned unchanged; ``episode_start`` and ``deterministic`` are accepted and
+        ignored (the policies are deterministic and memoryless).
+        """
+        observation = np.asarray(observation)
+        if observation.ndim not in (1, 2) or observation.shape[-1] != OBSERVATION_DIM:
+            raise ValueError(f"observation must have shape ({OBSERVATION_DIM},) or (n, {OBSERVATION_DIM}), "
+                             f"got {observation.shape}")
+        if not np.issubdtype(observation.dtype, np.number) or not np.all(np.isfinite(observation)):
+            raise ValueError("observation must be finite numbers")
+        batch = np.atleast_2d(observation)
+        states, times, _ = state_from_observation(batch, self.solution.params)
+        control = self.control(states, times)
+        action = np.clip(control / model.CONTROL_BOUNDS, -1.0, 1.0).astype(np.float32)
+        return (action if observation.ndim == 2 else action[0]), state
+
+
+class OpenLoopPolicy(BaselinePolicy):
+    """Replay the pseudospectral optimum's control by the observation's time.
+
+    ``solution``: a :class:`~baselines.pseudospectral.RendezvousSolution`;
+    ``control_period``: the environment's (s); ``nominal``: ``"average"`` (default,
+    the period mean of ``u_nom``) or ``"point"`` (``u_nom(t)``). The state in
+    the observation is not used.
+
+        >>> policy = solution.as_policy()                    # doctest: +SKIP
+        >>> action, _ = policy.predict(observation)          # doctest: +SKIP
+    """
+
+    def control(self, state, t):
+        return np.clip(self.nominal_control(t), -model.CONTROL_BOUNDS, model.CONTROL_BOUNDS)
+
+    def __repr__(self) -> str:
+        return (f"OpenLoopPolicy(final_time={self.solution.final_time:.3f} s, nodes={self.solution.nodes.size}, "
+                f"control_period={self.control_period:g}, nominal={self.nominal!r})")
+
+
+class LQRPolicy(BaselinePolicy):
+    """The optimum's control plus LQR feedback on the deviation from the nominal state.
+
+    ``u = u_nom - K(t) (x - x_nom(t))`` (non-dimensional, :class:`~baselines.lqr.LQRTracker`),
+    the nominal part read as in :class:`OpenLoopPolicy`, the feedback at the
+    observation's time; saturated at the control bounds.
+
+    ``solution_or_tracker``: a :class:`~baselines.pseudospectral.RendezvousSolution`
+    (a tracker is built from it with ``tracker_options``: ``Q``, ``R``, ``mode``,
+    ``grid_step``, ``rtol``) or a ready :class:`~baselines.lqr.LQRTracker` (then no
+    ``tracker_options``).
+    """
+
+    def __init__(self, solution_or_tracker, control_period: float = 0.1, nominal: str = "average",
+                 **tracker_options):
+        from baselines.lqr import LQRTracker
+
+        if isinstance(solution_or_tracker, LQRTracker):
+            if tracker_options:
+                raise ValueError(f"tracker options {sorted(tracker_options)} apply only when a solution is given, "
+                                 "not a ready LQRTracker")
+            tracker = solution_or_tracker
+        else:
+            tracker = LQRTracker(solution_or_tracker, **tracker_options)
+        super().__init__(tracker.solution, control_period, nominal)
+        self.tracker = tracker
+
+    def control(self, state, t):
+        return self.tracker.control(state, t, nominal_control=self.nominal_control(t))
+
+    def __repr__(self) -> str:
+        return (f"LQRPolicy(mode={self.tracker.mode!r}, final_time={self.solution.final_time:.3f} s, "
+                f"nodes={self.solution.nodes.size}, control_period={self.control_period:g}, "
+                f"nominal={self.nominal!r})")
