@@ -133,12 +133,15 @@ def plot_paper_figures(flights: list[Flight], directory, target=model.TARGET_POS
 
     figure, axis = plt.subplots(figsize=(8, 4.5))
     for flight in flights:
-        axis.plot(flight.tips[:, 0], flight.tips[:, 1], label=flight.label, **styles.get(flight.label, {}))
+        style = styles.get(flight.label, {})
+        axis.plot(flight.tips[:, 0], flight.tips[:, 1], label=f"{flight.label}: tip", **style)
+        axis.plot(flight.states[:, 0], flight.states[:, 1], label=f"{flight.label}: aircraft",
+                  **{**style, "lw": 0.8, "alpha": 0.6})
     axis.plot(*target, marker="x", color="purple", ms=12, mew=3, ls="none", label="target")
     axis.axhline(model.GROUND_HEIGHT, color="saddlebrown", lw=1)
     axis.set_xlabel("x (m)")
     axis.set_ylabel("y (m)")
-    axis.set_title("Tip path")
+    axis.set_title("Tip path (and the aircraft's)")
     axis.grid(alpha=0.3)
     axis.legend(fontsize=8)
     figure.tight_layout()

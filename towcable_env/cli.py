@@ -36,8 +36,8 @@ def demo(args) -> int:
     from baselines.policies import LQRPolicy
     from baselines.pseudospectral import solve_rendezvous
 
-    print("solving the rendezvous optimum (one final-time guess) ...")
-    solution = solve_rendezvous(final_time_guesses=(35.0,), progress=False)
+    print(f"solving the rendezvous optimum (final-time guess {args.guess:g} s, N = {args.nodes}) ...")
+    solution = solve_rendezvous(node_counts=tuple(args.nodes), final_time_guesses=(args.guess,), progress=False)
     print(f"optimum: rendezvous at t_f = {solution.final_time:.2f} s, cost J = {solution.cost:.4f}")
     policy = LQRPolicy(solution)
     env = gym.make("CableRendezvous-v0", render_mode="rgb_array")
@@ -131,6 +131,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo_parser.add_argument("--seed", type=int, default=0)
     demo_parser.add_argument("--frame", default="demo_frame.png", help="PNG of a rendered frame (default: %(default)s)")
     demo_parser.add_argument("--frame-time", type=float, default=20.0, help="when to take it, s (default: %(default)s)")
+    demo_parser.add_argument("--nodes", type=int, nargs="+", default=[30, 50, 70, 90], help="mesh continuation")
+    demo_parser.add_argument("--guess", type=float, default=35.0, help="final-time guess, s (default: %(default)s)")
     demo_parser.set_defaults(run=demo)
 
     def solver_options(sub):

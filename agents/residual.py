@@ -1,0 +1,113 @@
+"""Residual learning on the LQR tracker.
+
+The agent's action ``a`` in [-1, 1]^3 is a correction to the LQR tracker's:
+the environment receives ``clip(lqr(obs) + scale * a, -1, 1)``. The tracker is
+built from the pseudospectral optimum, solved once and cached as ``.npz``
+(:meth:`RendezvousSolution.save`, no pickles) at :data:`SOLUTION_PATH`.
+
+* :class:`ResidualActionWrapper`: the ``gymnasium.ActionWrapper`` for a single env
+  (the zoo-style ``env_wrapper: agents.residual.ResidualActionWrapper``);
+* :class:`agents.vec_env.SB3CableVecEnv` applies the same residual on a batch
+  (``base_policy=``), which is what training uses;
+* :class:`ResidualAgentPolicy`: a trained residual model plus its tracker (and its
+  observation normalization) as one policy acting on raw observations, batched.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+__all__ = ["SOLUTION_PATH", "load_solution", "lqr_policy", "ResidualActionWrapper", "ResidualAgentPolicy"]
+
+#: The cached pseudospectral optimum (paper's start and target, operational constraints).
+SOLUTION_PATH = Path(__file__).resolve().parent / "trained" / "solution.npz"
+
+
+def load_solution(path=None, solve_if_missing: bool = True):
+    """The optimum from ``path`` (default :data:`SOLUTION_PATH`), solved (3-20 s) and cached if absent."""
+    from baselines.pseudospectral import RendezvousSolution, solve_rendezvous
+
+    path = Path(path) if path is not None else SOLUTION_PATH
+    if path.exists():
+        return RendezvousSolution.load(path)
+    if not solve_if_missing:
+        raise FileNotFoundError(f"no pseudospectral solution at {path}")
+    solution = solve_rendezvous(final_time_guesses=(35.0,), progress=False)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    solution.save(path)
+    return solution
+
+
+_LQR_CACHE: dict = {}
+
+
+def lqr_policy(solution_path=None):
+    """The LQR tracker (:class:`baselines.policies.LQRPolicy`) on the cached optimum (built once per process)."""
+    from baselines.policies import LQRPolicy
+
+    key = str(solution_path or SOLUTION_PATH)
+    if key not in _LQR_CACHE:
+        _LQR_CACHE[key] = LQRPolicy(load_solution(solution_path))
+    return _LQR_CACHE[key]
+
+
+class ResidualActionWrapper(gym.ActionWrapper):
+    """``action -> clip(LQR(last observation) + scale * action, -1, 1)`` on a single environment."""
+
+    def __init__(self, env: gym.Env, scale: float = 0.2, base_policy=None):
+        super().__init__(env)
+        if not np.isfinite(scale) or scale <= 0:
+            raise ValueError(f"scale must be a positive number, got {scale!r}")
+        self.scale = float(scale)
+        self.base_policy = base_policy if base_policy is not None else lqr_policy()
+        self._last_obs = None
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self._last_obs = obs
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(self.action(action))
+        self._last_obs = obs
+        return obs, reward, terminated, truncated, info
+
+    def action(self, action):
+        if self._last_obs is None:
+            raise RuntimeError("call reset() before step()")
+        base, _ = self.base_policy.predict(self._last_obs)
+        return np.clip(base + self.scale * np.asarray(action, dtype=np.float32), -1.0, 1.0).astype(np.float32)
+
+
+class ResidualAgentPolicy:
+    """A trained SB3 model acting as residual (or plain) policy on raw observations, with an SB3 ``predict``.
+
+    ``obs_normalizer``: a function raw -> normalized observations (the saved VecNormalize
+    statistics) or None; ``base_policy`` None means a plain (non-residual) agent.
+    """
+
+    def __init__(self, model, base_policy=None, scale: float = 0.2, obs_normalizer=None, label: str = "agent"):
+        self.model = model
+        self.base_policy = base_policy
+        self.scale = float(scale)
+        self.obs_normalizer = obs_normalizer
+        self.label = label
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        observation = np.asarray(observation, dtype=np.float32)
+        single = observation.ndim == 1
+        batch = np.atleast_2d(observation)
+        model_obs = self.obs_normalizer(batch) if self.obs_normalizer is not None else batch
+        action, _ = self.model.predict(model_obs, deterministic=deterministic)
+        action = np.clip(np.asarray(action, dtype=np.float64).reshape(batch.shape[0], -1), -1.0, 1.0)
+        if self.base_policy is not None:
+            base, _ = self.base_policy.predict(batch)
+            action = np.clip(base + self.scale * action, -1.0, 1.0)
+        action = action.astype(np.float32)
+        return (action[0] if single else action), state
+
+    def __repr__(self) -> str:
+        kind = f"residual on LQR, scale {self.scale:g}" if self.base_policy is not None else "plain"
+        return f"ResidualAgentPolicy({self.label!r}, {kind})"
