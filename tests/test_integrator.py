@@ -4,7 +4,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from towcable_env.env import CableRendezvousEnv
-from towcable_env.gusts import Gust, GustSchedule
+from towcable_env.gusts import Gust, GustSchedule, wind_and_rate
 from towcable_env.integrator import rk4_step_batch
 from towcable_env.model import CONTROL_BOUNDS, DEFAULT_PARAMS, INITIAL_STATE, state_derivative, tip_position
 
@@ -12,18 +12,15 @@ from towcable_env.model import CONTROL_BOUNDS, DEFAULT_PARAMS, INITIAL_STATE, st
 def reference_trajectory(initial_state, controls, schedule, period):
     """solve_ivp at rtol 1e-10, one hold interval at a time, split at the gust edges."""
     edges = sorted({edge for g in schedule.gusts for edge in (g.onset, g.onset + g.duration)})
+    rows, codes = schedule.as_arrays()
     state = np.array(initial_state, dtype=float)
     states = [state]
     for k, control in enumerate(controls):
         start, end = k * period, (k + 1) * period
         cuts = [start] + [e for e in edges if start < e < end] + [end]
         for a, b in zip(cuts[:-1], cuts[1:]):
-            middle = 0.5 * (a + b)
-            rows, codes = schedule.as_arrays()
-
-            def rhs(t, s):
-                from towcable_env.gusts import wind_and_rate
-
+            # Within (a, b) no gust starts or ends: evaluate the side of the edges the piece lies on.
+            def rhs(t, s, control=control, middle=0.5 * (a + b)):
                 wx, wy, rx, ry = wind_and_rate(t, rows, codes, middle)
                 return state_derivative(s, control, (wx, wy), (rx, ry))
 

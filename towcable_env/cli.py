@@ -3,6 +3,8 @@
     towcable demo                 one episode of CableRendezvous-v0 flown by the LQR tracker
     towcable solve                the pseudospectral optimum (the paper's problem, our model)
     towcable track                the optimum through the paper's two gusts, open loop and LQR
+    towcable train                PPO or SAC (stable-baselines3) from a zoo-style hyperparameter file
+    towcable compare              every policy on one seeded scenario set: table, CSV, plots
 """
 from __future__ import annotations
 
@@ -122,6 +124,18 @@ def track(args) -> int:
     return 0
 
 
+def train(args) -> int:
+    from agents.train import main as train_main
+
+    return train_main(args)
+
+
+def compare(args) -> int:
+    from agents.compare import main as compare_main
+
+    return compare_main(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="towcable", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
@@ -155,6 +169,30 @@ def build_parser() -> argparse.ArgumentParser:
                               help="solution file from `towcable solve` (solved afresh if absent)")
     track_parser.add_argument("--mode", choices=("finite-horizon", "frozen-time"), default="finite-horizon")
     track_parser.set_defaults(run=track)
+
+    train_parser = commands.add_parser("train", help="train PPO or SAC (residual on the LQR tracker by default)")
+    train_parser.add_argument("--algo", choices=("ppo", "sac"), required=True)
+    train_parser.add_argument("--seed", type=int, default=0)
+    train_parser.add_argument("--n-timesteps", type=int, default=None, help="overrides the YAML's n_timesteps")
+    train_parser.add_argument("--hyperparams", default=None,
+                              help="zoo-style YAML (default: agents/hyperparams/<algo>.yml)")
+    train_parser.add_argument("--log-dir", default="runs", help="runs go to <log-dir>/<algo>_seed<S> (default: %(default)s)")
+    train_parser.add_argument("--eval-freq", type=int, default=None, help="env steps between evaluations")
+    train_parser.add_argument("--n-eval-episodes", type=int, default=None)
+    train_parser.add_argument("--final-eval-episodes", type=int, default=100,
+                              help="episodes of the final evaluation, seeds 1000.. (default: %(default)s)")
+    train_parser.add_argument("--max-minutes", type=float, default=None, help="stop training after this wall time")
+    train_parser.add_argument("--no-progress-bar", action="store_true")
+    train_parser.set_defaults(run=train)
+
+    compare_parser = commands.add_parser("compare", help="every policy on one seeded scenario set")
+    compare_parser.add_argument("--episodes", type=int, default=100, help="random-gust episodes (default: %(default)s)")
+    compare_parser.add_argument("--seed", type=int, default=1000, help="first seed of them (default: %(default)s)")
+    compare_parser.add_argument("--model", nargs="*", default=[], help="more SB3 model files (.zip) to compare")
+    compare_parser.add_argument("--no-shipped", action="store_true", help="leave out agents/trained/ppo.zip, sac.zip")
+    compare_parser.add_argument("--output-dir", default="compare_out", help="CSV, Markdown and PNG (default: %(default)s)")
+    compare_parser.add_argument("--no-progress-bar", action="store_true")
+    compare_parser.set_defaults(run=compare)
     return parser
 
 

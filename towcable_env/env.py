@@ -9,7 +9,7 @@ from gymnasium import spaces
 
 from .batch import EpisodeBatch
 from .kernel import RUNNING
-from .model import CONTROL_BOUNDS, tip_position
+from .model import CONTROL_BOUNDS
 from .observation import OBSERVATION_HIGH, OBSERVATION_LOW
 from .scenario import EnvConfig, sample_scenario
 

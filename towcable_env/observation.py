@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import DEFAULT_PARAMS, LENGTH_SCALE, STATE_SCALE, TIME_SCALE, CableParams, tip_position
+from .model import LENGTH_SCALE, STATE_SCALE, TIME_SCALE, CableParams, tip_position
 
 OBSERVATION_DIM = 13
 OBSERVATION_NAMES = (
