@@ -27,6 +27,7 @@ import numba
 import numpy as np
 
 from .gusts import gust_shape, next_breakpoint, wind_and_rate
+from .jit import cached_njit
 from .model import _make_equations
 from .sincos import sincos
 
@@ -169,7 +170,7 @@ def _integrate_block(states, controls, times, gust_rows, gust_codes, params, per
             states[rows[b], j] = state[j * BLOCK + b]
 
 
-@_jit
+@cached_njit(error_model="numpy")
 def rk4_step_batch(states, controls, times, gust_rows, gust_codes, params, period, substeps):
     """Advance every row of ``states`` (n, 10) in place by ``period`` seconds.
 

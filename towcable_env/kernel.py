@@ -18,6 +18,7 @@ import numba
 import numpy as np
 
 from .integrator import _wind_and_rate, rk4_step_batch
+from .jit import cached_njit
 from .model import ACCELERATION_SCALE, CONTROL_BOUNDS, TIME_SCALE, tip_kinematics_math
 from .observation import OBSERVATION_HIGH, OBSERVATION_LOW, observation_entries
 from .reward import step_reward
@@ -66,7 +67,7 @@ def _hermite_rate(s, p0, v0, p1, v1, period):
             + (-6 * s**2 + 6 * s) * p1 / period + (3 * s**2 - 2 * s) * v1)
 
 
-@numba.njit
+@cached_njit()
 def start_rows(rows, states, targets, gust_rows, gust_codes, params, tips, distances, winds, observations):
     """Tip, distance, wind and observation at time 0 of the episodes ``rows`` (just loaded)."""
     for i in rows:
@@ -80,7 +81,7 @@ def start_rows(rows, states, targets, gust_rows, gust_codes, params, tips, dista
             observations[i, j] = entries[j]
 
 
-@numba.njit
+@cached_njit()
 def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, params, period, substeps, limits,
                weights, observations, rewards, reasons, successes, miss_distances, cost_increments, distances, winds):
     """Advance each episode by one control period; write the outputs in place.

@@ -1,0 +1,48 @@
+"""Numba compilation of the environment's kernels, cached on disk where it is safe.
+
+Compiling the kernels takes about 15 s; Numba's on-disk cache brings a new
+process's first step down to about a second. But Numba checks only the source
+file of the cached function itself for changes, not the files of what it calls
+and inlines (the model, the gusts, the reward), so the cache goes in a directory
+named by a hash of every source file of this package: any edit starts a fresh
+cache.
+"""
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import os
+from pathlib import Path
+
+import numba
+
+
+def _cache_directory() -> Path:
+    sources = sorted(Path(__file__).parent.glob("*.py"))
+    digest = hashlib.sha256(b"".join(path.read_bytes() for path in sources))
+    digest.update(numba.__version__.encode())
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "towcable" / f"numba-{digest.hexdigest()[:16]}"
+
+
+CACHE_DIRECTORY = _cache_directory()
+
+
+@contextlib.contextmanager
+def _cache_directory_for_numba():
+    previous = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = str(CACHE_DIRECTORY)
+    try:
+        yield
+    finally:
+        numba.config.CACHE_DIR = previous
+
+
+def cached_njit(**options):
+    """``numba.njit(cache=True, **options)``, its cache in :data:`CACHE_DIRECTORY`."""
+
+    def decorate(function):
+        with _cache_directory_for_numba():
+            return numba.njit(cache=True, **options)(function)
+
+    return decorate
