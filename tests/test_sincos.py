@@ -30,3 +30,4 @@ def test_quadrant_edges_and_signs():
 def test_non_finite_input_gives_nan():
     for x in (math.nan, math.inf, -math.inf):
         assert all(math.isnan(v) for v in compiled(x))
+

@@ -42,6 +42,10 @@ def cached_njit(**options):
     """``numba.njit(cache=True, **options)``, its cache in :data:`CACHE_DIRECTORY`."""
 
     def decorate(function):
+        try:
+            CACHE_DIRECTORY.mkdir(parents=True, exist_ok=True)
+        except OSError:  # no writable cache: compile in every process rather than risk Numba's own
+            return numba.njit(**options)(function)
         with _cache_directory_for_numba():
             return numba.njit(cache=True, **options)(function)
 
