@@ -114,7 +114,8 @@ class RendezvousSolution:
 
     ``cost = cost_time + cost_effort`` (MODEL.md's units). ``stages``: one dict per
     mesh of the best start (``node_count, status, iterations, build_time,
-    solve_time``; ``first_status`` where a failed attempt was retried).
+    solve_time``; ``build_time`` is that NLP's, built once per process and reused
+    by later starts; ``first_status`` where a failed attempt was retried).
     ``starts``: one dict per final-time guess (``final_time_guess, success,
     status, stage`` (N of the failed stage, or None), ``final_time, cost,
     wall_time``).
@@ -361,17 +362,19 @@ def _transcribe(node_count: int, constraints: str, params: model.CableParams, ip
     return _Transcription(N, nodes, weights, solver, constraints, params)
 
 
-# Built solvers, per process: a multi-start reuses them (target and initial state
-# are only bounds).
-_TRANSCRIPTIONS: dict[tuple, _Transcription] = {}
+# Built solvers, per process, with the seconds each took to build: a multi-start
+# reuses them (target and initial state are only bounds).
+_TRANSCRIPTIONS: dict[tuple, tuple[_Transcription, float]] = {}
 
 
 def _transcription(node_count, constraints, params, ipopt_options) -> tuple[_Transcription, float]:
+    """The NLP at ``node_count`` nodes and the time its build took (when it was built)."""
     key = (node_count, constraints, params, repr(sorted(ipopt_options.items())))
-    start = time.perf_counter()
     if key not in _TRANSCRIPTIONS:
-        _TRANSCRIPTIONS[key] = _transcribe(node_count, constraints, params, ipopt_options)
-    return _TRANSCRIPTIONS[key], time.perf_counter() - start
+        start = time.perf_counter()
+        transcription = _transcribe(node_count, constraints, params, ipopt_options)
+        _TRANSCRIPTIONS[key] = transcription, time.perf_counter() - start
+    return _TRANSCRIPTIONS[key]
 
 
 # ---------------------------------------------------------------------------

@@ -43,7 +43,7 @@ def test_coarse_solve_converges_with_records(coarse):
     np.testing.assert_allclose(coarse.times, (coarse.nodes + 1) * coarse.final_time / 2, rtol=0, atol=1e-12)
     [stage] = coarse.stages
     assert stage["node_count"] == 20 and stage["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-    assert stage["iterations"] > 0 and stage["build_time"] >= 0 and stage["solve_time"] > 0
+    assert stage["iterations"] > 0 and stage["build_time"] > 0 and stage["solve_time"] > 0
     [start] = coarse.starts
     assert start["final_time_guess"] == 33.0 and start["success"]
     assert start["final_time"] == coarse.final_time and start["cost"] == coarse.cost
