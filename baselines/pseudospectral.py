@@ -38,16 +38,16 @@ __all__ = ["SolverError", "RendezvousSolution", "solve_rendezvous", "CONSTRAINT_
 
 CONSTRAINT_SETS = ("operational", "paper")
 
-# The operational constraints of MODEL.md (SI).
-MIN_ALTITUDE = 100.0  # m above the ground, aircraft, at every node and after pulling out
+# MODEL.md's operational constraints (SI), defined with the model.
+MIN_ALTITUDE = model.MIN_ALTITUDE
+PULL_OUT_ACCELERATION = model.MAX_CLIMB_ACCELERATION
+CABLE_LENGTH_RANGE = model.CABLE_LENGTH_RANGE
+SPEED_RANGE = model.SPEED_RANGE
 # The optimum rides the pull-out bound at t_f, and the environment checks it exactly at
 # touchdown: a solution on the bound to IPOPT's tolerance (99.99998 m) replayed there
 # (0.1 s holds, gusts) fails the check half the time. The aircraft's bounds are
 # tightened by this much (m) unless solve_rendezvous is told otherwise.
 DEFAULT_SAFETY_MARGIN = 1.0
-PULL_OUT_ACCELERATION = 7.5  # m/s^2, the ydd bound the aircraft pulls out with
-CABLE_LENGTH_RANGE = (10.0, 3000.0)  # m, upper link
-SPEED_RANGE = (30.0, 120.0)  # m/s, aircraft
 # Not constraints of the problem but the box the search happens in: the final time,
 # and (paper problem) an upper link of at least 1 m, where the model is defined at all.
 FINAL_TIME_RANGE = (1.0, 300.0)  # s

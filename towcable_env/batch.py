@@ -10,15 +10,12 @@ from __future__ import annotations
 import numpy as np
 
 from . import kernel
-from .model import GROUND_HEIGHT
+from .model import CABLE_LENGTH_RANGE, GROUND_HEIGHT, MAX_CLIMB_ACCELERATION, MIN_ALTITUDE
 from .observation import OBSERVATION_DIM
 from .scenario import EnvConfig, Scenario
 
 _REASON_NAMES = np.array(kernel.TERMINATION_REASONS, dtype=object)
 SUBSTEPS = 2  # RK4 steps per control period (see towcable_env.integrator)
-MIN_ALTITUDE = 100.0  # m above ground: the aircraft's floor and its pull-out margin
-MAX_CLIMB_ACCELERATION = 7.5  # m/s^2, the |ydd| bound, for the pull-out distance
-CABLE_LENGTH_RANGE = (10.0, 3000.0)  # m, the upper link
 
 
 class EpisodeBatch:

@@ -51,6 +51,13 @@ INITIAL_STATE = np.array([0.0, 0.0, 0.0, 0.0, 500.0, 65.0, 0.0, 0.0, 0.0, 0.0])
 TARGET_POSITION = np.array([2000.0, -1500.0])
 GROUND_HEIGHT = -1500.0
 
+# MODEL.md's operational limits: the environment ends episodes on them and the
+# optimizer's default problem constrains them.
+MIN_ALTITUDE = 100.0  # m above the ground: the aircraft's floor, and after pulling out
+MAX_CLIMB_ACCELERATION = 7.5  # m/s^2, the ydd bound the aircraft pulls out with
+CABLE_LENGTH_RANGE = (10.0, 3000.0)  # m, the upper link
+SPEED_RANGE = (30.0, 120.0)  # m/s, the aircraft's speed
+
 
 @dataclasses.dataclass(frozen=True)
 class CableParams:
@@ -364,7 +371,7 @@ def link_centre_velocities(state, params: CableParams | None = None) -> tuple[np
     return upper, lower
 
 
-def pull_out_margin(state, ground_height: float = GROUND_HEIGHT, max_climb_acceleration: float = 7.5):
+def pull_out_margin(state, ground_height: float = GROUND_HEIGHT, max_climb_acceleration: float = MAX_CLIMB_ACCELERATION):
     """Aircraft altitude above ground minus its stopping distance when descending (m).
 
     MODEL.md's operational constraint asks this to stay at least 100 m: with
