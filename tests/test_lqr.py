@@ -1,24 +1,13 @@
 """The LQR tracker around the pseudospectral optimum (``baselines/lqr.py``).
 
-One coarse solve (N = 30 -> 50, ~1 s) per module; the trackers take ~1 s
+One coarse solve (N = 30 -> 50, ~1 s) per session (conftest.py); the trackers take ~1 s
 (finite horizon) and ~0.2 s (frozen time) to build.
 """
 import numpy as np
 import pytest
 
 from baselines.lqr import DEFAULT_Q, DEFAULT_R, LQRTracker, RiccatiError
-from baselines.pseudospectral import solve_rendezvous
 from towcable_env import model
-
-
-@pytest.fixture(scope="module")
-def solution():
-    return solve_rendezvous(node_counts=(30, 50), final_time_guesses=(35.0,), progress=False)
-
-
-@pytest.fixture(scope="module")
-def tracker(solution):
-    return LQRTracker(solution)
 
 
 @pytest.fixture(scope="module")

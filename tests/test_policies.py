@@ -1,6 +1,6 @@
 """The baselines as SB3-style policies (``baselines/policies.py``), flown in ``CableRendezvous-v0``.
 
-One coarse solve (N = 30 -> 50, ~1 s) per module. The first environment step
+One coarse solve (N = 30 -> 50, ~1 s) per session (conftest.py). The first environment step
 compiles the Numba kernel (~15 s when no other test has yet); each episode then
 takes ~0.4 s.
 """
@@ -12,21 +12,9 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import towcable_env  # noqa: F401  (registers the ids)
-from baselines.lqr import LQRTracker
 from baselines.policies import BaselinePolicy, LQRPolicy, OpenLoopPolicy
-from baselines.pseudospectral import solve_rendezvous
 from towcable_env import model
 from towcable_env.observation import observation_from_state
-
-
-@pytest.fixture(scope="module")
-def solution():
-    return solve_rendezvous(node_counts=(30, 50), final_time_guesses=(35.0,), progress=False)
-
-
-@pytest.fixture(scope="module")
-def tracker(solution):
-    return LQRTracker(solution)
 
 
 def fly(policy, gusts: str) -> dict:

@@ -1,0 +1,16 @@
+"""Fixtures shared by the baseline tests: one coarse optimum and its tracker per session."""
+import pytest
+
+from baselines.lqr import LQRTracker
+from baselines.pseudospectral import solve_rendezvous
+
+
+@pytest.fixture(scope="session")
+def solution():
+    """The operational optimum on a coarse mesh (N = 30 -> 50, about 1 s)."""
+    return solve_rendezvous(node_counts=(30, 50), final_time_guesses=(35.0,), progress=False)
+
+
+@pytest.fixture(scope="session")
+def tracker(solution):
+    return LQRTracker(solution)
