@@ -25,16 +25,27 @@ __all__ = ["SOLUTION_PATH", "load_solution", "lqr_policy", "ResidualActionWrappe
 SOLUTION_PATH = Path(__file__).resolve().parent / "trained" / "solution.npz"
 
 
-def load_solution(path=None, solve_if_missing: bool = True):
-    """The optimum from ``path`` (default :data:`SOLUTION_PATH`), solved (3-20 s) and cached if absent."""
+#: The default safety margin of ``solve_rendezvous`` (m above MODEL.md's altitude and pull-out floors).
+DEFAULT_MARGIN = 1.0
+
+
+def solution_path(safety_margin: float = DEFAULT_MARGIN) -> Path:
+    """Where the optimum solved with ``safety_margin`` is cached (``solution.npz`` for the default 1 m)."""
+    if float(safety_margin) == DEFAULT_MARGIN:
+        return SOLUTION_PATH
+    return SOLUTION_PATH.with_name(f"solution_margin{float(safety_margin):g}.npz")
+
+
+def load_solution(safety_margin: float = DEFAULT_MARGIN, solve_if_missing: bool = True):
+    """The optimum solved with ``safety_margin`` (m), from its cache file, solved (3-20 s) and cached if absent."""
     from baselines.pseudospectral import RendezvousSolution, solve_rendezvous
 
-    path = Path(path) if path is not None else SOLUTION_PATH
+    path = solution_path(safety_margin)
     if path.exists():
         return RendezvousSolution.load(path)
     if not solve_if_missing:
         raise FileNotFoundError(f"no pseudospectral solution at {path}")
-    solution = solve_rendezvous(final_time_guesses=(35.0,), progress=False)
+    solution = solve_rendezvous(final_time_guesses=(35.0,), progress=False, safety_margin=float(safety_margin))
     path.parent.mkdir(parents=True, exist_ok=True)
     solution.save(path)
     return solution
@@ -43,25 +54,32 @@ def load_solution(path=None, solve_if_missing: bool = True):
 _LQR_CACHE: dict = {}
 
 
-def lqr_policy(solution_path=None):
-    """The LQR tracker (:class:`baselines.policies.LQRPolicy`) on the cached optimum (built once per process)."""
+def lqr_policy(safety_margin: float = DEFAULT_MARGIN):
+    """The LQR tracker (:class:`baselines.policies.LQRPolicy`) on the cached optimum (built once per process).
+
+    The optimum rides the pull-out bound; a larger ``safety_margin`` (e.g. 15 m) keeps the
+    aircraft above it under gusts, at the price of a slightly later touchdown.
+    """
     from baselines.policies import LQRPolicy
 
-    key = str(solution_path or SOLUTION_PATH)
+    key = float(safety_margin)
     if key not in _LQR_CACHE:
-        _LQR_CACHE[key] = LQRPolicy(load_solution(solution_path))
+        _LQR_CACHE[key] = LQRPolicy(load_solution(key))
     return _LQR_CACHE[key]
 
 
 class ResidualActionWrapper(gym.ActionWrapper):
-    """``action -> clip(LQR(last observation) + scale * action, -1, 1)`` on a single environment."""
+    """``action -> clip(LQR(last observation) + scale * action, -1, 1)`` on a single environment.
 
-    def __init__(self, env: gym.Env, scale: float = 0.2, base_policy=None):
+    The LQR tracks the optimum solved with ``safety_margin`` (m; see :func:`lqr_policy`).
+    """
+
+    def __init__(self, env: gym.Env, scale: float = 0.2, safety_margin: float = DEFAULT_MARGIN, base_policy=None):
         super().__init__(env)
         if not np.isfinite(scale) or scale <= 0:
             raise ValueError(f"scale must be a positive number, got {scale!r}")
         self.scale = float(scale)
-        self.base_policy = base_policy if base_policy is not None else lqr_policy()
+        self.base_policy = base_policy if base_policy is not None else lqr_policy(safety_margin)
         self._last_obs = None
 
     def reset(self, **kwargs):

@@ -8,7 +8,8 @@ The YAML's top-level key is the env id; below it the zoo's keys: ``n_envs``,
 with its ``scale``, the residual on the LQR tracker), ``env_kwargs``,
 ``policy_kwargs`` (a string) and the algorithm's own arguments. Extra keys of ours:
 ``eval_freq`` (env steps between evaluations), ``n_eval_episodes``,
-``checkpoint_freq``.
+``checkpoint_freq``, ``terminal_miss_weight`` (reward per metre of miss at every
+episode end, see :class:`agents.vec_env.SB3CableVecEnv`).
 
 Collection runs on :class:`agents.vec_env.SB3CableVecEnv` (the native vector env,
 same-step autoreset). A run directory ``<log-dir>/<algo>_seed<S>/`` gets:
@@ -35,7 +36,7 @@ RESIDUAL_WRAPPER = "agents.residual.ResidualActionWrapper"
 #: The seeds of the evaluation during training (kept apart from compare's test seeds, 1000..1099).
 EVAL_SEED = 5000
 TEST_SEED = 1000
-OUR_KEYS = ("eval_freq", "n_eval_episodes", "checkpoint_freq")
+OUR_KEYS = ("eval_freq", "n_eval_episodes", "checkpoint_freq", "terminal_miss_weight")
 ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_wrapper", "env_kwargs", "policy_kwargs")
 
 
@@ -90,26 +91,35 @@ def load_hyperparams(path, env_id: str = ENV_ID) -> dict:
     return dict(data[env_id])
 
 
-def residual_settings(env_wrapper) -> tuple[bool, float]:
-    """(residual?, scale) from the zoo ``env_wrapper`` entry (a name, a {name: kwargs} dict or a list of them)."""
+def residual_settings(env_wrapper) -> tuple[bool, float, float]:
+    """(residual?, scale, safety margin) from the zoo ``env_wrapper`` entry (a name, {name: kwargs} or a list)."""
+    from agents.residual import DEFAULT_MARGIN
+
     if env_wrapper is None:
-        return False, 0.0
+        return False, 0.0, DEFAULT_MARGIN
     entries = env_wrapper if isinstance(env_wrapper, list) else [env_wrapper]
-    residual, scale = False, 0.2
+    residual, scale, margin = False, 0.2, DEFAULT_MARGIN
     for entry in entries:
         name, kwargs = (entry, {}) if isinstance(entry, str) else next(iter(entry.items()))
         if name != RESIDUAL_WRAPPER:
             raise ValueError(f"unsupported env_wrapper {name!r}; supported: {RESIDUAL_WRAPPER}")
-        residual, scale = True, float((kwargs or {}).get("scale", 0.2))
-    return residual, scale
+        kwargs = kwargs or {}
+        unknown = set(kwargs) - {"scale", "safety_margin"}
+        if unknown:
+            raise ValueError(f"unknown {RESIDUAL_WRAPPER} arguments {sorted(unknown)}; allowed: scale, safety_margin")
+        residual = True
+        scale = float(kwargs.get("scale", 0.2))
+        margin = float(kwargs.get("safety_margin", DEFAULT_MARGIN))
+    return residual, scale, margin
 
 
-def build_env(hyperparams: dict, n_envs: int, seed: int, residual: bool, scale: float):
+def build_env(hyperparams: dict, n_envs: int, seed: int, residual: bool, scale: float, margin: float):
     from agents.residual import lqr_policy
     from agents.vec_env import make_sb3_vec_env
 
     return make_sb3_vec_env(n_envs, hyperparams.get("env_kwargs") or {}, seed=seed,
-                            base_policy=lqr_policy() if residual else None, residual_scale=scale)
+                            base_policy=lqr_policy(margin) if residual else None, residual_scale=scale,
+                            terminal_miss_weight=float(hyperparams.get("terminal_miss_weight", 0.0)))
 
 
 # -- VecNormalize statistics as data ----------------------------------------------------------------------------
@@ -219,7 +229,8 @@ def load_agent(path, label: str | None = None):
         raise ValueError(f"{path} is not a loadable stable-baselines3 PPO/SAC model ({'; '.join(errors)})")
     residual = bool(config.get("residual", False))
     normalizer = obs_normalizer_from_file(norm_path) if norm_path.exists() else None
-    return ResidualAgentPolicy(model, base_policy=lqr_policy() if residual else None,
+    margin = float(config.get("lqr_safety_margin") or 1.0)
+    return ResidualAgentPolicy(model, base_policy=lqr_policy(margin) if residual else None,
                                scale=float(config.get("residual_scale", 0.2)), obs_normalizer=normalizer,
                                label=label or config.get("label") or path.stem)
 
@@ -259,8 +270,12 @@ def plot_learning_curves(run_dirs, output) -> Path:
 # -- training ----------------------------------------------------------------------------------------------------
 def train(algo: str, seed: int = 0, n_timesteps: int | None = None, hyperparams_path=None, log_dir="runs",
           progress_bar: bool = True, eval_freq: int | None = None, n_eval_episodes: int | None = None,
-          final_eval_episodes: int = 100, tensorboard: bool = True, verbose: int = 1) -> dict:
-    """Train ``algo`` ('ppo' or 'sac'); returns the run record (also written as ``model.json``)."""
+          final_eval_episodes: int = 100, tensorboard: bool = True, verbose: int = 1,
+          max_minutes: float | None = None, overrides: dict | None = None) -> dict:
+    """Train ``algo`` ('ppo' or 'sac'); returns the run record (also written as ``model.json``).
+
+    ``overrides``: hyperparameters replacing the file's (e.g. a smaller ``n_steps`` in tests).
+    """
     import torch
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
     from stable_baselines3.common.utils import set_random_seed
@@ -271,30 +286,28 @@ def train(algo: str, seed: int = 0, n_timesteps: int | None = None, hyperparams_
     algo = algo.lower()
     cls = algorithm_class(algo)
     hyperparams_path = Path(hyperparams_path) if hyperparams_path else HYPERPARAMS_DIR / f"{algo}.yml"
-    raw = load_hyperparams(hyperparams_path)
+    raw = {**load_hyperparams(hyperparams_path), **(overrides or {})}
     hyperparams = dict(raw)
     n_timesteps = int(n_timesteps if n_timesteps is not None else hyperparams.pop("n_timesteps", 100_000))
     hyperparams.pop("n_timesteps", None)
     n_envs = int(hyperparams.pop("n_envs", 8))
     policy = hyperparams.pop("policy", "MlpPolicy")
     normalize = _literal(hyperparams.pop("normalize", False))
-    residual, scale = residual_settings(hyperparams.pop("env_wrapper", None))
+    residual, scale, margin = residual_settings(hyperparams.pop("env_wrapper", None))
     env_kwargs = _literal(hyperparams.pop("env_kwargs", None)) or {}
     hyperparams["env_kwargs"] = env_kwargs
     policy_kwargs = _literal(hyperparams.pop("policy_kwargs", None))
     eval_freq = int(eval_freq if eval_freq is not None else hyperparams.pop("eval_freq", 20_000))
     n_eval_episodes = int(n_eval_episodes if n_eval_episodes is not None else hyperparams.pop("n_eval_episodes", 50))
     checkpoint_freq = int(hyperparams.pop("checkpoint_freq", 100_000))
-    for key in OUR_KEYS:
-        hyperparams.pop(key, None)
     algo_kwargs = {k: _literal(v) if isinstance(v, str) and k not in ("policy",) and v[:1] in "d[(" else v
-                   for k, v in hyperparams.items() if k != "env_kwargs"}
+                   for k, v in hyperparams.items() if k != "env_kwargs" and k not in OUR_KEYS}
 
     run_dir = Path(log_dir) / f"{algo}_seed{seed}"
     run_dir.mkdir(parents=True, exist_ok=True)
     set_random_seed(seed)
-    env = build_env(hyperparams, n_envs, seed, residual, scale)
-    eval_env = build_env(hyperparams, min(n_eval_episodes, 50), EVAL_SEED, residual, scale)
+    env = build_env(hyperparams, n_envs, seed, residual, scale, margin)
+    eval_env = build_env(hyperparams, min(n_eval_episodes, 50), EVAL_SEED, residual, scale, margin)
     if normalize:
         norm_kwargs = normalize if isinstance(normalize, dict) else {}
         gamma = algo_kwargs.get("gamma", 0.99)
@@ -306,7 +319,8 @@ def train(algo: str, seed: int = 0, n_timesteps: int | None = None, hyperparams_
                 tensorboard_log=str(run_dir / "tb") if tensorboard else None, **algo_kwargs)
     record: dict[str, Any] = {
         "algo": algo, "seed": seed, "n_timesteps": n_timesteps, "n_envs": n_envs, "policy": policy,
-        "residual": residual, "residual_scale": scale if residual else None, "normalize": normalize,
+        "residual": residual, "residual_scale": scale if residual else None,
+        "lqr_safety_margin": margin if residual else None, "normalize": normalize,
         "hyperparams_file": str(hyperparams_path), "hyperparams": raw, "env_id": ENV_ID,
         "eval_seed": EVAL_SEED, "n_eval_episodes": n_eval_episodes,
     }
@@ -333,8 +347,18 @@ def train(algo: str, seed: int = 0, n_timesteps: int | None = None, hyperparams_
         deterministic=True, verbose=verbose)
     checkpoint = CheckpointCallback(save_freq=max(checkpoint_freq // n_envs, 1),
                                     save_path=str(run_dir / "checkpoints"), name_prefix=algo)
+    callbacks = [eval_callback, checkpoint]
+    if max_minutes is not None:
+        class WallClockLimit(BaseCallback):
+            """Stops training after ``max_minutes`` of wall time (the model is then saved as usual)."""
+
+            def _on_step(self) -> bool:
+                return time.perf_counter() - started < 60.0 * max_minutes
+
+        callbacks.append(WallClockLimit())
+        record["max_minutes"] = max_minutes
     started = time.perf_counter()
-    model.learn(total_timesteps=n_timesteps, callback=CallbackList([eval_callback, checkpoint]),
+    model.learn(total_timesteps=n_timesteps, callback=CallbackList(callbacks),
                 progress_bar=progress_bar, tb_log_name=algo)
     wall = time.perf_counter() - started
     model_path = run_dir / "model.zip"
@@ -362,6 +386,7 @@ def train(algo: str, seed: int = 0, n_timesteps: int | None = None, hyperparams_
 def main(args) -> int:
     record = train(args.algo, seed=args.seed, n_timesteps=args.n_timesteps, hyperparams_path=args.hyperparams,
                    log_dir=args.log_dir, progress_bar=not args.no_progress_bar, eval_freq=args.eval_freq,
-                   n_eval_episodes=args.n_eval_episodes, final_eval_episodes=args.final_eval_episodes)
+                   n_eval_episodes=args.n_eval_episodes, final_eval_episodes=args.final_eval_episodes,
+                   max_minutes=args.max_minutes)
     print(json.dumps({k: v for k, v in record.items() if k != "hyperparams"}, indent=2, default=str))
     return 0

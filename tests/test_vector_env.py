@@ -93,3 +93,17 @@ def test_vector_render_rgb_array(monkeypatch):
     frame = envs.render()
     assert frame.ndim == 3 and frame.dtype == np.uint8
     envs.close()
+
+
+def test_reset_rows_starts_the_next_episode_of_those_rows_now():
+    """Same-step reset for SB3: the rows draw the scenario the NEXT_STEP autoreset would have."""
+    envs = make_vec(3, **KWARGS).unwrapped
+    twin = make_vec(3, **KWARGS).unwrapped
+    envs.reset(seed=4)
+    twin.reset(seed=4)
+    observations, infos = envs.reset_rows([1])
+    twin_observations, _ = twin.reset(seed=[None, None, None])  # continues each generator's stream
+    np.testing.assert_array_equal(observations[1], twin_observations[1])
+    assert infos["time"][1] == 0.0
+    with pytest.raises(ValueError, match="rows"):
+        envs.reset_rows([3])

@@ -190,7 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare_parser.add_argument("--seed", type=int, default=1000, help="first seed of them (default: %(default)s)")
     compare_parser.add_argument("--model", nargs="*", default=[], help="more SB3 model files (.zip) to compare")
     compare_parser.add_argument("--no-shipped", action="store_true", help="leave out agents/trained/ppo.zip, sac.zip")
-    compare_parser.add_argument("--output-dir", default="compare_out", help="CSV, Markdown and PNG (default: %(default)s)")
+    compare_parser.add_argument("--output-dir", default="outputs/compare", help="CSV, Markdown and PNG (default: %(default)s)")
     compare_parser.add_argument("--no-progress-bar", action="store_true")
     compare_parser.set_defaults(run=compare)
     return parser

@@ -109,6 +109,20 @@ class CableRendezvousVectorEnv(VectorEnv):
         self._done = terminated | truncated
         return batch.observations.copy(), rewards, terminated, truncated, batch.infos()
 
+    def reset_rows(self, rows) -> tuple[np.ndarray, dict]:
+        """Start new episodes in sub-environments ``rows`` now; return all observations and infos.
+
+        For libraries that reset in the same step (stable-baselines3's ``VecEnv``):
+        each row draws its next scenario from its own generator, as the NEXT_STEP
+        autoreset would on the next step, and that autoreset is cancelled.
+        """
+        rows = np.asarray(rows, dtype=np.int64)
+        if rows.size and (rows.min() < 0 or rows.max() >= self.num_envs):
+            raise ValueError(f"rows must be sub-environment indices in [0, {self.num_envs}), got {rows}")
+        self._batch.load(rows, [sample_scenario(self._generators[i], self.config, self._options) for i in rows])
+        self._done[rows] = False
+        return self._batch.observations.copy(), self._batch.infos()
+
     def render(self):
         if self.render_mode is None:
             gym.logger.warn("You are calling render method without specifying any render mode.")

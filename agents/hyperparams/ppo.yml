@@ -1,0 +1,31 @@
+# rl-baselines3-zoo layout: env id, then its hyperparameters.
+# Residual PPO on the LQR tracker: env action = clip(LQR(obs) + scale * agent action, -1, 1).
+CableRendezvous-v0:
+  n_envs: 16
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
+  normalize: "dict(norm_obs=True, norm_reward=True)"
+  env_wrapper:
+    - agents.residual.ResidualActionWrapper:
+        scale: 0.1
+        safety_margin: 15.0   # LQR on the optimum solved 15 m above the pull-out floor
+  # a steeper terminal miss penalty than the default (10 per km): 200 per km, i.e. -1 for a 5 m miss
+  env_kwargs:
+    miss_weight: 200.0
+    success_bonus: 10.0
+  # ours: -1 per metre of miss at every episode end (smooth across the capture radius)
+  terminal_miss_weight: 1.0
+  n_steps: 512
+  batch_size: 512
+  n_epochs: 5
+  gamma: 0.995
+  gae_lambda: 0.95
+  learning_rate: !!float 5e-5
+  clip_range: 0.1
+  target_kl: 0.01
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(log_std_init=-1.5, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+  eval_freq: 40000
+  n_eval_episodes: 50
+  checkpoint_freq: 200000

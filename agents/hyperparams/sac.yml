@@ -1,0 +1,27 @@
+# rl-baselines3-zoo layout: env id, then its hyperparameters.
+# Residual SAC on the LQR tracker: env action = clip(LQR(obs) + scale * agent action, -1, 1).
+CableRendezvous-v0:
+  n_envs: 8
+  n_timesteps: !!float 3e5
+  policy: 'MlpPolicy'
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  env_wrapper:
+    - agents.residual.ResidualActionWrapper:
+        scale: 0.1
+        safety_margin: 15.0   # LQR on the optimum solved 15 m above the pull-out floor
+  env_kwargs:
+    miss_weight: 200.0
+    success_bonus: 10.0
+  learning_rate: !!float 3e-4
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 5000
+  gamma: 0.995
+  tau: 0.01
+  train_freq: 8
+  gradient_steps: 2
+  ent_coef: 'auto_0.05'
+  policy_kwargs: "dict(net_arch=[128, 128])"
+  eval_freq: 20000
+  n_eval_episodes: 50
+  checkpoint_freq: 100000
