@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 import towcable_env  # noqa: F401
+from baselines.experiment import decorate_side_view
 from towcable_env import model as cable_model
 
 TRAINED_DIR = Path(__file__).resolve().parent / "trained"
@@ -221,13 +222,7 @@ def plot_tip_paths(results, path) -> None:
     for result in results:
         tips = result.tips[0]
         axis.plot(tips[:, 0], tips[:, 1], label=f"{result.policy} (miss {result.miss[0]:.1f} m)")
-    axis.plot(*cable_model.TARGET_POSITION, marker="x", color="purple", ms=12, mew=3, ls="none", label="target")
-    axis.axhline(cable_model.GROUND_HEIGHT, color="saddlebrown", lw=1)
-    axis.set_xlabel("x (m)")
-    axis.set_ylabel("y (m)")
-    axis.set_title("Tip paths, the paper's two gusts")
-    axis.grid(alpha=0.3)
-    axis.legend(fontsize=8)
+    decorate_side_view(axis, cable_model.TARGET_POSITION, "Tip paths, the paper's two gusts")
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)

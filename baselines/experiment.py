@@ -101,6 +101,17 @@ def _control_steps(flight: Flight, index: int):
     return flight.times[:-1], flight.controls[:, index]
 
 
+def decorate_side_view(axis, target, title: str) -> None:
+    """Target, ground, labels and legend of an x-y plot of the flight."""
+    axis.plot(*target, marker="x", color="purple", ms=12, mew=3, ls="none", label="target")
+    axis.axhline(model.GROUND_HEIGHT, color="saddlebrown", lw=1)
+    axis.set_xlabel("x (m)")
+    axis.set_ylabel("y (m)")
+    axis.set_title(title)
+    axis.grid(alpha=0.3)
+    axis.legend(fontsize=8)
+
+
 def plot_paper_figures(flights: list[Flight], directory, target=model.TARGET_POSITION) -> list[Path]:
     """The paper's Figures 3 to 9 as PNG files in ``directory``; returns their paths."""
     import matplotlib
@@ -137,13 +148,7 @@ def plot_paper_figures(flights: list[Flight], directory, target=model.TARGET_POS
         axis.plot(flight.tips[:, 0], flight.tips[:, 1], label=f"{flight.label}: tip", **style)
         axis.plot(flight.states[:, 0], flight.states[:, 1], label=f"{flight.label}: aircraft",
                   **{**style, "lw": 0.8, "alpha": 0.6})
-    axis.plot(*target, marker="x", color="purple", ms=12, mew=3, ls="none", label="target")
-    axis.axhline(model.GROUND_HEIGHT, color="saddlebrown", lw=1)
-    axis.set_xlabel("x (m)")
-    axis.set_ylabel("y (m)")
-    axis.set_title("Tip path (and the aircraft's)")
-    axis.grid(alpha=0.3)
-    axis.legend(fontsize=8)
+    decorate_side_view(axis, target, "Tip path (and the aircraft's)")
     figure.tight_layout()
     paths.append(directory / "fig9_tip_path.png")
     figure.savefig(paths[-1], dpi=110)
