@@ -6,7 +6,7 @@ Scenarios: the paper's two gusts (``reset`` option ``gusts="paper"``), no gusts
 (``"none"``) and ``episodes`` random-gust episodes (the default gusts), episode ``i``
 seeded ``seed + i`` (default 1000..1099, the episodes a single env reset with those
 seeds gives). Policies: the open-loop optimum, the LQR tracker, the LQR tracker on the optimum solved
-with a 15 m safety margin (the residual agents' base), the shipped agents
+with a 30 m safety margin and a terminal tip weight (the residual agents' base), the shipped agents
 (``agents/trained/ppo.zip``, ``sac.zip``, if present) and any model file given.
 All episodes of a scenario run in one native vector env, every policy's
 ``predict`` called on the whole batch of running episodes.
@@ -34,7 +34,10 @@ from baselines.experiment import decorate_side_view
 from towcable_env import model as cable_model
 
 TRAINED_DIR = Path(__file__).resolve().parent / "trained"
-MARGIN_LQR = 15.0
+# The residual agents' base tracker: the optimum solved 30 m above the pull-out floor,
+# tracked with a terminal tip weight (baselines.lqr.LQRTracker).
+MARGIN_LQR = 30.0
+TIP_WEIGHT_LQR = 1e6
 SHIPPED = (("PPO (residual)", "ppo.zip"), ("SAC (residual)", "sac.zip"))
 COLUMNS = ("policy", "scenario", "episodes", "success_rate", "miss_mean_m", "miss_median_m", "miss_p95_m",
            "rendezvous_time_mean_s", "touchdowns", "effort_mean_s", "cost_J_mean", "decision_us")
@@ -129,7 +132,7 @@ def run_episodes(policy, seeds, options=None, env_kwargs=None, label="policy", s
 
 
 def default_policies(models=(), include_shipped=True, include_margin_lqr=None) -> list[tuple[str, object]]:
-    """(label, policy): open loop, LQR, LQR with the 15 m margin, the shipped agents present, then each model file.
+    """(label, policy): open loop, LQR, the residual agents' base LQR, the shipped agents present, then each model file.
 
     A model file that is missing raises ``FileNotFoundError``, one that is not a model ``ValueError``.
     ``include_margin_lqr`` defaults to ``include_shipped``.
@@ -143,8 +146,8 @@ def default_policies(models=(), include_shipped=True, include_margin_lqr=None) -
     solution = load_solution()
     policies = [("open loop", OpenLoopPolicy(solution)), ("LQR", lqr_policy())]
     if include_margin_lqr:
-        # the residual agents' base: LQR on the optimum solved 15 m above the pull-out floor
-        policies.append((f"LQR ({MARGIN_LQR:g} m margin)", lqr_policy(MARGIN_LQR)))
+        policies.append((f"LQR ({MARGIN_LQR:g} m margin, tip weight {TIP_WEIGHT_LQR:g})",
+                         lqr_policy(MARGIN_LQR, TIP_WEIGHT_LQR)))
     if include_shipped:
         for label, name in SHIPPED:
             if (TRAINED_DIR / name).exists():

@@ -54,32 +54,36 @@ def load_solution(safety_margin: float = DEFAULT_MARGIN, solve_if_missing: bool 
 _LQR_CACHE: dict = {}
 
 
-def lqr_policy(safety_margin: float = DEFAULT_MARGIN):
+def lqr_policy(safety_margin: float = DEFAULT_MARGIN, terminal_tip_weight: float = 0.0):
     """The LQR tracker (:class:`baselines.policies.LQRPolicy`) on the cached optimum (built once per process).
 
     The optimum rides the pull-out bound; a larger ``safety_margin`` (e.g. 15 m) keeps the
     aircraft above it under gusts, at the price of a slightly later touchdown.
+    ``terminal_tip_weight`` (:class:`baselines.lqr.LQRTracker`) aims the tracker at the
+    target with the tip rather than at the nominal state.
     """
     from baselines.policies import LQRPolicy
 
-    key = float(safety_margin)
+    key = (float(safety_margin), float(terminal_tip_weight))
     if key not in _LQR_CACHE:
-        _LQR_CACHE[key] = LQRPolicy(load_solution(key))
+        _LQR_CACHE[key] = LQRPolicy(load_solution(key[0]), terminal_tip_weight=key[1])
     return _LQR_CACHE[key]
 
 
 class ResidualActionWrapper(gym.ActionWrapper):
     """``action -> clip(LQR(last observation) + scale * action, -1, 1)`` on a single environment.
 
-    The LQR tracks the optimum solved with ``safety_margin`` (m; see :func:`lqr_policy`).
+    The LQR tracks the optimum solved with ``safety_margin`` (m), with ``terminal_tip_weight``
+    (see :func:`lqr_policy`).
     """
 
-    def __init__(self, env: gym.Env, scale: float = 0.2, safety_margin: float = DEFAULT_MARGIN, base_policy=None):
+    def __init__(self, env: gym.Env, scale: float = 0.2, safety_margin: float = DEFAULT_MARGIN,
+                 terminal_tip_weight: float = 0.0, base_policy=None):
         super().__init__(env)
         if not np.isfinite(scale) or scale <= 0:
             raise ValueError(f"scale must be a positive number, got {scale!r}")
         self.scale = float(scale)
-        self.base_policy = base_policy if base_policy is not None else lqr_policy(safety_margin)
+        self.base_policy = base_policy if base_policy is not None else lqr_policy(safety_margin, terminal_tip_weight)
         self._last_obs = None
 
     def reset(self, **kwargs):

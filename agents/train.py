@@ -92,33 +92,35 @@ def load_hyperparams(path, env_id: str = ENV_ID) -> dict:
 
 
 def residual_settings(env_wrapper) -> tuple[bool, float, float]:
-    """(residual?, scale, safety margin) from the zoo ``env_wrapper`` entry (a name, {name: kwargs} or a list)."""
+    """(residual?, scale, (safety margin, terminal tip weight)) from the zoo ``env_wrapper`` entry (a name, {name: kwargs} or a list)."""
     from agents.residual import DEFAULT_MARGIN
 
     if env_wrapper is None:
         return False, 0.0, DEFAULT_MARGIN
     entries = env_wrapper if isinstance(env_wrapper, list) else [env_wrapper]
-    residual, scale, margin = False, 0.2, DEFAULT_MARGIN
+    residual, scale, margin = False, 0.2, (DEFAULT_MARGIN, 0.0)
     for entry in entries:
         name, kwargs = (entry, {}) if isinstance(entry, str) else next(iter(entry.items()))
         if name != RESIDUAL_WRAPPER:
             raise ValueError(f"unsupported env_wrapper {name!r}; supported: {RESIDUAL_WRAPPER}")
         kwargs = kwargs or {}
-        unknown = set(kwargs) - {"scale", "safety_margin"}
+        unknown = set(kwargs) - {"scale", "safety_margin", "terminal_tip_weight"}
         if unknown:
-            raise ValueError(f"unknown {RESIDUAL_WRAPPER} arguments {sorted(unknown)}; allowed: scale, safety_margin")
+            raise ValueError(f"unknown {RESIDUAL_WRAPPER} arguments {sorted(unknown)}; "
+                             "allowed: scale, safety_margin, terminal_tip_weight")
         residual = True
         scale = float(kwargs.get("scale", 0.2))
-        margin = float(kwargs.get("safety_margin", DEFAULT_MARGIN))
+        # The base tracker: (optimum's safety margin in m, terminal tip weight).
+        margin = (float(kwargs.get("safety_margin", DEFAULT_MARGIN)), float(kwargs.get("terminal_tip_weight", 0.0)))
     return residual, scale, margin
 
 
-def build_env(hyperparams: dict, n_envs: int, seed: int, residual: bool, scale: float, margin: float):
+def build_env(hyperparams: dict, n_envs: int, seed: int, residual: bool, scale: float, margin: tuple):
     from agents.residual import lqr_policy
     from agents.vec_env import make_sb3_vec_env
 
     return make_sb3_vec_env(n_envs, hyperparams.get("env_kwargs") or {}, seed=seed,
-                            base_policy=lqr_policy(margin) if residual else None, residual_scale=scale,
+                            base_policy=lqr_policy(*margin) if residual else None, residual_scale=scale,
                             terminal_miss_weight=float(hyperparams.get("terminal_miss_weight", 0.0)))
 
 
@@ -230,7 +232,8 @@ def load_agent(path, label: str | None = None):
     residual = bool(config.get("residual", False))
     normalizer = obs_normalizer_from_file(norm_path) if norm_path.exists() else None
     margin = float(config.get("lqr_safety_margin") or 1.0)
-    return ResidualAgentPolicy(model, base_policy=lqr_policy(margin) if residual else None,
+    tip_weight = float(config.get("lqr_terminal_tip_weight") or 0.0)
+    return ResidualAgentPolicy(model, base_policy=lqr_policy(margin, tip_weight) if residual else None,
                                scale=float(config.get("residual_scale", 0.2)), obs_normalizer=normalizer,
                                label=label or config.get("label") or path.stem)
 
@@ -320,7 +323,8 @@ def train(algo: str, seed: int = 0, n_timesteps: int | None = None, hyperparams_
     record: dict[str, Any] = {
         "algo": algo, "seed": seed, "n_timesteps": n_timesteps, "n_envs": n_envs, "policy": policy,
         "residual": residual, "residual_scale": scale if residual else None,
-        "lqr_safety_margin": margin if residual else None, "normalize": normalize,
+        "lqr_safety_margin": margin[0] if residual else None,
+        "lqr_terminal_tip_weight": margin[1] if residual else None, "normalize": normalize,
         "hyperparams_file": str(hyperparams_path), "hyperparams": raw, "env_id": ENV_ID,
         "eval_seed": EVAL_SEED, "n_eval_episodes": n_eval_episodes,
     }

@@ -176,3 +176,17 @@ def test_invalid_arguments_raise_value_error(solution, tracker):
         tracker.control(np.zeros((2, 10)), np.zeros(3))
     assert "finite-horizon" in repr(tracker)
     np.testing.assert_array_equal(tracker.R, DEFAULT_R)
+
+
+def test_terminal_tip_weight_adds_the_tip_jacobian_to_the_terminal_weight(solution):
+    import casadi
+
+    weighted = LQRTracker(solution, terminal_tip_weight=1e4)
+    x = casadi.SX.sym("x", model.STATE_DIM)
+    tip = casadi.vertcat(*model.tip_kinematics_casadi(x, solution.params.lower_link_length / 1000.0)[:2])
+    C = np.array(casadi.Function("C", [x], [casadi.jacobian(tip, x)])(solution.states[-1] / model.STATE_SCALE))
+    np.testing.assert_allclose(weighted.riccati(solution.final_time), DEFAULT_Q + 1e4 * C.T @ C, rtol=1e-9, atol=1e-6)
+    with pytest.raises(ValueError, match="terminal_tip_weight"):
+        LQRTracker(solution, terminal_tip_weight=-1.0)
+    with pytest.raises(ValueError, match="finite-horizon"):
+        LQRTracker(solution, mode="frozen-time", terminal_tip_weight=1.0)

@@ -8,7 +8,8 @@ CableRendezvous-v0:
   env_wrapper:
     - agents.residual.ResidualActionWrapper:
         scale: 0.1
-        safety_margin: 15.0   # LQR on the optimum solved 15 m above the pull-out floor
+        safety_margin: 30.0          # LQR on the optimum solved 30 m above the pull-out floor
+        terminal_tip_weight: !!float 1e6   # ... aiming the tip at the target (baselines.lqr)
   env_kwargs:
     miss_weight: 200.0
     success_bonus: 10.0
