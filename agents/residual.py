@@ -19,7 +19,8 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-__all__ = ["SOLUTION_PATH", "load_solution", "lqr_policy", "ResidualActionWrapper", "ResidualAgentPolicy"]
+__all__ = ["SOLUTION_PATH", "load_solution", "lqr_policy", "residual_action", "ResidualActionWrapper",
+           "ResidualAgentPolicy"]
 
 #: The cached pseudospectral optimum (paper's start and target, operational constraints).
 SOLUTION_PATH = Path(__file__).resolve().parent / "trained" / "solution.npz"
@@ -70,6 +71,13 @@ def lqr_policy(safety_margin: float = DEFAULT_MARGIN, terminal_tip_weight: float
     return _LQR_CACHE[key]
 
 
+def residual_action(base_policy, observation, action, scale: float) -> np.ndarray:
+    """``clip(base_policy(observation) + scale * clip(action), -1, 1)``, one or a batch (float64)."""
+    base, _ = base_policy.predict(observation, deterministic=True)
+    action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+    return np.clip(np.asarray(base, dtype=np.float64) + scale * action, -1.0, 1.0)
+
+
 class ResidualActionWrapper(gym.ActionWrapper):
     """``action -> clip(LQR(last observation) + scale * action, -1, 1)`` on a single environment.
 
@@ -99,8 +107,7 @@ class ResidualActionWrapper(gym.ActionWrapper):
     def action(self, action):
         if self._last_obs is None:
             raise RuntimeError("call reset() before step()")
-        base, _ = self.base_policy.predict(self._last_obs)
-        return np.clip(base + self.scale * np.asarray(action, dtype=np.float32), -1.0, 1.0).astype(np.float32)
+        return residual_action(self.base_policy, self._last_obs, action, self.scale).astype(np.float32)
 
 
 class ResidualAgentPolicy:
@@ -123,11 +130,10 @@ class ResidualAgentPolicy:
         batch = np.atleast_2d(observation)
         model_obs = self.obs_normalizer(batch) if self.obs_normalizer is not None else batch
         action, _ = self.model.predict(model_obs, deterministic=deterministic)
-        action = np.clip(np.asarray(action, dtype=np.float64).reshape(batch.shape[0], -1), -1.0, 1.0)
+        action = np.asarray(action, dtype=np.float64).reshape(batch.shape[0], -1)
         if self.base_policy is not None:
-            base, _ = self.base_policy.predict(batch)
-            action = np.clip(base + self.scale * action, -1.0, 1.0)
-        action = action.astype(np.float32)
+            action = residual_action(self.base_policy, batch, action, self.scale)
+        action = np.clip(action, -1.0, 1.0).astype(np.float32)
         return (action[0] if single else action), state
 
     def __repr__(self) -> str:

@@ -67,11 +67,11 @@ class SB3CableVecEnv(VecEnv):
 
     def env_actions(self, actions: np.ndarray) -> np.ndarray:
         """The actions sent to the environment for the agent's ``actions`` (residual if a base policy is set)."""
-        actions = np.clip(actions, -1.0, 1.0)
         if self.base_policy is None:
-            return actions
-        base, _ = self.base_policy.predict(self._last_obs, deterministic=True)
-        return np.clip(np.asarray(base, dtype=np.float64) + self.residual_scale * actions, -1.0, 1.0)
+            return np.clip(actions, -1.0, 1.0)
+        from agents.residual import residual_action
+
+        return residual_action(self.base_policy, self._last_obs, actions, self.residual_scale)
 
     def step_wait(self):
         venv = self.venv
