@@ -19,6 +19,8 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+from baselines.pseudospectral import DEFAULT_SAFETY_MARGIN
+
 __all__ = ["SOLUTION_PATH", "load_solution", "lqr_policy", "residual_action", "ResidualActionWrapper",
            "ResidualAgentPolicy"]
 
@@ -27,7 +29,7 @@ SOLUTION_PATH = Path(__file__).resolve().parent / "trained" / "solution.npz"
 
 
 #: The default safety margin of ``solve_rendezvous`` (m above MODEL.md's altitude and pull-out floors).
-DEFAULT_MARGIN = 1.0
+DEFAULT_MARGIN = DEFAULT_SAFETY_MARGIN
 
 
 def solution_path(safety_margin: float = DEFAULT_MARGIN) -> Path:

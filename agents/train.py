@@ -91,7 +91,7 @@ def load_hyperparams(path, env_id: str = ENV_ID) -> dict:
     return dict(data[env_id])
 
 
-def residual_settings(env_wrapper) -> tuple[bool, float, float]:
+def residual_settings(env_wrapper) -> tuple[bool, float, tuple[float, float]]:
     """(residual?, scale, (safety margin, terminal tip weight)) from the zoo ``env_wrapper`` entry (a name, {name: kwargs} or a list)."""
     from agents.residual import DEFAULT_MARGIN
 

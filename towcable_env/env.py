@@ -9,7 +9,6 @@ from gymnasium import spaces
 
 from .batch import EpisodeBatch
 from .kernel import RUNNING
-from .model import CONTROL_BOUNDS
 from .observation import OBSERVATION_HIGH, OBSERVATION_LOW
 from .scenario import EnvConfig, sample_scenario
 
@@ -144,7 +143,6 @@ class CableRendezvousEnv(gym.Env):
         self.render_mode = render_mode
         self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
         self.observation_space = spaces.Box(OBSERVATION_LOW, OBSERVATION_HIGH, dtype=np.float32)
-        self.control_bounds = CONTROL_BOUNDS.copy()
         self._batch = EpisodeBatch(1, self.config)
         self._renderer = None
         self._tip_trail: list[np.ndarray] = []

@@ -160,8 +160,6 @@ def sample_scenario(rng: np.random.Generator, config: EnvConfig, options: Mappin
         gusts = config.gust_sampler.sample(rng)
     else:
         gusts = _gust_schedule(config.gusts, config.gust_sampler.shape)
-    if len(gusts.gusts) > config.gust_slots:
-        raise ValueError(f"at most {config.gust_slots} gusts per episode, got {len(gusts.gusts)}")
 
     if "target" in options:
         target = _vector_option(options, "target", 2)
