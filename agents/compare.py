@@ -1,35 +1,49 @@
-"""Every policy through one loop, on one seeded scenario set.
+"""Every policy through one loop, on one seeded scenario set, with paired statistics.
 
-    towcable compare [--episodes 100] [--model PATH ...] [--output-dir outputs/compare]
+    towcable compare [--seeds 1000:1100] [--reference LABEL] [--model PATH ...] [--output-dir outputs/compare]
 
 Scenarios: the paper's two gusts (``reset`` option ``gusts="paper"``), no gusts
-(``"none"``) and ``episodes`` random-gust episodes (the default gusts), episode ``i``
-seeded ``seed + i`` (default 1000..1099, the episodes a single env reset with those
-seeds gives). Policies: the open-loop optimum, the LQR tracker, the LQR tracker on the optimum solved
-with a 30 m safety margin and a terminal tip weight (the residual agents' base), the shipped agents
+(``"none"``) and one random-gust episode (the default gusts) per seed of ``seeds``
+(default ``range(1000, 1100)``, the episodes a single env reset with those seeds gives;
+the CLI's ``--seeds START:STOP`` is ``range(START, STOP)``). Policies: the open-loop
+optimum, the LQR tracker, the LQR tracker on the optimum solved with a 30 m safety margin
+and a terminal tip weight (the residual agents' base), the shipped agents
 (``agents/trained/ppo.zip``, ``sac.zip``, if present) and any model file given.
 All episodes of a scenario run in one native vector env, every policy's
 ``predict`` called on the whole batch of running episodes.
 
-Per policy and scenario: success rate, miss distance (mean, median, 95th
-percentile; at touchdown or the episode's end), rendezvous time (mean touchdown
-time, over the episodes that touched down), control effort (the integral of the
-squared normalized action, ``sum |a|^2 dt``, s), the paper's cost J
-(``info["cost_J"]``) and wall time per decision (µs per observation, from the
-batched ``predict`` calls). Output: a Markdown table on the terminal,
-``comparison.csv``, ``comparison.md``, ``tip_paths_paper.png`` and
-``miss_distribution.png`` in the output directory.
+Per policy and scenario (``comparison.csv``, ``comparison.md``): success rate with its 95 %
+Wilson interval, miss distance (mean, median, 95th percentile; at touchdown or the
+episode's end), rendezvous time (mean touchdown time, over the episodes that touched
+down), control effort (the integral of the squared normalized action, ``sum |a|^2 dt``,
+s), the paper's cost J (``info["cost_J"]``) and wall time per decision (µs per
+observation, from the batched ``predict`` calls).
+
+Per episode (``episodes.csv``): seed, success, miss distance, touchdown, end time,
+termination reason (``info["termination_reason"]``; ``"time limit"`` for a truncation
+without one), cost J and effort.
+
+Paired, on the same seeds (``paired.csv``, ``paired.md``; every scenario with at least two
+episodes): each policy against ``reference`` (or, without one, every later policy against
+every earlier one): both success rates, their difference, the discordant pairs and the
+exact McNemar p-value, and the mean paired difference (policy minus reference) of cost J
+and of miss distance with 95 % paired-t intervals (:mod:`agents.statistics`).
+
+The tables are printed; ``tip_paths_paper.png`` and ``miss_distribution.png`` go to
+the output directory too.
 """
 from __future__ import annotations
 
 import csv
 import dataclasses
+import itertools
 import time
 from pathlib import Path
 
 import numpy as np
 
 import towcable_env  # noqa: F401
+from agents.statistics import mcnemar_exact, paired_difference, wilson_interval
 from baselines.experiment import decorate_side_view
 from towcable_env import model as cable_model
 
@@ -39,13 +53,21 @@ TRAINED_DIR = Path(__file__).resolve().parent / "trained"
 MARGIN_LQR = 30.0
 TIP_WEIGHT_LQR = 1e6
 SHIPPED = (("PPO (residual)", "ppo.zip"), ("SAC (residual)", "sac.zip"))
-COLUMNS = ("policy", "scenario", "episodes", "success_rate", "miss_mean_m", "miss_median_m", "miss_p95_m",
-           "rendezvous_time_mean_s", "touchdowns", "effort_mean_s", "cost_J_mean", "decision_us")
+DEFAULT_SEEDS = range(1000, 1100)
+COLUMNS = ("policy", "scenario", "episodes", "successes", "success_rate", "success_ci_low", "success_ci_high",
+           "miss_mean_m", "miss_median_m", "miss_p95_m", "rendezvous_time_mean_s", "touchdowns", "effort_mean_s",
+           "cost_J_mean", "decision_us")
+EPISODE_COLUMNS = ("policy", "scenario", "seed", "success", "miss_m", "touchdown", "end_time_s",
+                   "termination_reason", "cost_J", "effort_s")
+PAIRED_COLUMNS = ("scenario", "policy", "reference", "pairs", "success_rate", "reference_success_rate",
+                  "success_diff", "policy_only", "reference_only", "mcnemar_p",
+                  "cost_J_diff_mean", "cost_J_diff_low", "cost_J_diff_high",
+                  "miss_diff_mean_m", "miss_diff_low_m", "miss_diff_high_m", "miss_pairs")
 
 
 @dataclasses.dataclass
 class EpisodeResults:
-    """The end of every episode of one policy on one scenario set."""
+    """The end of every episode of one policy on one scenario set (``seeds[i]`` seeded episode ``i``)."""
 
     policy: str
     scenario: str
@@ -59,14 +81,18 @@ class EpisodeResults:
     decisions: int
     reasons: list
     tips: list | None = None
+    seeds: np.ndarray | None = None
 
     def summary(self) -> dict:
         miss = self.miss[np.isfinite(self.miss)]
         touch = self.end_time[self.touchdown]
         nan = float("nan")
+        successes = int(self.success.sum())
+        low, high = wilson_interval(successes, int(self.success.size))
         return {
             "policy": self.policy, "scenario": self.scenario, "episodes": int(self.success.size),
-            "success_rate": float(self.success.mean()),
+            "successes": successes, "success_rate": float(self.success.mean()),
+            "success_ci_low": low, "success_ci_high": high,
             "miss_mean_m": float(miss.mean()) if miss.size else nan,
             "miss_median_m": float(np.median(miss)) if miss.size else nan,
             "miss_p95_m": float(np.percentile(miss, 95)) if miss.size else nan,
@@ -77,16 +103,33 @@ class EpisodeResults:
             "decision_us": 1e6 * self.decision_seconds / max(self.decisions, 1),
         }
 
+    def episode_rows(self) -> list[dict]:
+        """One row per episode (``EPISODE_COLUMNS``)."""
+        seeds = self.seeds if self.seeds is not None else np.full(self.success.size, -1)
+        return [{"policy": self.policy, "scenario": self.scenario, "seed": int(seeds[i]),
+                 "success": bool(self.success[i]), "miss_m": float(self.miss[i]),
+                 "touchdown": bool(self.touchdown[i]), "end_time_s": float(self.end_time[i]),
+                 "termination_reason": self.reasons[i], "cost_J": float(self.cost_J[i]),
+                 "effort_s": float(self.effort[i])} for i in range(self.success.size)]
+
 
 def run_episodes(policy, seeds, options=None, env_kwargs=None, label="policy", scenario="random",
-                 record_tips=False, progress=None, max_episode_steps=600) -> EpisodeResults:
-    """Run one episode per seed, all in one native vector env; ``policy.predict`` on the running batch."""
+                 record_tips=False, progress=None, max_episode_steps=None) -> EpisodeResults:
+    """Run one episode per seed, all in one native vector env; ``policy.predict`` on the running batch.
+
+    An episode ends when it is terminated or truncated, whichever the env reports;
+    ``max_episode_steps`` goes to the vector env only when given (else its own time limit).
+    """
     from towcable_env.vector_env import CableRendezvousVectorEnv
 
     n = len(seeds)
-    env = CableRendezvousVectorEnv(num_envs=n, max_episode_steps=max_episode_steps, **(env_kwargs or {}))
+    env_kwargs = dict(env_kwargs or {})
+    if max_episode_steps is not None:
+        env_kwargs["max_episode_steps"] = max_episode_steps
+    env = CableRendezvousVectorEnv(num_envs=n, **env_kwargs)
     obs, info = env.reset(seed=[int(s) for s in seeds], options=options)
     dt = env.config.control_period if hasattr(env.config, "control_period") else 0.1
+    action_size = int(np.prod(env.single_action_space.shape))
     active = np.ones(n, dtype=bool)
     success = np.zeros(n, dtype=bool)
     miss = np.full(n, np.nan)
@@ -97,14 +140,14 @@ def run_episodes(policy, seeds, options=None, env_kwargs=None, label="policy", s
     reasons = [""] * n
     tips = [[info["tip_position"][i].copy()] for i in range(n)] if record_tips else None
     decision_seconds, decisions = 0.0, 0
-    actions = np.zeros((n, 3), dtype=np.float64)
+    actions = np.zeros((n, action_size), dtype=np.float64)
     while active.any():
         rows = np.flatnonzero(active)
         started = time.perf_counter()
         action, _ = policy.predict(obs[rows], deterministic=True)
         decision_seconds += time.perf_counter() - started
         decisions += rows.size
-        action = np.clip(np.asarray(action, dtype=np.float64).reshape(rows.size, 3), -1.0, 1.0)
+        action = np.clip(np.asarray(action, dtype=np.float64).reshape(rows.size, action_size), -1.0, 1.0)
         actions[:] = 0.0
         actions[rows] = action
         obs, _, terminated, truncated, info = env.step(actions)
@@ -113,14 +156,12 @@ def run_episodes(policy, seeds, options=None, env_kwargs=None, label="policy", s
             for i in rows:
                 tips[i].append(info["tip_position"][i].copy())
         ended = rows[(terminated | truncated)[rows]]
+        has_miss = info.get("_miss_distance", np.zeros(n, dtype=bool))
         for i in ended:
             success[i] = bool(info["is_success"][i])
-            if info["_miss_distance"][i]:
-                miss[i] = float(info["miss_distance"][i])
-            else:
-                miss[i] = float(info["distance_to_target"][i])
+            miss[i] = float(info["miss_distance"][i] if has_miss[i] else info["distance_to_target"][i])
             end_time[i] = float(info["time"][i])
-            reasons[i] = str(info["termination_reason"][i]) or "time limit"
+            reasons[i] = str(info["termination_reason"][i]) or ("time limit" if truncated[i] else "terminated")
             touchdown[i] = reasons[i] == "touchdown"
             cost[i] = float(info["cost_J"][i])
         active[ended] = False
@@ -128,7 +169,8 @@ def run_episodes(policy, seeds, options=None, env_kwargs=None, label="policy", s
             progress.update(len(ended))
     env.close()
     return EpisodeResults(label, scenario, success, miss, end_time, touchdown, effort, cost, decision_seconds,
-                          decisions, reasons, [np.array(t) for t in tips] if record_tips else None)
+                          decisions, reasons, [np.array(t) for t in tips] if record_tips else None,
+                          seeds=np.array([int(s) for s in seeds]))
 
 
 def default_policies(models=(), include_shipped=True, include_margin_lqr=None) -> list[tuple[str, object]]:
@@ -140,8 +182,9 @@ def default_policies(models=(), include_shipped=True, include_margin_lqr=None) -
     if include_margin_lqr is None:
         include_margin_lqr = include_shipped
     from agents.residual import load_solution, lqr_policy
-    from agents.train import load_agent
     from baselines.policies import OpenLoopPolicy
+
+    load_agent = _load_agent_function()
 
     solution = load_solution()
     policies = [("open loop", OpenLoopPolicy(solution)), ("LQR", lqr_policy())]
@@ -157,32 +200,94 @@ def default_policies(models=(), include_shipped=True, include_margin_lqr=None) -
     return policies
 
 
-def compare(policies, episodes: int = 100, seed: int = 1000, output_dir="outputs/compare", progress: bool = True,
-            plots: bool = True) -> list[dict]:
-    """Run ``policies`` [(label, policy)] on the scenario set; write CSV/Markdown/plots; return the rows."""
+def _load_agent_function():
+    """``agents.load_agent`` where the package exports it, else ``agents.train.load_agent``."""
+    try:
+        from agents import load_agent
+    except ImportError:
+        from agents.train import load_agent
+    return load_agent
+
+
+def check_seeds(seeds) -> list[int]:
+    """The random-gust episode seeds as a list of ints; each must be an integer >= 0, none repeated."""
+    values = list(seeds)
+    bad = [s for s in values if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0]
+    if bad:
+        raise ValueError(f"seeds must be integers >= 0, got {bad[0]!r}")
+    if len(set(values)) != len(values):
+        raise ValueError(f"seeds must not repeat, got {values!r}")
+    return [int(s) for s in values]
+
+
+def seeds_label(seeds) -> str:
+    """``seeds 1000..1099`` for a run of consecutive seeds, else ``N seeds``."""
+    if seeds and list(seeds) == list(range(seeds[0], seeds[0] + len(seeds))):
+        return f"seeds {seeds[0]}..{seeds[-1]}"
+    return f"{len(seeds)} seeds"
+
+
+def resolve_reference(labels, reference: str | None) -> str | None:
+    """The policy label ``reference`` names: itself, else the one label containing it (case-insensitive)."""
+    if reference is None or reference in labels:
+        return reference
+    matches = [label for label in labels if reference.lower() in label.lower()]
+    if len(matches) != 1:
+        found = "matches several" if matches else "matches none"
+        raise ValueError(f"reference {reference!r} {found} of the policies {list(labels)!r}; "
+                         "give a label or a part of exactly one")
+    return matches[0]
+
+
+def compare(policies, episodes: int | None = None, seed: int | None = None, output_dir="outputs/compare",
+            progress: bool = True, plots: bool = True, seeds=None, reference: str | None = None) -> list[dict]:
+    """Run ``policies`` [(label, policy)] on the scenario set; write CSV/Markdown/plots; return the summary rows.
+
+    The random-gust episodes are seeded ``seeds`` (default ``range(1000, 1100)``); ``episodes`` and
+    ``seed`` are the older spelling, ``range(seed, seed + episodes)`` (defaults 100 and 1000), and
+    cannot be combined with ``seeds``. ``reference``: the label (or a unique part of it) that the
+    paired comparison sets every other policy against; ``None``: every pair of policies.
+    """
     from tqdm.auto import tqdm
 
+    if seeds is not None and (episodes is not None or seed is not None):
+        raise ValueError("give either seeds or episodes/seed, not both")
+    if seeds is None:
+        first = 1000 if seed is None else seed
+        seeds = range(first, first + (100 if episodes is None else episodes))
+    seeds = check_seeds(seeds)
+    labels = [label for label, _ in policies]
+    repeated = sorted({label for label in labels if labels.count(label) > 1})
+    if repeated:
+        raise ValueError(f"policy labels must be distinct (the paired comparison matches them), repeated: {repeated}")
+    reference = resolve_reference(labels, reference)
     output_dir = Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
     scenarios = [("paper gusts", [0], {"gusts": "paper"}), ("no gusts", [0], {"gusts": "none"})]
-    if episodes > 0:
-        scenarios.append((f"random gusts (seeds {seed}..{seed + episodes - 1})", list(range(seed, seed + episodes)),
-                          None))
+    if seeds:
+        scenarios.append((f"random gusts ({seeds_label(seeds)})", seeds, None))
     total = len(policies) * sum(len(s) for _, s, _ in scenarios)
     bar = tqdm(total=total, desc="episodes", unit="ep", disable=not progress)
     results: list[EpisodeResults] = []
     try:
         for label, policy in policies:
-            for name, seeds, options in scenarios:
-                results.append(run_episodes(policy, seeds, options, label=label, scenario=name,
+            for name, scenario_seeds, options in scenarios:
+                results.append(run_episodes(policy, scenario_seeds, options, label=label, scenario=name,
                                             record_tips=name == "paper gusts", progress=bar))
     finally:
         bar.close()
     rows = [r.summary() for r in results]
-    write_csv(rows, output_dir / "comparison.csv")
+    write_csv(rows, output_dir / "comparison.csv", COLUMNS)
+    write_csv([row for r in results for row in r.episode_rows()], output_dir / "episodes.csv", EPISODE_COLUMNS)
+    paired = paired_comparisons(results, reference)
+    write_csv(paired, output_dir / "paired.csv", PAIRED_COLUMNS)
     table = markdown_table(rows)
+    paired_table = paired_markdown_table(paired)
     (output_dir / "comparison.md").write_text(table + "\n")
+    (output_dir / "paired.md").write_text(paired_table + "\n")
     print(table)
+    print("\npaired on the same seeds (policy minus reference; 95 % intervals, exact McNemar p):\n")
+    print(paired_table)
     if plots:
         plot_tip_paths([r for r in results if r.scenario == "paper gusts"], output_dir / "tip_paths_paper.png")
         plot_miss_distribution([r for r in results if r.scenario.startswith("random")],
@@ -190,23 +295,84 @@ def compare(policies, episodes: int = 100, seed: int = 1000, output_dir="outputs
     return rows
 
 
-def write_csv(rows, path) -> None:
+def paired_row(result: EpisodeResults, reference: EpisodeResults) -> dict:
+    """``result`` against ``reference`` on the same seeds of one scenario (``PAIRED_COLUMNS``)."""
+    if result.scenario != reference.scenario or not np.array_equal(result.seeds, reference.seeds):
+        raise ValueError(f"paired comparison needs the same scenario and seeds: {result.policy!r} on "
+                         f"{result.scenario!r} against {reference.policy!r} on {reference.scenario!r}")
+    test = mcnemar_exact(result.success, reference.success)
+    cost = paired_difference(result.cost_J, reference.cost_J)
+    miss = paired_difference(result.miss, reference.miss)
+    return {"scenario": result.scenario, "policy": result.policy, "reference": reference.policy,
+            "pairs": test.pairs, "success_rate": float(result.success.mean()),
+            "reference_success_rate": float(reference.success.mean()), "success_diff": test.difference,
+            "policy_only": test.first_only, "reference_only": test.second_only, "mcnemar_p": test.p_value,
+            "cost_J_diff_mean": cost.mean, "cost_J_diff_low": cost.low, "cost_J_diff_high": cost.high,
+            "miss_diff_mean_m": miss.mean, "miss_diff_low_m": miss.low, "miss_diff_high_m": miss.high,
+            "miss_pairs": miss.pairs}
+
+
+def paired_comparisons(results, reference: str | None = None) -> list[dict]:
+    """Paired rows for every scenario with at least two episodes.
+
+    Each policy against the policy labelled ``reference``, or, with ``None``, every later policy
+    against every earlier one (in the order of ``results``).
+    """
+    rows = []
+    scenarios = list(dict.fromkeys(r.scenario for r in results))
+    for scenario in scenarios:
+        group = [r for r in results if r.scenario == scenario]
+        if min(r.success.size for r in group) < 2:
+            continue
+        if reference is None:
+            pairs = [(later, earlier) for earlier, later in itertools.combinations(group, 2)]
+        else:
+            base = [r for r in group if r.policy == reference]
+            if not base:
+                raise ValueError(f"reference {reference!r} is none of the policies {[r.policy for r in group]!r}")
+            pairs = [(r, base[0]) for r in group if r is not base[0]]
+        rows.extend(paired_row(result, base_result) for result, base_result in pairs)
+    return rows
+
+
+def write_csv(rows, path, columns=COLUMNS) -> None:
     with open(path, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=COLUMNS)
+        writer = csv.DictWriter(handle, fieldnames=columns)
         writer.writeheader()
         writer.writerows(rows)
 
 
+def _percent_interval(low: float, high: float) -> str:
+    return f"[{100 * low:.0f}, {100 * high:.0f}]"
+
+
 def markdown_table(rows) -> str:
-    header = ("policy", "scenario", "episodes", "success", "miss mean (m)", "median (m)", "p95 (m)",
+    header = ("policy", "scenario", "episodes", "success [95 % CI]", "miss mean (m)", "median (m)", "p95 (m)",
               "rendezvous time (s)", "effort (s)", "cost J", "µs/decision")
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
         lines.append("| " + " | ".join([
-            r["policy"], r["scenario"], str(r["episodes"]), f"{100 * r['success_rate']:.0f} %",
+            r["policy"], r["scenario"], str(r["episodes"]),
+            f"{100 * r['success_rate']:.0f} % {_percent_interval(r['success_ci_low'], r['success_ci_high'])}",
             f"{r['miss_mean_m']:.2f}", f"{r['miss_median_m']:.2f}", f"{r['miss_p95_m']:.2f}",
             f"{r['rendezvous_time_mean_s']:.2f}", f"{r['effort_mean_s']:.2f}", f"{r['cost_J_mean']:.3f}",
             f"{r['decision_us']:.1f}"]) + " |")
+    return "\n".join(lines)
+
+
+def paired_markdown_table(rows) -> str:
+    header = ("scenario", "policy", "reference", "pairs", "success (policy / reference)", "difference",
+              "discordant (policy only / reference only)", "McNemar p", "Δ cost J [95 % CI]",
+              "Δ miss (m) [95 % CI]")
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in rows:
+        lines.append("| " + " | ".join([
+            r["scenario"], r["policy"], r["reference"], str(r["pairs"]),
+            f"{100 * r['success_rate']:.0f} % / {100 * r['reference_success_rate']:.0f} %",
+            f"{100 * r['success_diff']:+.0f} pp", f"{r['policy_only']} / {r['reference_only']}",
+            f"{r['mcnemar_p']:.3g}",
+            f"{r['cost_J_diff_mean']:+.4f} [{r['cost_J_diff_low']:+.4f}, {r['cost_J_diff_high']:+.4f}]",
+            f"{r['miss_diff_mean_m']:+.2f} [{r['miss_diff_low_m']:+.2f}, {r['miss_diff_high_m']:+.2f}]"]) + " |")
     return "\n".join(lines)
 
 
@@ -251,9 +417,12 @@ def plot_miss_distribution(results, path) -> None:
 
 
 def main(args) -> int:
+    """``towcable compare``: ``args.seeds`` (a range) or ``args.episodes``/``args.seed``, ``args.reference``."""
     policies = default_policies(args.model or (), include_shipped=not args.no_shipped)
-    compare(policies, episodes=args.episodes, seed=args.seed, output_dir=args.output_dir,
+    seeds = getattr(args, "seeds", None)
+    compare(policies, episodes=getattr(args, "episodes", None), seed=getattr(args, "seed", None),
+            seeds=seeds, reference=getattr(args, "reference", None), output_dir=args.output_dir,
             progress=not args.no_progress_bar)
-    print(f"\nwrote {Path(args.output_dir) / 'comparison.csv'}, comparison.md, tip_paths_paper.png, "
-          "miss_distribution.png")
+    print(f"\nwrote {Path(args.output_dir) / 'comparison.csv'}, comparison.md, episodes.csv, paired.csv, paired.md, "
+          "tip_paths_paper.png, miss_distribution.png")
     return 0

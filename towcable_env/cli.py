@@ -4,7 +4,7 @@
     towcable solve                the pseudospectral optimum (the paper's problem, our model)
     towcable track                the optimum through the paper's two gusts, open loop and LQR
     towcable train                PPO or SAC (stable-baselines3) from a zoo-style hyperparameter file
-    towcable compare              every policy on one seeded scenario set: table, CSV, plots
+    towcable compare              every policy on one seeded scenario set: tables, CSV, paired statistics, plots
 """
 from __future__ import annotations
 
@@ -130,7 +130,37 @@ def train(args) -> int:
     return train_main(args)
 
 
+SEED_RANGE_FORM = ("START:STOP, two integers 0 <= START <= STOP (Python slice: START included, STOP excluded), "
+                   "e.g. 1000:1100")
+
+
+def seed_range(text: str) -> range:
+    """``--seeds START:STOP`` as ``range(START, STOP)``; argparse reports anything else with the allowed form."""
+    start, colon, stop = text.partition(":")
+    try:
+        first, last = int(start), int(stop)
+    except ValueError:
+        first = last = None
+    if not colon or first is None or not 0 <= first <= last:
+        raise argparse.ArgumentTypeError(f"invalid seed range {text!r}: expected {SEED_RANGE_FORM}")
+    return range(first, last)
+
+
+def nonnegative_int(text: str) -> int:
+    """An integer >= 0 (argparse type)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}: expected an integer >= 0")
+    return value
+
+
 def compare(args) -> int:
+    if args.seeds is not None and (args.episodes is not None or args.seed is not None):
+        args.parser_error(f"--seeds {args.seeds.start}:{args.seeds.stop} replaces --episodes/--seed; "
+                          "give one or the other")
     from agents.compare import main as compare_main
 
     return compare_main(args)
@@ -185,14 +215,20 @@ def build_parser() -> argparse.ArgumentParser:
     train_parser.add_argument("--no-progress-bar", action="store_true")
     train_parser.set_defaults(run=train)
 
-    compare_parser = commands.add_parser("compare", help="every policy on one seeded scenario set")
-    compare_parser.add_argument("--episodes", type=int, default=100, help="random-gust episodes (default: %(default)s)")
-    compare_parser.add_argument("--seed", type=int, default=1000, help="first seed of them (default: %(default)s)")
+    compare_parser = commands.add_parser("compare", help="every policy on one seeded scenario set, paired statistics")
+    compare_parser.add_argument("--seeds", type=seed_range, default=None, metavar="START:STOP",
+                                help="random-gust episode seeds, range(START, STOP) (default: 1000:1100)")
+    compare_parser.add_argument("--episodes", type=nonnegative_int, default=None,
+                                help="shorthand: --seeds SEED:SEED+EPISODES (default 100 episodes)")
+    compare_parser.add_argument("--seed", type=nonnegative_int, default=None, help="first seed of them (default 1000)")
+    compare_parser.add_argument("--reference", default=None, metavar="LABEL",
+                                help="paired comparison of every policy against this one (its label or a unique part "
+                                     "of it, e.g. LQR or margin); default: every pair")
     compare_parser.add_argument("--model", nargs="*", default=[], help="more SB3 model files (.zip) to compare")
     compare_parser.add_argument("--no-shipped", action="store_true", help="leave out agents/trained/ppo.zip, sac.zip")
     compare_parser.add_argument("--output-dir", default="outputs/compare", help="CSV, Markdown and PNG (default: %(default)s)")
     compare_parser.add_argument("--no-progress-bar", action="store_true")
-    compare_parser.set_defaults(run=compare)
+    compare_parser.set_defaults(run=compare, parser_error=compare_parser.error)
     return parser
 
 
