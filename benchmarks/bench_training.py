@@ -1,0 +1,94 @@
+"""Env steps per second of SB3 PPO and SAC training (collection plus updates) on CableRendezvous-v0
+against the same algorithms and settings on Pendulum-v1, in one run.
+
+    python benchmarks/bench_training.py [--steps 8192] [--n-envs 8] [--algos ppo sac]
+
+Each case times ``model.learn`` over ``--steps`` env steps after a warm-up ``learn`` of
+``--warmup`` steps (the kernel's JIT or cache load, torch's first calls, SAC's
+``learning_starts``), on the CPU with torch and BLAS pinned to one thread. Settings, the
+same for every env: PPO n_steps 256 per env, batch 256, 4 epochs, MlpPolicy 64x64; SAC
+batch 256, train_freq 1, gradient_steps 1, learning_starts 256, buffer 100k, 256x256.
+CableRendezvous-v0 runs in SB3's ``DummyVecEnv`` of single envs (with ``Monitor``, as for
+Pendulum-v1) and in the project's ``SB3CableVecEnv`` (the native vector env, one batch,
+with ``VecMonitor``); no residual. The ratio is against Pendulum-v1 in the same run.
+"""
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import platform  # noqa: E402
+import time  # noqa: E402
+
+import torch  # noqa: E402
+
+import towcable_env  # noqa: E402,F401
+
+ALGO_SETTINGS = {
+    "ppo": dict(n_steps=256, batch_size=256, n_epochs=4, policy_kwargs=dict(net_arch=[64, 64])),
+    "sac": dict(batch_size=256, train_freq=1, gradient_steps=1, learning_starts=256, buffer_size=100_000,
+                policy_kwargs=dict(net_arch=[256, 256])),
+}
+CASES = (("Pendulum-v1", "DummyVecEnv"), ("CableRendezvous-v0", "DummyVecEnv"),
+         ("CableRendezvous-v0", "SB3CableVecEnv (native batch)"))
+
+
+def make_env(env_id: str, vec_env: str, n_envs: int):
+    """``n_envs`` envs of ``env_id``: SB3's DummyVecEnv of Monitor-wrapped single envs, or SB3CableVecEnv."""
+    if vec_env.startswith("SB3CableVecEnv"):
+        from agents.vec_env import make_sb3_vec_env
+
+        return make_sb3_vec_env(n_envs, seed=0)
+    from stable_baselines3.common.env_util import make_vec_env
+
+    return make_vec_env(env_id, n_envs=n_envs, seed=0)
+
+
+def training_rate(algo: str, env, steps: int, warmup: int) -> float:
+    """Env steps per second of ``model.learn`` over ``steps`` env steps, after a ``warmup`` learn."""
+    from stable_baselines3 import PPO, SAC
+
+    cls = {"ppo": PPO, "sac": SAC}[algo]
+    model = cls("MlpPolicy", env, seed=0, device="cpu", verbose=0, **ALGO_SETTINGS[algo])
+    model.learn(warmup, progress_bar=False)
+    before = model.num_timesteps
+    started = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False, progress_bar=False)
+    return (model.num_timesteps - before) / (time.perf_counter() - started)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=8192, help="timed env steps per case (default: %(default)s)")
+    parser.add_argument("--warmup", type=int, default=2048, help="untimed env steps first (default: %(default)s)")
+    parser.add_argument("--n-envs", type=int, default=8, help="envs per vector env (default: %(default)s)")
+    parser.add_argument("--algos", nargs="+", choices=sorted(ALGO_SETTINGS), default=["ppo", "sac"])
+    args = parser.parse_args()
+    for name in ("steps", "warmup", "n_envs"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be an integer >= 1, got {getattr(args, name)}")
+    torch.set_num_threads(1)
+    import stable_baselines3
+
+    print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, "
+          f"torch {torch.__version__} ({torch.get_num_threads()} thread), stable-baselines3 {stable_baselines3.__version__}")
+    print(f"n_envs={args.n_envs}, {args.steps} timed steps after {args.warmup} warm-up steps per case\n")
+    rows = []
+    for algo in args.algos:
+        pendulum = None
+        for env_id, vec_env in CASES:
+            env = make_env(env_id, vec_env, args.n_envs)
+            rate = training_rate(algo, env, args.steps, args.warmup)
+            env.close()
+            pendulum = rate if env_id == "Pendulum-v1" else pendulum
+            rows.append((algo.upper(), env_id, vec_env, rate, rate / pendulum))
+            print(f"  {algo.upper()} {env_id} {vec_env}: {rate:,.0f} steps/s", flush=True)
+    print("\n| algorithm | environment | vector env | steps/s | × Pendulum-v1 |\n|---|---|---|---|---|")
+    for algo, env_id, vec_env, rate, ratio in rows:
+        print(f"| {algo} | {env_id} | {vec_env} | {rate:,.0f} | {ratio:.2f} |")
+
+
+if __name__ == "__main__":
+    main()
