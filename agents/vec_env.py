@@ -39,9 +39,8 @@ class SB3CableVecEnv(VecEnv):
     """
 
     def __init__(self, num_envs: int = 8, env_kwargs: dict | None = None, base_policy=None,
-                 residual_scale: float = 0.2, max_episode_steps: int = 600, terminal_miss_weight: float = 0.0):
-        self.venv = CableRendezvousVectorEnv(num_envs=num_envs, max_episode_steps=max_episode_steps,
-                                             **(env_kwargs or {}))
+                 residual_scale: float = 0.2, terminal_miss_weight: float = 0.0):
+        self.venv = CableRendezvousVectorEnv(num_envs=num_envs, **(env_kwargs or {}))
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self.env_kwargs = dict(env_kwargs or {})
         self.base_policy = base_policy

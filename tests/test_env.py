@@ -14,7 +14,7 @@ from towcable_env.model import (
     ACCELERATION_SCALE, CONTROL_BOUNDS, INITIAL_STATE, TIME_SCALE, state_derivative, tip_position, tip_velocity,
 )
 from towcable_env.observation import observation_from_state, state_from_observation
-from towcable_env.reward import RewardWeights, step_reward
+from towcable_env.reward import RewardWeights, shaping_potential, step_reward, terminal_reward
 
 ZERO = np.zeros(3, dtype=np.float32)
 
@@ -41,17 +41,20 @@ def test_gymnasium_and_sb3_checkers_pass_without_warnings():
         sb3_check_env(gym.make("CableRendezvous-v0"))
 
 
-def test_module_prefixed_id_works():
+def test_module_prefixed_id_works_and_the_env_keeps_its_own_time_limit():
     env = gym.make("towcable_env:CableRendezvous-v0")
-    assert env.spec.max_episode_steps == 600
+    assert env.spec.max_episode_steps is None  # no TimeLimit wrapper: the env ends at its time_limit
+    assert env.unwrapped.config.time_limit == 60.0
 
 
 def test_spaces():
     env = gym.make("CableRendezvous-v0")
     assert env.action_space == gym.spaces.Box(-1, 1, (3,), np.float32)
-    assert env.observation_space.shape == (13,) and env.observation_space.dtype == np.float32
+    assert env.observation_space.shape == (17,) and env.observation_space.dtype == np.float32
     observation, _ = env.reset(seed=0)
-    np.testing.assert_allclose(observation, [0, 0, 0, 0, 0.5, 1, 0, 0, 0, 0, 2.0, -0.5, 0], atol=1e-7)
+    # The tip hangs still, 500 m up: "impact" 60 s away (the cap), 65 m/s * 60 s downrange of the tip.
+    expected = [0, 0, 0, 0, 0.5, 1, 0, 0, 0, 0, 2.0, -0.5, 0, 1.0, 0.0, (2000 - 65 * 60) / 1000, 60 / TIME_SCALE]
+    np.testing.assert_allclose(observation, expected, atol=1e-6)
 
 
 @pytest.mark.parametrize("action, match", [
@@ -82,6 +85,11 @@ def test_out_of_range_actions_are_clipped():
     ({"randomize_target": {"y": (0, 1)}}, "unknown keys.*allowed"),
     ({"randomize_physics": {"drag_scale": (2.0, 1.0)}}, "low <= high"),
     ({"success_bonus": -1.0}, "success_bonus"),
+    ({"gamma": 1.5}, "gamma"),
+    ({"precision_scale": 0.0}, "precision_scale"),
+    ({"miss_weight": 10.0}, "unknown keyword argument.*allowed"),
+    ({"time_limit": 0.01}, "time_limit"),
+    ({"time_limit": float("nan")}, "time_limit"),
     ({"params": {"gravity": -9.81}}, "gravity"),
     ({"gust_shape": "square"}, "shape"),
 ])
@@ -149,10 +157,18 @@ def test_paper_gusts_push_the_aircraft_and_show_in_info():
     np.testing.assert_allclose(state[5:7], [65 + wind[0], wind[1]], atol=1e-9)
 
 
-def test_time_limit_truncates_at_60_s():
-    env = gym.make("CableRendezvous-v0", gusts="none")
-    _, rewards, infos = run(env, [ZERO] * 700)
-    assert len(rewards) == 600 and infos[-1]["time"] == pytest.approx(60.0)
+@pytest.mark.parametrize("control_period, steps", [(0.1, 600), (0.5, 120)])
+def test_time_limit_ends_the_episode_at_60_s_with_the_failure_penalty(control_period, steps):
+    env = gym.make("CableRendezvous-v0", gusts="none", control_period=control_period)
+    env.reset(seed=0)
+    for step in range(1, steps + 1):
+        _, reward, terminated, truncated, info = env.step(ZERO)
+        assert not truncated
+        if terminated:
+            break
+    assert step == steps and info["time"] == pytest.approx(60.0)
+    assert info["termination_reason"] == "time_limit" and not info["is_success"]
+    assert reward < -RewardWeights().failure_penalty + 0.1  # the penalty, and a small shaping term
 
 
 def test_aircraft_too_low_terminates():
@@ -169,7 +185,15 @@ def test_reeling_in_terminates_on_the_cable_limit():
     env = gym.make("CableRendezvous-v0", gusts="none")
     _, rewards, infos = run(env, [np.array([0, 0, -1], dtype=np.float32)] * 200)
     assert infos[-1]["termination_reason"] == "cable_too_short"
-    assert rewards[-1] < -10 + 1  # the crash penalty
+    # The failure penalty and the time cost of the rest of the time limit, besides the step's cost and shaping.
+    weights = RewardWeights()
+    remaining = (60.0 - infos[-1]["time"]) / TIME_SCALE
+    before, after = (shaping_potential(*(np.array([2000.0, -1500.0]) - info["tip_position"]), weights.as_tuple())
+                     for info in infos[-2:])
+    cost = infos[-1]["cost_J"] - infos[-2]["cost_J"]
+    assert rewards[-1] == pytest.approx(
+        -cost + weights.gamma * after - before - weights.failure_penalty - remaining, rel=1e-9)
+    assert remaining > 2.0
 
 
 def _touchdown_start(offset):
@@ -208,22 +232,39 @@ def test_rendezvous_is_a_success_with_the_bonus():
     start[0] -= speed[0] * 2.0 / -speed[1]
     _, rewards, infos = run(env, [ZERO] * 5, options={"initial_state": start})
     assert infos[-1]["is_success"] and infos[-1]["miss_distance"] < 1.0
-    assert rewards[-1] > 9.0
+    weights = RewardWeights()
+    assert rewards[-1] > weights.success_bonus + weights.precision_bonus + weights.approach_bonus - 1.0
 
 
 def test_step_reward_terms():
-    weights = RewardWeights(cost_weight=2.0, shaping_weight=3.0, success_bonus=7.0, miss_weight=5.0,
-                            crash_penalty=11.0).as_tuple()
-    assert step_reward(0.1, 1000.0, 900.0, False, False, False, 0.0, weights) == pytest.approx(-0.2 + 0.3)
-    assert step_reward(0.0, 10.0, 0.0, True, True, False, 1.0, weights) == pytest.approx(0.03 + 7.0)
-    assert step_reward(0.0, 0.0, 0.0, True, False, False, 200.0, weights) == pytest.approx(-1.0)
-    assert step_reward(0.0, 0.0, 0.0, False, False, True, 1000.0, weights) == pytest.approx(-5.0 - 11.0)
+    weights = RewardWeights(cost_weight=2.0, shaping_weight=3.0, shaping_vertical_weight=2.0, gamma=0.5,
+                            success_bonus=7.0, precision_bonus=4.0, precision_scale=10.0, approach_bonus=6.0,
+                            approach_scale=100.0, failure_penalty=11.0).as_tuple()
+    assert shaping_potential(300.0, -200.0, weights) == pytest.approx(-3.0 * 0.5)  # sqrt(300^2 + 400^2) = 500 m
+    assert step_reward(0.1, -2.0, -1.0, False, False, False, 0.0, 1.0, weights) == pytest.approx(-0.2 - 0.5 + 2.0)
+    assert terminal_reward(True, True, 10.0, weights) == pytest.approx(7.0 + 4.0 * np.exp(-1.0) + 6.0 * np.exp(-0.1))
+    assert terminal_reward(True, False, 10.0, weights) == pytest.approx(4.0 * np.exp(-1.0) + 6.0 * np.exp(-0.1))
+    assert terminal_reward(False, False, 10.0, weights) == -11.0
+    # A touchdown: its terminal terms, no charge for the time left.
+    assert step_reward(0.0, 0.0, 0.0, True, True, True, 10.0, 3.0, weights) == pytest.approx(
+        terminal_reward(True, True, 10.0, weights))
+    # Any other end: the penalty and the time cost of the time left to the limit.
+    assert step_reward(0.0, 0.0, 0.0, True, False, False, 500.0, 3.0, weights) == pytest.approx(-11.0 - 2.0 * 3.0)
 
 
-def test_shaping_telescopes_over_an_episode():
-    env = CableRendezvousEnv(gusts="none", cost_weight=0.0, shaping_weight=1.0, miss_weight=0.0, crash_penalty=0.0)
+@pytest.mark.parametrize("gamma", [1.0, 0.99])
+def test_shaping_telescopes_over_an_episode_at_its_discount(gamma):
+    env = CableRendezvousEnv(gusts="none", cost_weight=0.0, shaping_weight=1.0, gamma=gamma, success_bonus=0.0,
+                             precision_bonus=0.0, approach_bonus=0.0, failure_penalty=0.0)
     _, rewards, infos = run(env, [np.array([0.2, -0.5, 0.3], dtype=np.float32)] * 80)
-    assert rewards.sum() == pytest.approx((infos[0]["distance_to_target"] - infos[-1]["distance_to_target"]) / 1000)
+    weights = env.config.reward_weights.as_tuple()
+
+    def potential(info):
+        return shaping_potential(*(np.array([2000.0, -1500.0]) - info["tip_position"]), weights)
+
+    discounted = sum(gamma**k * r for k, r in enumerate(rewards))
+    assert len(rewards) == 80
+    assert discounted == pytest.approx(gamma ** len(rewards) * potential(infos[-1]) - potential(infos[0]), rel=1e-9)
 
 
 def test_randomization_stays_in_its_documented_ranges():

@@ -14,7 +14,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 import towcable_env  # noqa: F401  (registers the ids)
 from baselines.policies import BaselinePolicy, LQRPolicy, OpenLoopPolicy
 from towcable_env import model
-from towcable_env.observation import observation_from_state
+from towcable_env.observation import OBSERVATION_DIM, observation_from_state
 
 
 def fly(policy, gusts: str) -> dict:
@@ -90,7 +90,7 @@ def test_predict_shapes_dtype_and_bounds(kind, solution, tracker):
         with pytest.raises(ValueError, match="observation must have shape"):
             policy.predict(bad)
     with pytest.raises(ValueError, match="finite"):
-        policy.predict(np.full(13, np.nan, dtype=np.float32))
+        policy.predict(np.full(OBSERVATION_DIM, np.nan, dtype=np.float32))
 
 
 def test_open_loop_action_is_the_period_mean_of_the_nominal_control(solution):

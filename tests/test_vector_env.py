@@ -18,8 +18,8 @@ def test_make_vec_builds_the_native_vector_env():
     envs = make_vec(8)
     assert isinstance(envs.unwrapped, CableRendezvousVectorEnv)
     assert envs.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
-    assert envs.observation_space.shape == (8, 13) and envs.action_space.shape == (8, 3)
-    assert envs.unwrapped.max_episode_steps == 600
+    assert envs.observation_space.shape == (8, 17) and envs.action_space.shape == (8, 3)
+    assert envs.unwrapped.config.time_limit == 60.0
 
 
 def test_vector_sub_envs_follow_single_envs_exactly_through_autoresets():
@@ -28,8 +28,8 @@ def test_vector_sub_envs_follow_single_envs_exactly_through_autoresets():
     rng = np.random.default_rng(0)
     # Dive and reel: episodes end at different times, then autoreset.
     actions = np.clip(rng.normal([0.0, -0.6, 0.4], 0.5, (steps, num_envs, 3)), -1, 1).astype(np.float32)
-    envs = make_vec(num_envs, max_episode_steps=120, **KWARGS)
-    singles = [gym.make("CableRendezvous-v0", max_episode_steps=120, **KWARGS) for _ in range(num_envs)]
+    envs = make_vec(num_envs, time_limit=12.0, **KWARGS)
+    singles = [gym.make("CableRendezvous-v0", time_limit=12.0, **KWARGS) for _ in range(num_envs)]
 
     vector_observation, _ = envs.reset(seed=seed)
     single_done = [False] * num_envs
@@ -55,6 +55,43 @@ def test_vector_sub_envs_follow_single_envs_exactly_through_autoresets():
             if "miss_distance" in info:
                 assert infos["_miss_distance"][i] and infos["miss_distance"][i] == info["miss_distance"]
     assert ends >= 2 * num_envs  # the comparison went through autoresets
+
+
+def _assert_same_infos(native, sync):
+    assert set(native) == set(sync)
+    for key in sync:
+        assert native[key].dtype == sync[key].dtype, key
+        np.testing.assert_array_equal(native[key], sync[key], err_msg=key)
+
+
+def test_native_vector_env_equals_sync_vector_env_with_reset_options():
+    """Observations, rewards, flags and infos of the native env = SyncVectorEnv's, through autoresets.
+
+    The reset options apply to the first episodes only (SyncVectorEnv's autoreset calls
+    ``reset()`` without them); the time limit ends episodes as ``terminated``.
+    """
+    num_envs, seed, kwargs = 4, 3, dict(time_limit=3.0, **KWARGS)
+    options = {"gusts": "paper", "target": [1800.0, -1500.0]}
+    native = make_vec(num_envs, **kwargs)
+    sync = gym.make_vec("CableRendezvous-v0", num_envs=num_envs, vectorization_mode="sync", **kwargs)
+    native_observation, native_info = native.reset(seed=seed, options=options)
+    sync_observation, sync_info = sync.reset(seed=seed, options=options)
+    np.testing.assert_array_equal(native_observation, sync_observation)
+    _assert_same_infos(native_info, sync_info)
+    rng = np.random.default_rng(2)
+    ends, targets = 0, set()
+    for _ in range(200):
+        # Dives, reel-outs and level flight: episodes end by touchdown, crash and the time limit.
+        actions = np.clip(rng.normal([0.0, -0.5, 0.5], 0.8, (num_envs, 3)), -1, 1).astype(np.float32)
+        native_step, sync_step = native.step(actions), sync.step(actions)
+        for native_part, sync_part in zip(native_step[:4], sync_step[:4]):
+            assert native_part.dtype == sync_part.dtype
+            np.testing.assert_array_equal(native_part, sync_part)
+        _assert_same_infos(native_step[4], sync_step[4])
+        ends += int((native_step[2] | native_step[3]).sum())
+        targets.update(float(env.unwrapped.scenario.target[0]) for env in sync.envs)
+    assert ends >= 10
+    assert len(targets) > 1  # the autoresets drew new targets instead of re-applying the reset's
 
 
 def test_vector_actions_are_validated():

@@ -21,12 +21,11 @@ __all__ = [
     "state_from_observation", "tip_position",
 ]
 
-MAX_EPISODE_STEPS = 600  # 60 s at the default 0.1 s control period
-
+# No max_episode_steps: the environment ends its episodes itself at its `time_limit` (60 s by default,
+# whatever the control period), with the penalty of an end without touchdown (see the env's docstring).
 if "CableRendezvous-v0" not in registry:
     register(
         id="CableRendezvous-v0",
         entry_point="towcable_env.env:CableRendezvousEnv",
         vector_entry_point="towcable_env.vector_env:CableRendezvousVectorEnv",
-        max_episode_steps=MAX_EPISODE_STEPS,
     )

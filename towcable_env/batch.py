@@ -35,7 +35,7 @@ class EpisodeBatch:
         self.cost = np.zeros(n)
         self.scenarios: list[Scenario | None] = [None] * n
         self.limits = np.array([GROUND_HEIGHT, MIN_ALTITUDE, MAX_CLIMB_ACCELERATION, *CABLE_LENGTH_RANGE,
-                                config.capture_radius])
+                                config.capture_radius, config.time_limit])
         self.weights = config.reward_weights.as_tuple()
         # Outputs of the last step.
         self.observations = np.zeros((n, OBSERVATION_DIM), dtype=np.float32)
@@ -103,20 +103,25 @@ class EpisodeBatch:
         return info
 
     def infos(self) -> dict:
-        """The ``info`` of every row, as arrays (the vector environment's).
+        """The ``info`` of every row, as arrays, laid out as ``SyncVectorEnv`` lays out single infos.
 
-        ``miss_distance`` is set where an episode ended, as ``_miss_distance`` marks
-        (Gymnasium's convention for entries that only some rows have).
+        Every key ``k`` comes with its mask ``_k`` (Gymnasium's convention);
+        ``miss_distance`` is present only where an episode ended, and absent when none did.
         """
+        n = self.times.size
+        every = np.ones(n, dtype=np.bool_)
         ended = self.reasons != kernel.RUNNING
-        return {
+        infos = {
             "time": self.times.copy(),
             "tip_position": self.tips[:, :2].copy(),
             "distance_to_target": self.distances.copy(),
-            "miss_distance": np.where(ended, self.miss_distances, 0.0),
-            "_miss_distance": ended,
             "is_success": self.successes.copy(),
             "cost_J": self.cost.copy(),
             "wind": self.winds.copy(),
             "termination_reason": _REASON_NAMES[self.reasons],
         }
+        infos = {key: value for name, array in infos.items() for key, value in ((name, array), ("_" + name, every.copy()))}
+        if ended.any():
+            infos["miss_distance"] = np.where(ended, self.miss_distances, 0.0)
+            infos["_miss_distance"] = ended
+        return infos

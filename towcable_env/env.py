@@ -52,31 +52,44 @@ class CableRendezvousEnv(gym.Env):
 
     ## Observation Space
 
-    `Box((13,), float32)`, each entry of order one (`towcable_env.observation`;
-    `state_from_observation` converts back to SI state, time and target):
+    `Box((17,), float32)`, each entry of order one (`towcable_env.observation`;
+    `state_from_observation` converts entries 0-12 back to SI state, time and target):
 
-    | Num | Observation                          | Scale         |
-    |-----|--------------------------------------|---------------|
-    | 0-1 | aircraft position `x, y`             | 1000 m        |
-    | 2-3 | link angles `theta1, theta2`         | rad           |
-    | 4   | upper-link length `l`                | 1000 m        |
-    | 5-6 | aircraft velocity `xd, yd`           | 65 m/s        |
-    | 7-8 | link rates `theta1d, theta2d`        | 0.065 rad/s   |
-    | 9   | reel rate `ld`                       | 65 m/s        |
-    | 10-11 | target minus tip `(dx, dy)`        | 1000 m        |
-    | 12  | elapsed time                         | 15.38 s       |
+    | Num   | Observation                                    | Scale         |
+    |-------|------------------------------------------------|---------------|
+    | 0-1   | aircraft position `x, y`                       | 1000 m        |
+    | 2-3   | link angles `theta1, theta2`                   | rad           |
+    | 4     | upper-link length `l`                          | 1000 m        |
+    | 5-6   | aircraft velocity `xd, yd`                     | 65 m/s        |
+    | 7-8   | link rates `theta1d, theta2d`                  | 0.065 rad/s   |
+    | 9     | reel rate `ld`                                 | 65 m/s        |
+    | 10-11 | target minus tip `(dx, dy)`                    | 1000 m        |
+    | 12    | elapsed time                                   | 15.38 s       |
+    | 13-14 | tip velocity `(vx, vy)`                        | 65 m/s        |
+    | 15    | target minus predicted impact point, along `x` | 1000 m        |
+    | 16    | predicted time to impact                       | 15.38 s       |
 
-    The wind is not observed; `info["wind"]` reports it.
+    Entries 13-16 are computed from the state: where the tip would meet the
+    ground if it kept its velocity, `tau = h / max(-vy, 1 m/s)` from its height
+    `h`, capped at 60 s; they are clipped to their bounds. The wind is not
+    observed; `info["wind"]` reports it.
 
     ## Rewards
 
-    `towcable_env.reward.step_reward`, one function: per step minus `cost_weight`
-    times the step's share of the paper's cost (non-dimensional duration plus half
-    the squared non-dimensional control times that duration), plus
-    `shaping_weight` times the decrease of the tip-to-target distance (per 1000 m,
-    potential-based); at touchdown `success_bonus` for a rendezvous, else minus
-    `miss_weight` times the miss distance (per 1000 m); an end without touchdown
-    also costs `crash_penalty`.
+    `towcable_env.reward.step_reward`, one function. Per step: minus `cost_weight`
+    times the step's share of the paper's cost J (non-dimensional duration plus
+    half the squared non-dimensional control times that duration), plus the
+    potential-based shaping `gamma * phi(s') - phi(s)` with
+    `phi = -shaping_weight * sqrt(dx^2 + (shaping_vertical_weight * dy)^2) / 1000 m`.
+    With `gamma` the agent's discount the shaping adds `gamma^T phi(s_T) - phi(s_0)`
+    to the discounted return whatever the path, so it never pays for lingering.
+    At a touchdown: `success_bonus` on a rendezvous, plus
+    `precision_bonus * exp(-miss / precision_scale) + approach_bonus * exp(-miss / approach_scale)`
+    for any miss. Any other end (the time limit included) costs `failure_penalty`
+    plus the time cost of the time left to the limit, so that ending early never
+    saves what a touchdown pays. With the defaults, on scripted episodes, the
+    return is 52.3 for a 0 m miss, 49.8 (4 m), 38.8 (6 m), 30.8 (50 m),
+    28.2 (300 m) and 3.9 for a time-out (`python -m baselines.reward_table`).
 
     ## Starting State
 
@@ -96,8 +109,14 @@ class CableRendezvousEnv(gym.Env):
     `yd^2 / (2 * 7.5 m/s^2)` when descending at least 100 m); when the aircraft
     falls below 100 m above the ground; when the upper link leaves [10 m, 3000 m];
     when the state stops being finite; or when an observation would leave the
-    observation space. `info["termination_reason"]` says which. Truncated after
-    60 s (600 steps) by Gymnasium's `TimeLimit`.
+    observation space; and at `time_limit` (60 s, whatever the control period),
+    with the penalty of an end without touchdown. `info["termination_reason"]`
+    says which (`touchdown`, `aircraft_too_low`, `cable_too_short`,
+    `cable_too_long`, `non_finite_state`, `out_of_bounds`, `time_limit`). The time
+    limit is reported as `terminated`, not `truncated`: the elapsed time is
+    observed, so the limit is part of the task (Pardo et al., "Time Limits in
+    Reinforcement Learning", 2018) and a value estimate must not bootstrap past
+    it. No `TimeLimit` wrapper is registered: the environment never truncates.
 
     `info`: `time`, `tip_position`, `distance_to_target`, `miss_distance` (once the
     episode has ended), `is_success`, `cost_J` (the paper's cost so
@@ -116,8 +135,12 @@ class CableRendezvousEnv(gym.Env):
       (0.9-1.1).
     - `params`: a `CableParams` or a dict of its fields (paper Table 1 by default).
     - `control_period`: 0.1 s, each action held that long (two RK4 steps).
-    - Reward weights: `cost_weight=1`, `shaping_weight=10`, `success_bonus=10`,
-      `miss_weight=10`, `crash_penalty=10`.
+    - `time_limit`: 60 s.
+    - Reward weights (`towcable_env.reward.RewardWeights`): `cost_weight=1`,
+      `shaping_weight=10`, `shaping_vertical_weight=2.5`, `gamma=0.999` (set it to
+      the agent's discount), `success_bonus=10`, `precision_bonus=10`,
+      `precision_scale=15` m, `approach_bonus=5`, `approach_scale=100` m,
+      `failure_penalty=5`.
     - `render_mode`: `"human"` or `"rgb_array"`.
 
     Unknown keyword arguments or out-of-range values raise `ValueError`.
@@ -131,7 +154,9 @@ class CableRendezvousEnv(gym.Env):
 
     ## Version History
 
-    * v0: Initial version.
+    * v0: Initial version (unreleased; changed in place before any release: the
+      reward graded inside the last 100 m, shaping at the agent's discount, the
+      time limit a terminal end with a penalty, observation entries 13-16).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}

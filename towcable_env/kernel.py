@@ -20,19 +20,28 @@ import numpy as np
 from .integrator import _wind_and_rate, rk4_step_batch
 from .jit import cached_njit
 from .model import ACCELERATION_SCALE, CONTROL_BOUNDS, TIME_SCALE, tip_kinematics_math
-from .observation import OBSERVATION_HIGH, OBSERVATION_LOW, observation_entries
-from .reward import step_reward
+from .observation import FEATURE_START, OBSERVATION_DIM, OBSERVATION_HIGH, OBSERVATION_LOW, impact_prediction, observation_entries
+from .reward import shaping_potential, step_reward, terminal_reward
 
 #: Why an episode ended (``info["termination_reason"]``); index = code.
-TERMINATION_REASONS = ("", "touchdown", "aircraft_too_low", "cable_too_short", "cable_too_long", "non_finite_state", "out_of_bounds")
-RUNNING, TOUCHDOWN, AIRCRAFT_TOO_LOW, CABLE_TOO_SHORT, CABLE_TOO_LONG, NON_FINITE, OUT_OF_BOUNDS = range(7)
+TERMINATION_REASONS = ("", "touchdown", "aircraft_too_low", "cable_too_short", "cable_too_long", "non_finite_state",
+                       "out_of_bounds", "time_limit")
+RUNNING, TOUCHDOWN, AIRCRAFT_TOO_LOW, CABLE_TOO_SHORT, CABLE_TOO_LONG, NON_FINITE, OUT_OF_BOUNDS, TIME_LIMIT = range(8)
 
 #: Limits of the episode, in the order of the ``limits`` vector the kernel takes.
-LIMIT_NAMES = ("ground_height", "min_altitude", "max_climb_acceleration", "min_cable_length", "max_cable_length", "capture_radius")
+LIMIT_NAMES = ("ground_height", "min_altitude", "max_climb_acceleration", "min_cable_length", "max_cable_length",
+               "capture_radius", "time_limit")
+
+
+def _bind(function, **callees):
+    """``function`` compiled with the named module-level callees replaced by compiled ones."""
+    return numba.njit(type(function)(function.__code__, {**function.__globals__, **callees}))
+
 
 _tip_kinematics = numba.njit(tip_kinematics_math)
-_observation_entries = numba.njit(observation_entries)
-_step_reward = numba.njit(step_reward)
+_observation_entries = _bind(observation_entries, impact_prediction=numba.njit(impact_prediction))
+_shaping_potential = numba.njit(shaping_potential)
+_step_reward = _bind(step_reward, terminal_reward=numba.njit(terminal_reward))
 
 
 @numba.njit
@@ -76,9 +85,20 @@ def start_rows(rows, states, targets, gust_rows, gust_codes, params, tips, dista
         distances[i] = math.sqrt((targets[i, 0] - x) ** 2 + (targets[i, 1] - y) ** 2)
         wx, wy, _, _ = _wind_and_rate(0.0, gust_rows[i], gust_codes[i], 0.0)
         winds[i, 0], winds[i, 1] = wx, wy
-        entries = _observation_entries(states[i], 0.0, (x, y), targets[i])
-        for j in range(13):
-            observations[i, j] = entries[j]
+        _write_observation(observations[i], _observation_entries(states[i], 0.0, (x, y, vx, vy), targets[i]))
+
+
+@numba.njit
+def _write_observation(row, entries):
+    """Write ``entries`` into ``row``, clipped to the bounds; True if a state entry (0-12) was outside them."""
+    outside = False
+    for j in range(OBSERVATION_DIM):
+        value = entries[j]
+        if value < OBSERVATION_LOW[j] or value > OBSERVATION_HIGH[j]:
+            outside = outside or j < FEATURE_START
+            value = min(max(value, OBSERVATION_LOW[j]), OBSERVATION_HIGH[j])
+        row[j] = value
+    return outside
 
 
 @cached_njit()
@@ -89,15 +109,15 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
     ``states`` (n, 10) and ``tips`` (n, 4, tip position and velocity, as
     :func:`start_rows` gives them) are updated; ``actions`` are the agent's
     actions in [-1, 1] (clipped here); ``times`` the start times of the step.
-    Outputs: ``observations`` (n, 13) float32, ``rewards``,
+    Outputs: ``observations`` (n, 17) float32, ``rewards``,
     ``reasons`` (code into :data:`TERMINATION_REASONS`, 0 while running),
     ``successes`` (touchdown within the capture radius, the aircraft able to pull out
     at that instant), ``miss_distances`` (m, at touchdown or at any other end),
     ``cost_increments`` (the step's share of the paper's cost J), ``distances``
     (tip to target, m) and ``winds`` (n, 2) at the end of the step.
     """
-    ground, min_altitude, max_climb, min_length, max_length, capture_radius = (
-        limits[0], limits[1], limits[2], limits[3], limits[4], limits[5])
+    ground, min_altitude, max_climb, min_length, max_length, capture_radius, time_limit = (
+        limits[0], limits[1], limits[2], limits[3], limits[4], limits[5], limits[6])
     n = states.shape[0]
     controls = np.empty((n, 3))
     for i in range(n):
@@ -110,7 +130,7 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
         l2 = params[i, 3]
         target = targets[i]
         x0, y0, vx0, vy0 = tips[i, 0], tips[i, 1], tips[i, 2], tips[i, 3]
-        distance_before = math.sqrt((target[0] - x0) ** 2 + (target[1] - y0) ** 2)
+        potential_before = _shaping_potential(target[0] - x0, target[1] - y0, weights)
         effort = 0.0
         for j in range(3):
             effort += (controls[i, j] / ACCELERATION_SCALE) ** 2
@@ -127,6 +147,7 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
         distance_after = math.sqrt((target[0] - x1) ** 2 + (target[1] - y1) ** 2)
         reason = RUNNING
         miss = distance_after
+        end_time = times[i] + period
         # The aircraft's height and climb rate where the step ends, or where the tip crosses the ground.
         aircraft_y, aircraft_yd = state[1], state[6]
         if not finite:
@@ -141,6 +162,7 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
             # and climb rate there from the cubic through both ends of the step.
             aircraft_y = _hermite(s, before[i, 1], before[i, 6], state[1], state[6], period)
             aircraft_yd = _hermite_rate(s, before[i, 1], before[i, 6], state[1], state[6], period)
+            end_time = times[i] + s * period
         elif state[1] - ground < min_altitude:
             reason = AIRCRAFT_TOO_LOW
         elif state[4] < min_length:
@@ -148,14 +170,11 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
         elif state[4] > max_length:
             reason = CABLE_TOO_LONG
 
-        entries = _observation_entries(state, times[i] + period, (x1, y1), target)
-        for j in range(13):
-            value = entries[j]
-            if value < OBSERVATION_LOW[j] or value > OBSERVATION_HIGH[j]:
-                if reason == RUNNING:
-                    reason = OUT_OF_BOUNDS
-                value = min(max(value, OBSERVATION_LOW[j]), OBSERVATION_HIGH[j])
-            observations[i, j] = value
+        entries = _observation_entries(state, times[i] + period, (x1, y1, vx1, vy1), target)
+        if _write_observation(observations[i], entries) and reason == RUNNING:
+            reason = OUT_OF_BOUNDS
+        if reason == RUNNING and times[i] + 1.5 * period > time_limit:  # the last step of the time limit
+            reason = TIME_LIMIT
 
         descent = min(aircraft_yd, 0.0)
         can_pull_out = aircraft_y - ground - descent * descent / (2.0 * max_climb) >= min_altitude
@@ -163,10 +182,12 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
         successes[i] = success
         miss_distances[i] = miss
         distances[i] = distance_after
-        end_time = times[i] + period
-        wx, wy, _, _ = _wind_and_rate(end_time, gust_rows[i], gust_codes[i], end_time)
+        step_end = times[i] + period
+        wx, wy, _, _ = _wind_and_rate(step_end, gust_rows[i], gust_codes[i], step_end)
         winds[i, 0], winds[i, 1] = wx, wy
         reasons[i] = reason
-        rewards[i] = _step_reward(cost_increments[i], distance_before, distance_after, reason == TOUCHDOWN,
-                                  success, reason > TOUCHDOWN, miss, weights)
+        potential_after = _shaping_potential(target[0] - x1, target[1] - y1, weights)
+        remaining = max(time_limit - end_time, 0.0) / TIME_SCALE
+        rewards[i] = _step_reward(cost_increments[i], potential_before, potential_after, reason != RUNNING,
+                                  reason == TOUCHDOWN, success, miss, remaining, weights)
 

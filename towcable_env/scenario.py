@@ -60,12 +60,13 @@ class EnvConfig:
     randomize_physics: dict | None = None
     params: CableParams = DEFAULT_PARAMS
     control_period: float = 0.1
+    time_limit: float = 60.0
     reward_weights: RewardWeights = RewardWeights()
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> "EnvConfig":
         allowed = ("gusts", "gust_shape", "gust_sampler", "capture_radius", "randomize_target",
-                   "randomize_initial_state", "randomize_physics", "params", "control_period",
+                   "randomize_initial_state", "randomize_physics", "params", "control_period", "time_limit",
                    *RewardWeights.__dataclass_fields__)
         unknown = sorted(set(kwargs) - set(allowed))
         if unknown:
@@ -88,6 +89,9 @@ class EnvConfig:
         control_period = float(kwargs.get("control_period", 0.1))
         if not (math.isfinite(control_period) and 0.005 <= control_period <= 1.0):
             raise ValueError(f"control_period must be within [0.005, 1.0] s, got {control_period!r}")
+        time_limit = float(kwargs.get("time_limit", 60.0))
+        if not (math.isfinite(time_limit) and control_period <= time_limit <= 600.0):
+            raise ValueError(f"time_limit must be within [control_period, 600] s, got {time_limit!r}")
         params = kwargs.get("params", DEFAULT_PARAMS)
         if isinstance(params, Mapping):
             params = CableParams(**params)
@@ -104,6 +108,7 @@ class EnvConfig:
             randomize_physics=_ranges("randomize_physics", kwargs.get("randomize_physics"), PHYSICS_RANGES),
             params=params,
             control_period=control_period,
+            time_limit=time_limit,
             reward_weights=weights,
         )
 

@@ -29,12 +29,12 @@ from .scenario import EnvConfig, sample_scenario
 class CableRendezvousVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`~towcable_env.env.CableRendezvousEnv` in one batch.
 
-    Arguments are the single environment's, plus ``num_envs`` and
-    ``max_episode_steps`` (600 by default; the truncation the single environment
-    gets from ``TimeLimit``). Autoreset is ``NEXT_STEP``: the step after an
-    episode ends resets that sub-environment, ignores its action and returns its
-    first observation with reward 0. ``info`` holds an array per key, for every
-    sub-environment; ``miss_distance`` is marked by ``_miss_distance``.
+    Arguments are the single environment's, plus ``num_envs``. Autoreset is
+    ``NEXT_STEP``: the step after an episode ends resets that sub-environment
+    (without the options of the last ``reset`` call, as ``SyncVectorEnv``),
+    ignores its action and returns its first observation with reward 0.
+    ``info`` holds an array per key and its mask ``_key``, laid out as
+    ``SyncVectorEnv`` lays out the single environments' infos.
     Rendering (``"rgb_array"``) draws the first sub-environment.
     """
 
@@ -44,15 +44,12 @@ class CableRendezvousVectorEnv(VectorEnv):
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
 
-    def __init__(self, num_envs: int = 1, max_episode_steps: int = 600, render_mode: str | None = None, **kwargs: Any):
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, **kwargs: Any):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1:
-            raise ValueError(f"max_episode_steps must be an integer >= 1, got {max_episode_steps!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.num_envs = int(num_envs)
-        self.max_episode_steps = int(max_episode_steps)
         self.render_mode = render_mode
         self.config = EnvConfig.from_kwargs(**kwargs)
         self.single_action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
@@ -61,7 +58,6 @@ class CableRendezvousVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._batch = EpisodeBatch(self.num_envs, self.config)
         self._generators = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
-        self._options: dict | None = None
         self._done = np.zeros(self.num_envs, dtype=np.bool_)
         self._started = False
         self._renderer = None
@@ -86,8 +82,7 @@ class CableRendezvousVectorEnv(VectorEnv):
         for i, sub_seed in enumerate(seeds):
             if sub_seed is not None or not self._started:
                 self._generators[i] = seeding.np_random(sub_seed)[0]
-        self._options = dict(options) if options else None
-        self._batch.load(range(self.num_envs), [sample_scenario(g, self.config, self._options) for g in self._generators])
+        self._batch.load(range(self.num_envs), [sample_scenario(g, self.config, options) for g in self._generators])
         self._done[:] = False
         self._started = True
         return self._batch.observations.copy(), self._batch.infos()
@@ -99,10 +94,10 @@ class CableRendezvousVectorEnv(VectorEnv):
         batch.step(validate_actions(actions, (self.num_envs, 3)))
         rewards = batch.rewards.copy()
         terminated = batch.reasons != RUNNING
-        truncated = (batch.steps >= self.max_episode_steps) & ~terminated
+        truncated = np.zeros(self.num_envs, dtype=np.bool_)  # the env ends its episodes itself (time_limit)
         resets = np.flatnonzero(self._done)  # NEXT_STEP autoreset of the episodes that ended last step
         if len(resets):
-            batch.load(resets, [sample_scenario(self._generators[i], self.config, self._options) for i in resets])
+            batch.load(resets, [sample_scenario(self._generators[i], self.config) for i in resets])
         rewards[self._done] = 0.0
         terminated[self._done] = False
         truncated[self._done] = False
@@ -119,7 +114,7 @@ class CableRendezvousVectorEnv(VectorEnv):
         rows = np.asarray(rows, dtype=np.int64)
         if rows.size and (rows.min() < 0 or rows.max() >= self.num_envs):
             raise ValueError(f"rows must be sub-environment indices in [0, {self.num_envs}), got {rows}")
-        self._batch.load(rows, [sample_scenario(self._generators[i], self.config, self._options) for i in rows])
+        self._batch.load(rows, [sample_scenario(self._generators[i], self.config) for i in rows])
         self._done[rows] = False
         return self._batch.observations.copy(), self._batch.infos()
 
