@@ -1,11 +1,13 @@
 """Env steps per second of SB3 PPO and SAC training (collection plus updates) on CableRendezvous-v0
 against the same algorithms and settings on Pendulum-v1, in one run.
 
-    python benchmarks/bench_training.py [--steps 8192] [--n-envs 8] [--algos ppo sac]
+    python benchmarks/bench_training.py [--steps 8192] [--repeats 3] [--n-envs 8] [--algos ppo sac]
 
 Each case times ``model.learn`` over ``--steps`` env steps after a warm-up ``learn`` of
 ``--warmup`` steps (the kernel's JIT or cache load, torch's first calls, SAC's
-``learning_starts``), on the CPU with torch and BLAS pinned to one thread. Settings, the
+``learning_starts``), on the CPU with torch and BLAS pinned to one thread; the cases of
+an algorithm take turns, ``--repeats`` rounds, and the best round counts (the machine
+may be shared). Settings, the
 same for every env: PPO n_steps 256 per env, batch 256, 4 epochs, MlpPolicy 64x64; SAC
 batch 256, train_freq 1, gradient_steps 1, learning_starts 256, buffer 100k, 256x256.
 CableRendezvous-v0 runs in SB3's ``DummyVecEnv`` of single envs (with ``Monitor``, as for
@@ -46,13 +48,18 @@ def make_env(env_id: str, vec_env: str, n_envs: int):
     return make_vec_env(env_id, n_envs=n_envs, seed=0)
 
 
-def training_rate(algo: str, env, steps: int, warmup: int) -> float:
-    """Env steps per second of ``model.learn`` over ``steps`` env steps, after a ``warmup`` learn."""
+def warmed_up_model(algo: str, env, warmup: int):
+    """A ``algo`` model on ``env`` (``ALGO_SETTINGS``, CPU) after an untimed ``learn`` of ``warmup`` steps."""
     from stable_baselines3 import PPO, SAC
 
     cls = {"ppo": PPO, "sac": SAC}[algo]
     model = cls("MlpPolicy", env, seed=0, device="cpu", verbose=0, **ALGO_SETTINGS[algo])
     model.learn(warmup, progress_bar=False)
+    return model
+
+
+def training_rate(model, steps: int) -> float:
+    """Env steps per second of ``model.learn`` over ``steps`` more env steps."""
     before = model.num_timesteps
     started = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False, progress_bar=False)
@@ -63,28 +70,37 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=8192, help="timed env steps per case (default: %(default)s)")
     parser.add_argument("--warmup", type=int, default=2048, help="untimed env steps first (default: %(default)s)")
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="timed rounds per case, the best counts (default: %(default)s)")
     parser.add_argument("--n-envs", type=int, default=8, help="envs per vector env (default: %(default)s)")
     parser.add_argument("--algos", nargs="+", choices=sorted(ALGO_SETTINGS), default=["ppo", "sac"])
     args = parser.parse_args()
-    for name in ("steps", "warmup", "n_envs"):
+    for name in ("steps", "warmup", "repeats", "n_envs"):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be an integer >= 1, got {getattr(args, name)}")
     torch.set_num_threads(1)
     import stable_baselines3
 
     print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, "
-          f"torch {torch.__version__} ({torch.get_num_threads()} thread), stable-baselines3 {stable_baselines3.__version__}")
-    print(f"n_envs={args.n_envs}, {args.steps} timed steps after {args.warmup} warm-up steps per case\n")
+          f"torch {torch.__version__} ({torch.get_num_threads()} thread), "
+          f"stable-baselines3 {stable_baselines3.__version__}")
+    print(f"n_envs={args.n_envs}, {args.steps} timed steps after {args.warmup} warm-up steps per case, "
+          f"best of {args.repeats}\n")
     rows = []
     for algo in args.algos:
-        pendulum = None
-        for env_id, vec_env in CASES:
-            env = make_env(env_id, vec_env, args.n_envs)
-            rate = training_rate(algo, env, args.steps, args.warmup)
+        envs = [make_env(env_id, vec_env, args.n_envs) for env_id, vec_env in CASES]
+        models = [warmed_up_model(algo, env, args.warmup) for env in envs]
+        rates = [[] for _ in CASES]
+        for round_ in range(args.repeats):
+            for case, model in enumerate(models):
+                rates[case].append(training_rate(model, args.steps))
+            print(f"  {algo.upper()} round {round_ + 1}: " + ", ".join(f"{r[-1]:,.0f}" for r in rates) + " steps/s",
+                  flush=True)
+        for env in envs:
             env.close()
-            pendulum = rate if env_id == "Pendulum-v1" else pendulum
-            rows.append((algo.upper(), env_id, vec_env, rate, rate / pendulum))
-            print(f"  {algo.upper()} {env_id} {vec_env}: {rate:,.0f} steps/s", flush=True)
+        pendulum = max(rates[0])
+        rows += [(algo.upper(), env_id, vec_env, max(r), max(r) / pendulum)
+                 for (env_id, vec_env), r in zip(CASES, rates)]
     print("\n| algorithm | environment | vector env | steps/s | × Pendulum-v1 |\n|---|---|---|---|---|")
     for algo, env_id, vec_env, rate, ratio in rows:
         print(f"| {algo} | {env_id} | {vec_env} | {rate:,.0f} | {ratio:.2f} |")
