@@ -117,19 +117,36 @@ class ResidualAgentPolicy:
 
     ``obs_normalizer``: a function raw -> normalized observations (the saved VecNormalize
     statistics) or None; ``base_policy`` None means a plain (non-residual) agent.
+    ``safety_margin`` and ``terminal_tip_weight`` record the base tracker's settings
+    (None for a plain agent); ``metadata``: the model file's ``towcable.json`` (or None).
+    :func:`agents.loading.load_agent` builds it from a model file.
     """
 
-    def __init__(self, model, base_policy=None, scale: float = 0.2, obs_normalizer=None, label: str = "agent"):
+    def __init__(self, model, base_policy=None, scale: float = 0.2, obs_normalizer=None, label: str = "agent",
+                 safety_margin: float | None = None, terminal_tip_weight: float | None = None,
+                 metadata: dict | None = None):
         self.model = model
         self.base_policy = base_policy
         self.scale = float(scale)
         self.obs_normalizer = obs_normalizer
         self.label = label
+        self.safety_margin = safety_margin
+        self.terminal_tip_weight = terminal_tip_weight
+        self.metadata = metadata
+
+    @property
+    def residual(self) -> bool:
+        """True for a residual on a base policy (the LQR tracker), False for a plain agent."""
+        return self.base_policy is not None
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         observation = np.asarray(observation, dtype=np.float32)
-        single = observation.ndim == 1
-        batch = np.atleast_2d(observation)
+        expected = tuple(self.model.observation_space.shape)
+        single = observation.shape == expected
+        batch = observation[None] if single else observation
+        if batch.shape[1:] != expected:
+            raise ValueError(f"{self.label}: observations must have shape {expected} or (n, *{expected}), got "
+                             f"{observation.shape} (the model was trained on another observation)")
         model_obs = self.obs_normalizer(batch) if self.obs_normalizer is not None else batch
         action, _ = self.model.predict(model_obs, deterministic=deterministic)
         action = np.asarray(action, dtype=np.float64).reshape(batch.shape[0], -1)
@@ -139,5 +156,5 @@ class ResidualAgentPolicy:
         return (action[0] if single else action), state
 
     def __repr__(self) -> str:
-        kind = f"residual on LQR, scale {self.scale:g}" if self.base_policy is not None else "plain"
+        kind = f"residual on LQR, scale {self.scale:g}" if self.residual else "plain"
         return f"ResidualAgentPolicy({self.label!r}, {kind})"
