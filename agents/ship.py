@@ -2,8 +2,9 @@
 
     python -m agents.ship runs/ppo_seed0 ppo [runs/sac_seed0 sac ...]
 
-Writes ``agents/trained/<name>.zip``, ``<name>.json`` (config, seed, budget, figures),
-``<name>.vecnormalize.npz``, ``<name>_evaluations.npz`` and ``learning_curves.png`` (all runs given).
+Writes ``agents/trained/<name>.zip`` (self-contained: its ``towcable.json`` gets the run's
+wall time and budget, ``shipped_from`` and a ``label``; see :mod:`agents.loading`),
+``<name>_evaluations.npz`` and ``learning_curves.png`` (all runs given).
 """
 from __future__ import annotations
 
@@ -13,27 +14,34 @@ import sys
 from pathlib import Path
 
 from agents.compare import TRAINED_DIR
-from agents.train import plot_learning_curves, sidecar_paths
+from agents.loading import read_metadata, update_metadata
+from agents.train import plot_learning_curves
 
 
 def ship(run_dir, name: str, which: str = "best_model") -> Path:
+    """``<run_dir>/<which>.zip`` as ``agents/trained/<name>.zip`` with the run's record in its metadata."""
     run_dir = Path(run_dir)
     source = run_dir / f"{which}.zip"
     if not source.exists():
         raise FileNotFoundError(f"no {source}")
+    metadata = read_metadata(source)
+    if metadata is None:
+        raise ValueError(f"{source} has no towcable.json member (not saved by towcable train)")
+    run_record = run_dir / "run.json"
+    final = json.loads(run_record.read_text()) if run_record.exists() else {}
+    changes = {key: final[key] for key in ("wall_time_s", "timesteps_done", "steps_per_s", "max_minutes")
+               if key in final and key not in metadata}
+    kind = " (residual)" if metadata.get("residual") else ""
+    changes.update({"shipped_from": str(source), "label": f"{name.upper()}{kind}"})
     target = TRAINED_DIR / f"{name}.zip"
     TRAINED_DIR.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(source, target)
-    (src_json, src_norm), (dst_json, dst_norm) = sidecar_paths(source), sidecar_paths(target)
-    config = json.loads(src_json.read_text())
-    final = json.loads((run_dir / "model.json").read_text()) if (run_dir / "model.json").exists() else {}
-    for key in ("wall_time_s", "timesteps_done", "steps_per_s", "max_minutes"):
-        if key in final:
-            config.setdefault(key, final[key])
-    config.update({"shipped_from": str(source), "label": f"{name.upper()} (residual)"})
-    dst_json.write_text(json.dumps(config, indent=2, default=str))
-    if src_norm.exists():
-        shutil.copyfile(src_norm, dst_norm)
+    temporary = target.with_name(f".{target.name}.shipping.zip")
+    try:
+        shutil.copyfile(source, temporary)
+        update_metadata(temporary, changes)
+        temporary.replace(target)
+    finally:
+        temporary.unlink(missing_ok=True)
     if (run_dir / "evaluations.npz").exists():
         shutil.copyfile(run_dir / "evaluations.npz", TRAINED_DIR / f"{name}_evaluations.npz")
     return target

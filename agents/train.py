@@ -1,186 +1,65 @@
-"""Train PPO or SAC on CableRendezvous-v0 from an rl-baselines3-zoo style hyperparameter file.
+"""Train PPO or SAC on CableRendezvous-v0 from an rl-baselines3-zoo hyperparameter file.
 
-    towcable train --algo ppo [--seed 0] [--n-timesteps N] [--hyperparams agents/hyperparams/ppo.yml] [--log-dir runs/]
+    towcable train --algo ppo|sac [--residual] [--seed 0] [--n-timesteps N] [--hyperparams FILE] [--log-dir runs/]
 
-The YAML's top-level key is the env id; below it the zoo's keys: ``n_envs``,
-``n_timesteps``, ``policy``, ``normalize`` (bool or a ``dict(...)`` string of
-``VecNormalize`` arguments), ``env_wrapper`` (``agents.residual.ResidualActionWrapper``
-with its ``scale``, the residual on the LQR tracker), ``env_kwargs``,
-``policy_kwargs`` (a string) and the algorithm's own arguments. Extra keys of ours:
-``eval_freq`` (env steps between evaluations), ``n_eval_episodes``,
-``checkpoint_freq``, ``terminal_miss_weight`` (reward per metre of miss at every
-episode end, see :class:`agents.vec_env.SB3CableVecEnv`).
+The file (default ``agents/hyperparams/<algo>.yml``, a plain policy; ``--residual``:
+``<algo>_residual.yml``, a residual on the LQR tracker) is the zoo's layout plus a
+top-level ``towcable:`` section of ours (``eval_freq``, ``n_eval_episodes``,
+``checkpoint_freq``) that the zoo ignores; :mod:`agents.zoo_config` validates it before
+anything is built. Collection runs on :class:`agents.vec_env.SB3CableVecEnv` (the native
+vector env, same-step autoreset), the residual (``env_wrapper:
+agents.residual.ResidualActionWrapper``) applied on the batch.
 
-Collection runs on :class:`agents.vec_env.SB3CableVecEnv` (the native vector env,
-same-step autoreset). A run directory ``<log-dir>/<algo>_seed<S>/`` gets:
-``model.zip`` (SB3's format) and ``best_model.zip`` (best on the eval set), each
-with ``<name>.json`` (algo, seed, budget, hyperparameters, wall time, eval figures)
-and, with ``normalize``, ``<name>.vecnormalize.npz`` (the statistics as arrays, no
-pickle); ``evaluations.npz`` and ``learning_curve.png``; ``checkpoints/``; TensorBoard
-logs in ``tb/``.
+A run directory ``<log-dir>/<algo>_seed<S>/`` gets ``model.zip`` and ``best_model.zip``
+(best on the evaluation seeds 5000..; absent with ``eval_freq <= 0``), self-contained:
+SB3's archive with our ``towcable.json`` (residual settings, run record, final
+figures) and the VecNormalize statistics inside (:mod:`agents.loading`);
+``checkpoints/<algo>_<steps>_steps.zip`` (the same format); ``run.json`` (the run
+record); ``evaluations.npz`` and ``learning_curve.png``; TensorBoard logs in ``tb/``.
+A run that fails leaves no empty run directory behind.
 """
 from __future__ import annotations
 
-import ast
+import contextlib
 import json
+import math
 import os
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-ENV_ID = "CableRendezvous-v0"
-HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
-RESIDUAL_WRAPPER = "agents.residual.ResidualActionWrapper"
+from agents.loading import ALGORITHMS, algorithm_class, load_agent, save_agent, update_metadata
+from agents.zoo_config import (ENV_ID, HYPERPARAMS_DIR, RESIDUAL_WRAPPER, ConfigError, TrainConfig,  # noqa: F401
+                               algorithm_kwargs, check_policy_kwargs, default_path, load_config, read_yaml)
+
+__all__ = ["EVAL_SEED", "TEST_SEED", "load_hyperparams", "build_env", "evaluate_agent", "plot_learning_curves",
+           "train", "main", "load_agent"]  # load_agent: re-exported for agents.train.load_agent's old users
+
 #: The seeds of the evaluation during training (kept apart from compare's test seeds, 1000..1099).
 EVAL_SEED = 5000
 TEST_SEED = 1000
-OUR_KEYS = ("eval_freq", "n_eval_episodes", "checkpoint_freq", "terminal_miss_weight")
-ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_wrapper", "env_kwargs", "policy_kwargs")
-
-
-def algorithm_class(algo: str):
-    from stable_baselines3 import PPO, SAC
-
-    classes = {"ppo": PPO, "sac": SAC}
-    if algo not in classes:
-        raise ValueError(f"algo must be one of {sorted(classes)}, got {algo!r}")
-    return classes[algo]
-
-
-def _literal(text):
-    """A ``dict(...)`` / literal string of the zoo's YAML as a Python value (no eval of arbitrary code)."""
-    if not isinstance(text, str):
-        return text
-    tree = ast.parse(text, mode="eval").body
-
-    def convert(node):
-        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict" and not node.args:
-            return {kw.arg: convert(kw.value) for kw in node.keywords}
-        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr in ("ReLU", "Tanh"):
-            import torch.nn as nn
-
-            return getattr(nn, node.func.attr)
-        if isinstance(node, ast.Attribute) and node.attr in ("ReLU", "Tanh"):
-            import torch.nn as nn
-
-            return getattr(nn, node.attr)
-        if isinstance(node, ast.List):
-            return [convert(e) for e in node.elts]
-        if isinstance(node, ast.Tuple):
-            return tuple(convert(e) for e in node.elts)
-        if isinstance(node, ast.Dict):
-            return {convert(k): convert(v) for k, v in zip(node.keys, node.values)}
-        return ast.literal_eval(node)
-
-    return convert(tree)
 
 
 def load_hyperparams(path, env_id: str = ENV_ID) -> dict:
-    """The block of ``env_id`` in a zoo-style YAML file (a copy)."""
-    import yaml
-
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"hyperparameter file not found: {path}")
-    with open(path) as handle:
-        data = yaml.safe_load(handle)
-    if not isinstance(data, dict) or env_id not in data:
+    """The block of ``env_id`` in a zoo-style YAML file, as written (a copy; not validated)."""
+    data = read_yaml(path)
+    if not isinstance(data, dict) or not isinstance(data.get(env_id), dict):
         raise ValueError(f"{path} has no top-level key {env_id!r} (zoo layout: env id, then its hyperparameters)")
     return dict(data[env_id])
 
 
-def residual_settings(env_wrapper) -> tuple[bool, float, tuple[float, float]]:
-    """(residual?, scale, (safety margin, terminal tip weight)) from the zoo ``env_wrapper`` entry (a name, {name: kwargs} or a list)."""
-    from agents.residual import DEFAULT_MARGIN
-
-    if env_wrapper is None:
-        return False, 0.0, DEFAULT_MARGIN
-    entries = env_wrapper if isinstance(env_wrapper, list) else [env_wrapper]
-    residual, scale, margin = False, 0.2, (DEFAULT_MARGIN, 0.0)
-    for entry in entries:
-        name, kwargs = (entry, {}) if isinstance(entry, str) else next(iter(entry.items()))
-        if name != RESIDUAL_WRAPPER:
-            raise ValueError(f"unsupported env_wrapper {name!r}; supported: {RESIDUAL_WRAPPER}")
-        kwargs = kwargs or {}
-        unknown = set(kwargs) - {"scale", "safety_margin", "terminal_tip_weight"}
-        if unknown:
-            raise ValueError(f"unknown {RESIDUAL_WRAPPER} arguments {sorted(unknown)}; "
-                             "allowed: scale, safety_margin, terminal_tip_weight")
-        residual = True
-        scale = float(kwargs.get("scale", 0.2))
-        # The base tracker: (optimum's safety margin in m, terminal tip weight).
-        margin = (float(kwargs.get("safety_margin", DEFAULT_MARGIN)), float(kwargs.get("terminal_tip_weight", 0.0)))
-    return residual, scale, margin
-
-
-def build_env(hyperparams: dict, n_envs: int, seed: int, residual: bool, scale: float, margin: tuple):
+def build_env(config: TrainConfig, n_envs: int, seed: int):
+    """The SB3 VecEnv of a run (``VecMonitor`` over :class:`~agents.vec_env.SB3CableVecEnv`, residual if set)."""
     from agents.residual import lqr_policy
     from agents.vec_env import make_sb3_vec_env
 
-    return make_sb3_vec_env(n_envs, hyperparams.get("env_kwargs") or {}, seed=seed,
-                            base_policy=lqr_policy(*margin) if residual else None, residual_scale=scale,
-                            terminal_miss_weight=float(hyperparams.get("terminal_miss_weight", 0.0)))
-
-
-# -- VecNormalize statistics as data ----------------------------------------------------------------------------
-def save_vecnormalize(vec_normalize, path) -> None:
-    """``obs_rms``, ``ret_rms`` and the settings of a ``VecNormalize`` as arrays in ``.npz`` (no pickle)."""
-    np.savez(
-        path,
-        obs_mean=vec_normalize.obs_rms.mean, obs_var=vec_normalize.obs_rms.var,
-        obs_count=np.array(vec_normalize.obs_rms.count),
-        ret_mean=np.array(vec_normalize.ret_rms.mean), ret_var=np.array(vec_normalize.ret_rms.var),
-        ret_count=np.array(vec_normalize.ret_rms.count),
-        clip_obs=np.array(vec_normalize.clip_obs), clip_reward=np.array(vec_normalize.clip_reward),
-        gamma=np.array(vec_normalize.gamma), epsilon=np.array(vec_normalize.epsilon),
-        norm_obs=np.array(vec_normalize.norm_obs), norm_reward=np.array(vec_normalize.norm_reward),
-    )
-
-
-def load_vecnormalize(path, venv):
-    """A fresh ``VecNormalize`` over ``venv`` with the statistics in ``path``, ``training=False``, raw rewards."""
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    with np.load(path, allow_pickle=False) as data:
-        normalize = VecNormalize(venv, training=False, norm_obs=bool(data["norm_obs"]), norm_reward=False,
-                                 clip_obs=float(data["clip_obs"]), clip_reward=float(data["clip_reward"]),
-                                 gamma=float(data["gamma"]), epsilon=float(data["epsilon"]))
-        normalize.obs_rms.mean, normalize.obs_rms.var = data["obs_mean"].copy(), data["obs_var"].copy()
-        normalize.obs_rms.count = float(data["obs_count"])
-        normalize.ret_rms.mean, normalize.ret_rms.var = float(data["ret_mean"]), float(data["ret_var"])
-        normalize.ret_rms.count = float(data["ret_count"])
-    return normalize
-
-
-def obs_normalizer_from_file(path):
-    """A function raw observations -> normalized ones, from a saved ``.vecnormalize.npz``."""
-    with np.load(path, allow_pickle=False) as data:
-        if not bool(data["norm_obs"]):
-            return None
-        mean, var = data["obs_mean"].copy(), data["obs_var"].copy()
-        clip, eps = float(data["clip_obs"]), float(data["epsilon"])
-    return lambda obs: np.clip((obs - mean) / np.sqrt(var + eps), -clip, clip).astype(np.float32)
-
-
-# -- callbacks ---------------------------------------------------------------------------------------------------
-def _eval_callback_class():
-    from stable_baselines3.common.callbacks import EvalCallback
-
-    class SeededEvalCallback(EvalCallback):
-        """``EvalCallback`` that re-seeds its env before every evaluation: the same episodes each time."""
-
-        def __init__(self, *args, eval_seed: int = EVAL_SEED, **kwargs):
-            super().__init__(*args, **kwargs)
-            self.eval_seed = eval_seed
-
-        def _on_step(self) -> bool:
-            if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
-                self.eval_env.seed(self.eval_seed)
-            return super()._on_step()
-
-    return SeededEvalCallback
+    residual = config.residual
+    base = lqr_policy(residual.safety_margin, residual.terminal_tip_weight) if residual else None
+    return make_sb3_vec_env(n_envs, config.env_kwargs, seed=seed, base_policy=base,
+                            residual_scale=residual.scale if residual else 0.2)
 
 
 # -- evaluation on raw observations -----------------------------------------------------------------------------
@@ -190,52 +69,6 @@ def evaluate_agent(policy, episodes: int = 100, seed: int = TEST_SEED, env_kwarg
 
     result = run_episodes(policy, seeds=list(range(seed, seed + episodes)), options=None, env_kwargs=env_kwargs)
     return {k: v for k, v in result.summary().items() if k != "policy"}
-
-
-def sidecar_paths(model_path) -> tuple[Path, Path]:
-    """(config JSON, VecNormalize statistics) beside a model file ``X.zip``: ``X.json``, ``X.vecnormalize.npz``."""
-    model_path = Path(model_path)
-    stem = model_path.with_suffix("") if model_path.suffix == ".zip" else model_path
-    return stem.with_name(stem.name + ".json"), stem.with_name(stem.name + ".vecnormalize.npz")
-
-
-def load_agent(path, label: str | None = None):
-    """A saved agent as a :class:`~agents.residual.ResidualAgentPolicy` acting on raw observations.
-
-    Reads the model (SB3 ``.zip``) and, if present, its ``.json`` config (algorithm,
-    residual scale) and ``.vecnormalize.npz``. ``FileNotFoundError`` if ``path`` does
-    not exist, ``ValueError`` (naming it) if it is not an SB3 PPO/SAC model.
-    """
-    import zipfile
-
-    from agents.residual import ResidualAgentPolicy, lqr_policy
-
-    path = Path(path)
-    if not path.exists() and path.with_suffix(".zip").exists():
-        path = path.with_suffix(".zip")
-    if not path.is_file():
-        raise FileNotFoundError(f"model file not found: {path}")
-    if not zipfile.is_zipfile(path):
-        raise ValueError(f"{path} is not a stable-baselines3 model (.zip archive)")
-    config_path, norm_path = sidecar_paths(path)
-    config = json.loads(config_path.read_text()) if config_path.exists() else {}
-    algos = [config["algo"]] if "algo" in config else ["ppo", "sac"]
-    model, errors = None, []
-    for algo in algos:
-        try:
-            model = algorithm_class(algo).load(path, device="cpu")
-            break
-        except Exception as error:  # SB3 raises many kinds for a foreign archive
-            errors.append(f"{algo}: {type(error).__name__}: {error}")
-    if model is None:
-        raise ValueError(f"{path} is not a loadable stable-baselines3 PPO/SAC model ({'; '.join(errors)})")
-    residual = bool(config.get("residual", False))
-    normalizer = obs_normalizer_from_file(norm_path) if norm_path.exists() else None
-    margin = float(config.get("lqr_safety_margin") or 1.0)
-    tip_weight = float(config.get("lqr_terminal_tip_weight") or 0.0)
-    return ResidualAgentPolicy(model, base_policy=lqr_policy(margin, tip_weight) if residual else None,
-                               scale=float(config.get("residual_scale", 0.2)), obs_normalizer=normalizer,
-                               label=label or config.get("label") or path.stem)
 
 
 def plot_learning_curves(run_dirs, output) -> Path:
@@ -261,7 +94,8 @@ def plot_learning_curves(run_dirs, output) -> Path:
     for axis in (ax_success, ax_return):
         axis.set_xlabel("timesteps")
         axis.grid(alpha=0.3)
-        axis.legend(fontsize=8)
+        if axis.get_legend_handles_labels()[0]:
+            axis.legend(fontsize=8)
     figure.tight_layout()
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
@@ -270,127 +104,197 @@ def plot_learning_curves(run_dirs, output) -> Path:
     return output
 
 
-# -- training ----------------------------------------------------------------------------------------------------
+# -- the run ---------------------------------------------------------------------------------------------------
+def _command_line_overrides(config: TrainConfig, n_timesteps, eval_freq, n_eval_episodes) -> TrainConfig:
+    """The command line's budget and evaluation settings over the file's, checked like the file's."""
+    changes = {}
+    for name, value, minimum in (("n_timesteps", n_timesteps, 1), ("eval_freq", eval_freq, None),
+                                 ("n_eval_episodes", n_eval_episodes, 1)):
+        if value is None:
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or (minimum and value < minimum):
+            raise ConfigError(f"{name} must be an integer{f' >= {minimum}' if minimum else ''}, got {value!r}")
+        changes[name] = int(value)
+    return config.replace(**changes)
+
+
+@contextlib.contextmanager
+def _run_directory(run_dir: Path):
+    """Creates ``run_dir``; if the run fails, removes the directories it created that stayed empty."""
+    existed = run_dir.exists()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        yield run_dir
+    except BaseException:
+        if not existed:
+            for folder, _, _ in sorted(os.walk(run_dir), key=lambda entry: -len(entry[0])):
+                with contextlib.suppress(OSError):
+                    os.rmdir(folder)  # only empty ones
+        raise
+
+
+def _callbacks(config: TrainConfig, run_dir: Path, eval_env, save, max_minutes, verbose):
+    """Evaluation (best model saved by ``save``), checkpoints (the same format) and the wall-clock limit."""
+    from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
+
+    class SaveBest(BaseCallback):
+        """Saves ``best_model.zip`` (self-contained) when the evaluation finds a new best."""
+
+        def _on_step(self) -> bool:
+            save(run_dir / "best_model.zip", {"best_mean_reward": float(self.parent.best_mean_reward),
+                                              "timesteps_at_save": int(self.num_timesteps)})
+            return True
+
+    class SeededEvalCallback(EvalCallback):
+        """``EvalCallback`` that re-seeds its env before every evaluation: the same episodes each time."""
+
+        def _on_step(self) -> bool:
+            if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+                self.eval_env.seed(EVAL_SEED)
+            return super()._on_step()
+
+    class Checkpoints(BaseCallback):
+        """``checkpoints/<algo>_<steps>_steps.zip`` every ``checkpoint_freq`` env steps, self-contained."""
+
+        def __init__(self, every_calls: int):
+            super().__init__()
+            self.every_calls = every_calls
+
+        def _on_step(self) -> bool:
+            if self.n_calls % self.every_calls == 0:
+                save(run_dir / "checkpoints" / f"{config.algo}_{self.num_timesteps}_steps.zip",
+                     {"timesteps_at_save": int(self.num_timesteps)})
+            return True
+
+    class WallClockLimit(BaseCallback):
+        """Stops training after ``max_minutes`` of wall time (the model is then saved as usual)."""
+
+        def _on_training_start(self) -> None:
+            self.started = time.perf_counter()
+
+        def _on_step(self) -> bool:
+            return time.perf_counter() - self.started < 60.0 * max_minutes
+
+    callbacks = []
+    if eval_env is not None:
+        callbacks.append(SeededEvalCallback(
+            eval_env, callback_on_new_best=SaveBest(), n_eval_episodes=config.n_eval_episodes,
+            eval_freq=max(config.eval_freq // config.n_envs, 1), log_path=str(run_dir), best_model_save_path=None,
+            deterministic=True, verbose=verbose))
+    if config.checkpoint_freq > 0:
+        callbacks.append(Checkpoints(max(config.checkpoint_freq // config.n_envs, 1)))
+    if max_minutes is not None:
+        callbacks.append(WallClockLimit())
+    return callbacks
+
+
 def train(algo: str, seed: int = 0, n_timesteps: int | None = None, hyperparams_path=None, log_dir="runs",
           progress_bar: bool = True, eval_freq: int | None = None, n_eval_episodes: int | None = None,
           final_eval_episodes: int = 100, tensorboard: bool = True, verbose: int = 1,
-          max_minutes: float | None = None, overrides: dict | None = None) -> dict:
-    """Train ``algo`` ('ppo' or 'sac'); returns the run record (also written as ``model.json``).
+          max_minutes: float | None = None, overrides: dict | None = None, residual: bool = False) -> dict:
+    """Train ``algo`` ('ppo' or 'sac'); returns the run record (also written as ``run.json``).
 
-    ``overrides``: hyperparameters replacing the file's (e.g. a smaller ``n_steps`` in tests).
+    ``hyperparams_path`` defaults to ``agents/hyperparams/<algo>.yml`` (``<algo>_residual.yml``
+    with ``residual``); ``overrides`` replace keys of its env block (e.g. a smaller
+    ``n_steps`` in tests); ``n_timesteps``, ``eval_freq``, ``n_eval_episodes`` the file's.
+    The file and these are validated before anything is built (``ValueError``).
     """
+    algo = str(algo).lower()
+    if algo not in ALGORITHMS:
+        raise ConfigError(f"algo must be one of {list(ALGORITHMS)}, got {algo!r}")
+    if hyperparams_path is not None and residual:
+        raise ConfigError("give either a hyperparameter file or residual=True (which picks <algo>_residual.yml)")
+    hyperparams_path = Path(hyperparams_path) if hyperparams_path else default_path(algo, residual)
+    config = _command_line_overrides(load_config(hyperparams_path, algo, overrides), n_timesteps, eval_freq,
+                                     n_eval_episodes)
+    if max_minutes is not None and (isinstance(max_minutes, bool) or not isinstance(max_minutes, (int, float))
+                                    or not math.isfinite(max_minutes) or max_minutes <= 0):
+        raise ConfigError(f"max_minutes must be a number > 0, got {max_minutes!r}")
+    if isinstance(final_eval_episodes, bool) or not isinstance(final_eval_episodes, int) or final_eval_episodes < 0:
+        raise ConfigError(f"final_eval_episodes must be an integer >= 0, got {final_eval_episodes!r}")
+
     import torch
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+
+    cls = algorithm_class(algo)
+    check_policy_kwargs(cls, config)
+    algo_kwargs = algorithm_kwargs(config)
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    torch.set_num_threads(1)
+    run_dir = Path(log_dir) / f"{algo}_seed{seed}"
+    with _run_directory(run_dir):
+        return _run(config, cls, algo_kwargs, seed, run_dir, progress_bar=progress_bar,
+                    final_eval_episodes=final_eval_episodes, tensorboard=tensorboard, verbose=verbose,
+                    max_minutes=max_minutes)
+
+
+def _run(config: TrainConfig, cls, algo_kwargs: dict, seed: int, run_dir: Path, progress_bar: bool,
+         final_eval_episodes: int, tensorboard: bool, verbose: int, max_minutes) -> dict:
+    from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import VecNormalize
 
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    torch.set_num_threads(1)
-    algo = algo.lower()
-    cls = algorithm_class(algo)
-    hyperparams_path = Path(hyperparams_path) if hyperparams_path else HYPERPARAMS_DIR / f"{algo}.yml"
-    raw = {**load_hyperparams(hyperparams_path), **(overrides or {})}
-    hyperparams = dict(raw)
-    n_timesteps = int(n_timesteps if n_timesteps is not None else hyperparams.pop("n_timesteps", 100_000))
-    hyperparams.pop("n_timesteps", None)
-    n_envs = int(hyperparams.pop("n_envs", 8))
-    policy = hyperparams.pop("policy", "MlpPolicy")
-    normalize = _literal(hyperparams.pop("normalize", False))
-    residual, scale, margin = residual_settings(hyperparams.pop("env_wrapper", None))
-    env_kwargs = _literal(hyperparams.pop("env_kwargs", None)) or {}
-    hyperparams["env_kwargs"] = env_kwargs
-    policy_kwargs = _literal(hyperparams.pop("policy_kwargs", None))
-    eval_freq = int(eval_freq if eval_freq is not None else hyperparams.pop("eval_freq", 20_000))
-    n_eval_episodes = int(n_eval_episodes if n_eval_episodes is not None else hyperparams.pop("n_eval_episodes", 50))
-    checkpoint_freq = int(hyperparams.pop("checkpoint_freq", 100_000))
-    algo_kwargs = {k: _literal(v) if isinstance(v, str) and k not in ("policy",) and v[:1] in "d[(" else v
-                   for k, v in hyperparams.items() if k != "env_kwargs" and k not in OUR_KEYS}
-
-    run_dir = Path(log_dir) / f"{algo}_seed{seed}"
-    run_dir.mkdir(parents=True, exist_ok=True)
     set_random_seed(seed)
-    env = build_env(hyperparams, n_envs, seed, residual, scale, margin)
-    eval_env = build_env(hyperparams, min(n_eval_episodes, 50), EVAL_SEED, residual, scale, margin)
-    if normalize:
-        norm_kwargs = normalize if isinstance(normalize, dict) else {}
-        gamma = algo_kwargs.get("gamma", 0.99)
-        env = VecNormalize(env, gamma=gamma, **norm_kwargs)
-        eval_env = VecNormalize(eval_env, training=False, norm_reward=False, gamma=gamma,
-                                **{k: v for k, v in norm_kwargs.items() if k != "norm_reward"})
-
-    model = cls(policy, env, seed=seed, verbose=verbose, device="cpu", policy_kwargs=policy_kwargs,
+    env = build_env(config, config.n_envs, seed)
+    eval_env = build_env(config, min(config.n_eval_episodes, 50), EVAL_SEED) if config.eval_freq > 0 else None
+    if config.normalize is not None:
+        # as the zoo: the algorithm's gamma; evaluation on frozen statistics and raw rewards
+        norm_kwargs = {**config.normalize, "gamma": algo_kwargs.get("gamma", config.normalize.get("gamma", 0.99))}
+        env = VecNormalize(env, **norm_kwargs)
+        if eval_env is not None:
+            eval_env = VecNormalize(eval_env, **{**norm_kwargs, "training": False, "norm_reward": False})
+    model = cls(config.policy, env, seed=seed, verbose=verbose, device="cpu", policy_kwargs=config.policy_kwargs,
                 tensorboard_log=str(run_dir / "tb") if tensorboard else None, **algo_kwargs)
+    residual = config.residual
     record: dict[str, Any] = {
-        "algo": algo, "seed": seed, "n_timesteps": n_timesteps, "n_envs": n_envs, "policy": policy,
-        "residual": residual, "residual_scale": scale if residual else None,
-        "lqr_safety_margin": margin[0] if residual else None,
-        "lqr_terminal_tip_weight": margin[1] if residual else None, "normalize": normalize,
-        "hyperparams_file": str(hyperparams_path), "hyperparams": raw, "env_id": ENV_ID,
-        "eval_seed": EVAL_SEED, "n_eval_episodes": n_eval_episodes,
+        "algo": config.algo, "seed": seed, "n_timesteps": config.n_timesteps, "n_envs": config.n_envs,
+        "policy": config.policy, "residual": residual is not None,
+        "residual_scale": residual.scale if residual else None,
+        "lqr_safety_margin": residual.safety_margin if residual else None,
+        "lqr_terminal_tip_weight": residual.terminal_tip_weight if residual else None,
+        "normalize": config.normalize, "env_kwargs": config.env_kwargs, "hyperparams_file": str(config.path),
+        "hyperparams": config.zoo_block, "towcable": config.project, "env_id": ENV_ID, "eval_seed": EVAL_SEED,
+        "eval_freq": config.eval_freq, "n_eval_episodes": config.n_eval_episodes, "max_minutes": max_minutes,
     }
+    def save(path: Path, extra: dict):
+        save_agent(model, path, {**record, **extra}, vec_normalize=env if config.normalize is not None else None)
 
-    def write_sidecars(model_path: Path, extra: dict):
-        config_path, norm_path = sidecar_paths(model_path)
-        if normalize:
-            save_vecnormalize(env, norm_path)
-        config_path.write_text(json.dumps({**record, **extra}, indent=2, default=str))
-
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    class BestSidecars(BaseCallback):
-        """Writes best_model.zip's sidecars (config, normalization statistics of that moment) when it is saved."""
-
-        def _on_step(self) -> bool:
-            write_sidecars(run_dir / "best_model.zip", {"best_mean_reward": float(self.parent.best_mean_reward),
-                                                        "timesteps_at_save": int(self.num_timesteps)})
-            return True
-
-    eval_callback = _eval_callback_class()(
-        eval_env, callback_on_new_best=BestSidecars(), n_eval_episodes=n_eval_episodes,
-        eval_freq=max(eval_freq // n_envs, 1), log_path=str(run_dir), best_model_save_path=str(run_dir),
-        deterministic=True, verbose=verbose)
-    checkpoint = CheckpointCallback(save_freq=max(checkpoint_freq // n_envs, 1),
-                                    save_path=str(run_dir / "checkpoints"), name_prefix=algo)
-    callbacks = [eval_callback, checkpoint]
-    if max_minutes is not None:
-        class WallClockLimit(BaseCallback):
-            """Stops training after ``max_minutes`` of wall time (the model is then saved as usual)."""
-
-            def _on_step(self) -> bool:
-                return time.perf_counter() - started < 60.0 * max_minutes
-
-        callbacks.append(WallClockLimit())
-        record["max_minutes"] = max_minutes
+    callbacks = _callbacks(config, run_dir, eval_env, save, max_minutes, verbose)
     started = time.perf_counter()
-    model.learn(total_timesteps=n_timesteps, callback=CallbackList(callbacks),
-                progress_bar=progress_bar, tb_log_name=algo)
-    wall = time.perf_counter() - started
-    model_path = run_dir / "model.zip"
-    model.save(model_path)
-    record.update({"wall_time_s": wall, "timesteps_done": int(model.num_timesteps),
-                   "steps_per_s": model.num_timesteps / wall})
-    write_sidecars(model_path, {})
-    for name in ("model.zip", "best_model.zip"):
-        path = run_dir / name
-        if path.exists() and final_eval_episodes > 0:
-            figures = evaluate_agent(load_agent(path), episodes=final_eval_episodes, env_kwargs=env_kwargs)
-            config_path, _ = sidecar_paths(path)
-            saved = json.loads(config_path.read_text()) if config_path.exists() else dict(record)
-            saved.update({"wall_time_s": wall, "timesteps_done": int(model.num_timesteps),
-                          "final_eval": {"seeds": f"{TEST_SEED}..{TEST_SEED + final_eval_episodes - 1}",
-                                         **figures}})
-            config_path.write_text(json.dumps(saved, indent=2, default=str))
-            record[f"final_eval_{path.stem}"] = figures
-    plot_learning_curves([run_dir], run_dir / "learning_curve.png")
-    env.close()
-    eval_env.close()
+    try:
+        model.learn(total_timesteps=config.n_timesteps, callback=CallbackList(callbacks),
+                    progress_bar=progress_bar, tb_log_name=config.algo)
+        wall = time.perf_counter() - started
+        record.update({"wall_time_s": wall, "timesteps_done": int(model.num_timesteps),
+                       "steps_per_s": model.num_timesteps / wall})
+        save(run_dir / "model.zip", {})
+        for name in ("model.zip", "best_model.zip"):
+            path = run_dir / name
+            if path.exists() and final_eval_episodes > 0:
+                figures = evaluate_agent(load_agent(path), episodes=final_eval_episodes, env_kwargs=config.env_kwargs)
+                update_metadata(path, {"final_eval": {
+                    "seeds": f"{TEST_SEED}..{TEST_SEED + final_eval_episodes - 1}", **figures}})
+                record[f"final_eval_{path.stem}"] = figures
+        (run_dir / "run.json").write_text(json.dumps(record, indent=2, default=str))
+        plot_learning_curves([run_dir], run_dir / "learning_curve.png")
+    finally:
+        env.close()
+        if eval_env is not None:
+            eval_env.close()
     return record
 
 
 def main(args) -> int:
-    record = train(args.algo, seed=args.seed, n_timesteps=args.n_timesteps, hyperparams_path=args.hyperparams,
-                   log_dir=args.log_dir, progress_bar=not args.no_progress_bar, eval_freq=args.eval_freq,
-                   n_eval_episodes=args.n_eval_episodes, final_eval_episodes=args.final_eval_episodes,
-                   max_minutes=args.max_minutes)
+    """``towcable train``: a hyperparameter error is one line on stderr and exit status 2."""
+    if args.hyperparams is not None and not Path(args.hyperparams).is_file():
+        print(f"towcable train: error: hyperparameter file not found: {args.hyperparams}", file=sys.stderr)
+        return 2
+    try:
+        record = train(args.algo, seed=args.seed, n_timesteps=args.n_timesteps, hyperparams_path=args.hyperparams,
+                       log_dir=args.log_dir, progress_bar=not args.no_progress_bar, eval_freq=args.eval_freq,
+                       n_eval_episodes=args.n_eval_episodes, final_eval_episodes=args.final_eval_episodes,
+                       max_minutes=args.max_minutes, residual=getattr(args, "residual", False))
+    except ConfigError as error:
+        print(f"towcable train: error: {error}", file=sys.stderr)
+        return 2
     print(json.dumps({k: v for k, v in record.items() if k != "hyperparams"}, indent=2, default=str))
     return 0

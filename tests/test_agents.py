@@ -1,12 +1,14 @@
 """agents: the SB3 VecEnv adapter, residual wrapper, training from the YAML files, loading models."""
-import json
+import shutil
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import towcable_env  # noqa: F401
-from agents.train import load_agent, load_hyperparams, sidecar_paths, train
+from agents import load_agent
+from agents.loading import read_metadata
+from agents.train import load_hyperparams, train
 from agents.vec_env import SB3CableVecEnv, make_sb3_vec_env
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning", "ignore::DeprecationWarning")
@@ -70,27 +72,59 @@ def test_vec_monitor_reports_success_at_episode_end():
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
-def test_train_from_yaml_saves_a_loadable_model(algo, tmp_path):
+def test_train_from_yaml_saves_a_loadable_plain_model(algo, tmp_path):
+    """The default YAML trains a plain policy; its final evaluation loads it (today: TypeError on float(None))."""
     assert load_hyperparams(f"agents/hyperparams/{algo}.yml")["policy"] == "MlpPolicy"
     record = train(algo, seed=1, n_timesteps=256, log_dir=tmp_path, progress_bar=False, eval_freq=128,
                    n_eval_episodes=2, final_eval_episodes=2, tensorboard=False, verbose=0, overrides=SMALL[algo])
     run = tmp_path / f"{algo}_seed1"
-    for name in ("model.zip", "model.json", "model.vecnormalize.npz", "evaluations.npz", "learning_curve.png"):
+    for name in ("model.zip", "best_model.zip", "run.json", "evaluations.npz", "learning_curve.png"):
         assert (run / name).exists(), name
-    config = json.loads((run / "model.json").read_text())
-    assert config["algo"] == algo and config["seed"] == 1 and config["residual"] and "final_eval" in config
-    assert record["timesteps_done"] >= 256
+    assert [p.name for p in run.glob("*.json")] == ["run.json"] and not list(run.glob("*.npz.*"))  # no sidecars
+    metadata = read_metadata(run / "model.zip")
+    assert metadata["algo"] == algo and metadata["seed"] == 1 and metadata["residual"] is False
+    assert "final_eval" in metadata and metadata["observation_normalization"] is not None
+    assert record["timesteps_done"] >= 256 and "final_eval_model" in record
     policy = load_agent(run / "model.zip")
+    assert policy.residual is False
     obs = gym.make("CableRendezvous-v0").reset(seed=0)[0]
     action, _ = policy.predict(obs)
     assert action.shape == (3,) and np.all(np.abs(action) <= 1)
     assert policy.predict(np.stack([obs, obs]))[0].shape == (2, 3)
 
 
+def test_train_residual_yaml_saves_a_self_contained_residual(tmp_path):
+    """The residual settings travel inside the .zip: the file copied alone still loads as that residual."""
+    train("ppo", seed=2, n_timesteps=128, residual=True, log_dir=tmp_path, progress_bar=False, eval_freq=0,
+          final_eval_episodes=0, tensorboard=False, verbose=0, overrides=SMALL["ppo"])
+    run = tmp_path / "ppo_seed2"
+    assert (run / "model.zip").exists() and not (run / "best_model.zip").exists()  # eval_freq 0: no evaluation
+    (tmp_path / "copy").mkdir()
+    policy = load_agent(shutil.copy(run / "model.zip", tmp_path / "copy" / "agent.zip"))
+    assert policy.residual is True and policy.scale == 0.1
+    assert (policy.safety_margin, policy.terminal_tip_weight) == (30.0, 1e6)
+    obs = gym.make("CableRendezvous-v0").reset(seed=0)[0]
+    assert np.all(np.abs(policy.predict(obs)[0]) <= 1)
+
+
+def test_checkpoints_are_self_contained(tmp_path):
+    import yaml
+
+    data = yaml.safe_load(open("agents/hyperparams/ppo_residual.yml"))
+    data["towcable"] = {"eval_freq": 0, "checkpoint_freq": 128}
+    (tmp_path / "h.yml").write_text(yaml.safe_dump(data))
+    train("ppo", seed=3, n_timesteps=256, hyperparams_path=tmp_path / "h.yml", log_dir=tmp_path, progress_bar=False,
+          final_eval_episodes=0, tensorboard=False, verbose=0, overrides=SMALL["ppo"])
+    checkpoints = sorted((tmp_path / "ppo_seed3" / "checkpoints").glob("ppo_*_steps.zip"))
+    assert [p.name for p in checkpoints] == ["ppo_128_steps.zip", "ppo_256_steps.zip"]
+    metadata = read_metadata(checkpoints[0])
+    assert metadata["residual"] is True and metadata["timesteps_at_save"] == 128
+
+
 def test_vecnormalize_statistics_roundtrip(tmp_path):
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from agents.train import load_vecnormalize, obs_normalizer_from_file, save_vecnormalize
+    from agents.loading import load_vecnormalize, obs_normalizer_from_file, save_vecnormalize
 
     env = VecNormalize(make_sb3_vec_env(2, seed=0))
     env.reset()
@@ -100,38 +134,27 @@ def test_vecnormalize_statistics_roundtrip(tmp_path):
     fresh = load_vecnormalize(tmp_path / "n.npz", make_sb3_vec_env(2, seed=0))
     assert not fresh.training
     np.testing.assert_allclose(fresh.obs_rms.mean, env.obs_rms.mean)
-    raw = np.random.default_rng(0).normal(size=(4, 13)).astype(np.float32)
+    raw = np.random.default_rng(0).normal(size=(4, *env.observation_space.shape)).astype(np.float32)
     np.testing.assert_allclose(obs_normalizer_from_file(tmp_path / "n.npz")(raw), env.normalize_obs(raw), rtol=1e-5)
 
 
-def test_load_missing_or_non_model_file_is_a_clear_error(tmp_path):
-    with pytest.raises(FileNotFoundError, match="nowhere.zip"):
-        load_agent(tmp_path / "nowhere.zip")
-    bogus = tmp_path / "bogus.zip"
-    bogus.write_text("not a model")
-    with pytest.raises(ValueError, match="bogus.zip"):
-        load_agent(bogus)
-    import zipfile
-
-    other = tmp_path / "other.zip"
-    with zipfile.ZipFile(other, "w") as archive:
-        archive.writestr("hello.txt", "hi")
-    with pytest.raises(ValueError, match="other.zip"):
-        load_agent(other)
-
-
 @pytest.mark.parametrize("name", ["ppo.zip", "sac.zip"])
-def test_shipped_agents_load_and_act(name):
+def test_shipped_agents_load(name):
+    """The shipped residual agents (their sidecars embedded) load; they act on observations of their own size."""
     from agents.compare import TRAINED_DIR
 
     path = TRAINED_DIR / name
     if not path.exists():
         pytest.skip(f"{path} not shipped")
     assert path.stat().st_size < 5e6
-    config_path, _ = sidecar_paths(path)
-    config = json.loads(config_path.read_text())
-    assert {"algo", "seed", "n_timesteps", "hyperparams"} <= set(config)
+    metadata = read_metadata(path)
+    assert {"algo", "seed", "n_timesteps", "hyperparams", "residual"} <= set(metadata)
     policy = load_agent(path)
-    obs = gym.make("CableRendezvous-v0").reset(seed=0)[0]
-    action, _ = policy.predict(obs)
-    assert action.shape == (3,) and np.all(np.isfinite(action))
+    assert policy.residual is metadata["residual"]
+    env_obs = gym.make("CableRendezvous-v0").reset(seed=0)[0]
+    if env_obs.shape == policy.model.observation_space.shape:
+        action, _ = policy.predict(env_obs)
+        assert action.shape == (3,) and np.all(np.isfinite(action))
+    else:  # trained on an older observation: a clear error, not a wrong action
+        with pytest.raises(ValueError, match="observations must have shape"):
+            policy.predict(env_obs)

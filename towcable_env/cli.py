@@ -200,12 +200,16 @@ def build_parser() -> argparse.ArgumentParser:
     track_parser.add_argument("--mode", choices=("finite-horizon", "frozen-time"), default="finite-horizon")
     track_parser.set_defaults(run=track)
 
-    train_parser = commands.add_parser("train", help="train PPO or SAC (residual on the LQR tracker by default)")
+    train_parser = commands.add_parser("train", help="train PPO or SAC (plain; --residual: on the LQR tracker)")
     train_parser.add_argument("--algo", choices=("ppo", "sac"), required=True)
     train_parser.add_argument("--seed", type=int, default=0)
     train_parser.add_argument("--n-timesteps", type=int, default=None, help="overrides the YAML's n_timesteps")
-    train_parser.add_argument("--hyperparams", default=None,
-                              help="zoo-style YAML (default: agents/hyperparams/<algo>.yml)")
+    train_source = train_parser.add_mutually_exclusive_group()
+    train_source.add_argument("--hyperparams", default=None,
+                              help="rl-baselines3-zoo YAML with a towcable: section (default: "
+                                   "agents/hyperparams/<algo>.yml, a plain policy)")
+    train_source.add_argument("--residual", action="store_true",
+                              help="a residual on the LQR tracker: agents/hyperparams/<algo>_residual.yml")
     train_parser.add_argument("--log-dir", default="runs", help="runs go to <log-dir>/<algo>_seed<S> (default: %(default)s)")
     train_parser.add_argument("--eval-freq", type=int, default=None, help="env steps between evaluations")
     train_parser.add_argument("--n-eval-episodes", type=int, default=None)

@@ -1,5 +1,10 @@
-# rl-baselines3-zoo layout: env id, then its hyperparameters.
+# rl-baselines3-zoo layout: the env id, then its hyperparameters (the zoo reads only this block).
+#   python -m rl_zoo3.train --algo sac --env CableRendezvous-v0 --gym-packages towcable_env -conf agents/hyperparams/sac_residual.yml
+#   towcable train --algo sac --residual
 # Residual SAC on the LQR tracker: env action = clip(LQR(obs) + scale * agent action, -1, 1).
+# The zoo applies env_wrapper to each single env; towcable train applies the same residual on its batch.
+# (The shipped agents of December also had env_kwargs miss_weight: 200, success_bonus: 10; the
+# environment's reward now grades misses itself.)
 CableRendezvous-v0:
   n_envs: 8
   n_timesteps: !!float 3e5
@@ -8,11 +13,8 @@ CableRendezvous-v0:
   env_wrapper:
     - agents.residual.ResidualActionWrapper:
         scale: 0.1
-        safety_margin: 30.0          # LQR on the optimum solved 30 m above the pull-out floor
+        safety_margin: 30.0                # LQR on the optimum solved 30 m above the pull-out floor
         terminal_tip_weight: !!float 1e6   # ... aiming the tip at the target (baselines.lqr)
-  env_kwargs:
-    miss_weight: 200.0
-    success_bonus: 10.0
   learning_rate: !!float 3e-4
   buffer_size: 300000
   batch_size: 256
@@ -23,6 +25,9 @@ CableRendezvous-v0:
   gradient_steps: 2
   ent_coef: 'auto_0.05'
   policy_kwargs: "dict(net_arch=[128, 128])"
+
+# towcable train's own settings; the zoo ignores this section.
+towcable:
   eval_freq: 20000
   n_eval_episodes: 50
   checkpoint_freq: 100000

@@ -1,0 +1,162 @@
+"""agents/hyperparams/*.yml: valid for towcable train (agents.zoo_config) and for rl-baselines3-zoo unchanged."""
+import inspect
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from agents import train as train_module
+from agents.zoo_config import (ENV_ID, HYPERPARAMS_DIR, PROJECT_KEYS, PROJECT_SECTION, RESIDUAL_WRAPPER,
+                               RESIDUAL_WRAPPER_KWARGS, load_config)
+
+REPO = Path(__file__).resolve().parents[1]
+SHIPPED = {"ppo.yml": "ppo", "sac.yml": "sac", "ppo_residual.yml": "ppo", "sac_residual.yml": "sac"}
+
+
+def test_the_shipped_files_are_the_four_we_test():
+    assert sorted(p.name for p in HYPERPARAMS_DIR.glob("*.yml")) == sorted(SHIPPED)
+
+
+@pytest.mark.parametrize("name", sorted(SHIPPED))
+def test_shipped_files_validate_and_keep_our_keys_out_of_the_zoo_block(name):
+    config = load_config(HYPERPARAMS_DIR / name, SHIPPED[name])
+    data = yaml.safe_load((HYPERPARAMS_DIR / name).read_text())
+    assert set(data) == {ENV_ID, PROJECT_SECTION}
+    assert not set(data[ENV_ID]) & (set(PROJECT_KEYS) | {"terminal_miss_weight"})
+    if "residual" in name:
+        assert config.residual is not None and "env_wrapper" in data[ENV_ID]
+    else:
+        assert config.residual is None and "env_wrapper" not in data[ENV_ID]
+
+
+def test_residual_wrapper_arguments_match_the_wrapper():
+    from agents.residual import ResidualActionWrapper
+
+    parameters = set(inspect.signature(ResidualActionWrapper.__init__).parameters) - {"self", "env", "base_policy"}
+    assert parameters == set(RESIDUAL_WRAPPER_KWARGS)
+
+
+def write_yaml(tmp_path, block_changes=None, project=None, extra_top=None, base="ppo.yml"):
+    data = yaml.safe_load((HYPERPARAMS_DIR / base).read_text())
+    data[ENV_ID].update(block_changes or {})
+    if project is not None:
+        data[PROJECT_SECTION] = project
+    data.update(extra_top or {})
+    path = tmp_path / "hyperparams.yml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+BAD = [
+    ({"block_changes": {"batch_size": "256"}}, r"batch_size: got '256' \(str\); allowed: PPO's batch_size: int"),
+    ({"block_changes": {"n_envs": 2.5}}, r"n_envs: got 2\.5 \(float\); allowed: .*integer >= 1"),
+    ({"block_changes": {"bacth_size": 64}}, r"bacth_size: unknown key \(did you mean batch_size\?\); allowed"),
+    ({"block_changes": {"eval_freq": 1000}}, r"eval_freq: a towcable key.*'towcable:' section"),
+    ({"block_changes": {"terminal_miss_weight": 1.0}}, r"terminal_miss_weight: removed"),
+    ({"block_changes": {"seed": 3}}, r"seed: set from the command line"),
+    ({"block_changes": {"frame_stack": 2}}, r"frame_stack: a zoo key that towcable train does not support"),
+    ({"block_changes": {"learning_rate": "fast"}}, r"learning_rate: 'fast' is not a schedule"),
+    ({"block_changes": {"normalize": "dict(norm_ob=True)"}}, r"normalize: unknown VecNormalize argument 'norm_ob'"),
+    ({"block_changes": {"policy": "MlpPolicyy"}}, r"policy: got 'MlpPolicyy'; allowed: one of \['MlpPolicy'"),
+    ({"block_changes": {"n_timesteps": "1e6"}}, r"n_timesteps: got '1e6' \(str\)"),
+    ({"block_changes": {"env_wrapper": "agents.residual.Other"}}, r"env_wrapper: unsupported wrapper"),
+    ({"block_changes": {"env_wrapper": {RESIDUAL_WRAPPER: {"scale": 0.1, "margin": 3}}}},
+     r"env_wrapper: unknown agents\.residual\.ResidualActionWrapper argument 'margin'"),
+    ({"project": {"eval_freq": "often"}}, r"towcable\.eval_freq: got 'often' \(str\); allowed: env steps"),
+    ({"project": {"n_eval": 3}}, r"towcable\.n_eval: unknown key; allowed: \['eval_freq'"),
+    ({"extra_top": {"Pendulum-v1": {"n_timesteps": 10}}}, r"Pendulum-v1: unknown top-level key"),
+]
+
+
+@pytest.mark.parametrize("change, message", BAD, ids=[m.split(":")[0].split("\\")[0] for _, m in BAD])
+def test_invalid_file_fails_fast_before_any_env_and_leaves_no_run_dir(tmp_path, monkeypatch, change, message):
+    def no_env(*args, **kwargs):
+        raise AssertionError("an env was built before the hyperparameters were validated")
+
+    monkeypatch.setattr(train_module, "build_env", no_env)
+    path = write_yaml(tmp_path, **change)
+    started = time.perf_counter()
+    with pytest.raises(ValueError, match=message) as error:
+        train_module.train("ppo", hyperparams_path=path, log_dir=tmp_path / "runs", progress_bar=False, verbose=0)
+    assert time.perf_counter() - started < 1.0
+    assert str(path) in str(error.value)
+    assert not (tmp_path / "runs").exists()
+
+
+def test_every_problem_of_a_file_is_reported_at_once(tmp_path):
+    path = write_yaml(tmp_path, block_changes={"batch_size": "256", "n_envs": 0})
+    with pytest.raises(ValueError, match=r"(?s)batch_size.*n_envs"):
+        load_config(path, "ppo")
+
+
+def test_sac_keys_and_types_come_from_sac(tmp_path):
+    path = write_yaml(tmp_path, base="sac.yml", block_changes={"train_freq": [1, "episode"],
+                                                               "learning_rate": "lin_3e-4"})
+    config = load_config(path, "sac")
+    assert config.algo_kwargs["train_freq"] == [1, "episode"]
+    with pytest.raises(ValueError, match="n_epochs: unknown key"):
+        load_config(write_yaml(tmp_path, base="sac.yml", block_changes={"n_epochs": 3}), "sac")
+    with pytest.raises(ValueError, match=r"train_freq: got \[1, 2\]"):
+        load_config(write_yaml(tmp_path, base="sac.yml", block_changes={"train_freq": [1, 2]}), "sac")
+
+
+def test_command_line_values_are_checked_too(tmp_path):
+    with pytest.raises(ValueError, match="n_timesteps must be an integer >= 1"):
+        train_module.train("ppo", n_timesteps=0, log_dir=tmp_path / "runs")
+    with pytest.raises(ValueError, match="algo must be one of"):
+        train_module.train("dqn", log_dir=tmp_path / "runs")
+    assert not (tmp_path / "runs").exists()
+
+
+def test_unknown_policy_kwargs_fail_before_any_env(tmp_path, monkeypatch):
+    monkeypatch.setattr(train_module, "build_env", lambda *a, **k: pytest.fail("env built"))
+    path = write_yaml(tmp_path, block_changes={"policy_kwargs": "dict(net_arch=[8], widths=3)"})
+    with pytest.raises(ValueError, match=r"policy_kwargs: unknown ActorCriticPolicy argument\(s\) \['widths'\]"):
+        train_module.train("ppo", hyperparams_path=path, log_dir=tmp_path / "runs")
+    assert not (tmp_path / "runs").exists()
+
+
+def test_a_run_that_fails_after_validation_leaves_no_empty_run_dir(tmp_path, monkeypatch):
+    def broken(*args, **kwargs):
+        raise RuntimeError("env construction failed")
+
+    monkeypatch.setattr(train_module, "build_env", broken)
+    with pytest.raises(RuntimeError, match="env construction failed"):
+        train_module.train("ppo", log_dir=tmp_path / "runs", progress_bar=False, verbose=0)
+    assert not (tmp_path / "runs" / "ppo_seed0").exists()
+
+
+def test_cli_reports_a_bad_file_in_one_line(tmp_path, capsys):
+    from towcable_env.cli import main
+
+    path = write_yaml(tmp_path, block_changes={"batch_size": "256"})
+    assert main(["train", "--algo", "ppo", "--hyperparams", str(path), "--log-dir", str(tmp_path / "runs")]) == 2
+    assert "batch_size: got '256'" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
+
+
+# -- rl-baselines3-zoo reads the files unchanged -----------------------------------------------------------------
+#: Only to be fast: the zoo's own --hyperparams overrides, never edits of the files.
+ZOO_FAST = {"ppo": ["n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1"], "sac": ["n_envs:2"]}
+
+
+@pytest.mark.parametrize("name", sorted(SHIPPED))
+def test_rl_zoo_trains_from_the_shipped_file(name, tmp_path):
+    pytest.importorskip("rl_zoo3")
+    algo = SHIPPED[name]
+    command = [sys.executable, "-m", "rl_zoo3.train", "--algo", algo, "--env", ENV_ID, "--gym-packages",
+               "towcable_env", "-conf", str(HYPERPARAMS_DIR / name), "-n", "300", "--eval-freq", "-1",
+               "-f", str(tmp_path / "logs"), "--seed", "0", "--device", "cpu", "--num-threads", "1",
+               "--hyperparams", *ZOO_FAST[algo]]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]),
+           "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    result = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    run = tmp_path / "logs" / algo / f"{ENV_ID}_1"
+    assert (run / f"{ENV_ID}.zip").is_file(), sorted(p.name for p in run.iterdir())
+    config = (run / ENV_ID / "config.yml").read_text()
+    assert ("ResidualActionWrapper" in config) == ("residual" in name)
