@@ -30,12 +30,12 @@ from __future__ import annotations
 import ast
 import dataclasses
 import difflib
-import functools
-import importlib.util
 import math
 import re
 from pathlib import Path
 from typing import Any
+
+from agents.sb3_signatures import class_dict_keys, init_parameters, matches
 
 ENV_ID = "CableRendezvous-v0"
 PROJECT_SECTION = "towcable"
@@ -111,91 +111,9 @@ class TrainConfig:
         return dataclasses.replace(self, **changes)
 
 
-# -- the SB3 signatures, from source ------------------------------------------------------------------------------
-@dataclasses.dataclass(frozen=True)
-class Parameter:
-    name: str
-    annotation: ast.expr | None
-    default: str  # source text, "" when required
-
-    def describe(self) -> str:
-        annotation = f": {ast.unparse(self.annotation)}" if self.annotation is not None else ""
-        return f"{self.name}{annotation}{' = ' + self.default if self.default else ''}"
-
-
-def _source_file(module: str) -> Path:
-    """The ``.py`` file of ``module``, found without importing it or its package (torch takes seconds)."""
-    top, *rest = module.split(".")
-    spec = importlib.util.find_spec(top)  # a top-level name: located, not imported
-    for location in (spec.submodule_search_locations or []) if spec is not None else []:
-        candidate = Path(location, *rest).with_suffix(".py")
-        if candidate.is_file():
-            return candidate
-    raise RuntimeError(f"cannot find the source of {module} (is {top} installed?)")
-
-
-def _class_node(module: str, name: str) -> ast.ClassDef:
-    source = _source_file(module)
-    for node in ast.parse(source.read_text()).body:
-        if isinstance(node, ast.ClassDef) and node.name == name:
-            return node
-    raise RuntimeError(f"no class {name} in {source}")
-
-
-@functools.lru_cache(maxsize=None)
-def init_parameters(module: str, name: str) -> dict[str, Parameter]:
-    """The keyword parameters of ``module.name.__init__`` (less ``self``) with annotations, from the source."""
-    for node in _class_node(module, name).body:
-        if isinstance(node, ast.FunctionDef) and node.name == "__init__":
-            args = node.args.args[1:]
-            defaults = [None] * (len(args) - len(node.args.defaults)) + list(node.args.defaults)
-            pairs = list(zip(args, defaults)) + list(zip(node.args.kwonlyargs, node.args.kw_defaults))
-            return {arg.arg: Parameter(arg.arg, arg.annotation, ast.unparse(default) if default is not None else "")
-                    for arg, default in pairs}
-    raise RuntimeError(f"{module}.{name} has no __init__")
-
-
-@functools.lru_cache(maxsize=None)
 def policy_aliases(algo: str) -> tuple[str, ...]:
-    """The keys of the algorithm's ``policy_aliases`` ("MlpPolicy", ...), from the source."""
-    for node in _class_node(*ALGORITHM_SOURCES[algo]).body:
-        target = node.target if isinstance(node, ast.AnnAssign) else (
-            node.targets[0] if isinstance(node, ast.Assign) and len(node.targets) == 1 else None)
-        if isinstance(target, ast.Name) and target.id == "policy_aliases" and isinstance(node.value, ast.Dict):
-            return tuple(key.value for key in node.value.keys if isinstance(key, ast.Constant))
-    return ("MlpPolicy",)
-
-
-def _matches(value, node) -> bool:
-    """Whether a YAML value fits an annotation (an AST): int, float, bool, str, None, dict, list, tuple, unions."""
-    if node is None:
-        return True
-    if isinstance(node, ast.BinOp) and isinstance(node.op, ast.BitOr):
-        return _matches(value, node.left) or _matches(value, node.right)
-    if isinstance(node, ast.Constant):
-        if isinstance(node.value, str):  # a string annotation
-            return _matches(value, ast.parse(node.value, mode="eval").body)
-        return node.value is None and value is None
-    base, args = node, []
-    if isinstance(node, ast.Subscript):
-        base = node.value
-        args = list(node.slice.elts) if isinstance(node.slice, ast.Tuple) else [node.slice]
-    name = base.attr if isinstance(base, ast.Attribute) else getattr(base, "id", "")
-    number = isinstance(value, (int, float)) and not isinstance(value, bool)
-    checks = {
-        "Any": lambda: True,
-        "Optional": lambda: value is None or _matches(value, args[0]),
-        "Union": lambda: any(_matches(value, arg) for arg in args),
-        "int": lambda: isinstance(value, int) and not isinstance(value, bool),
-        "float": lambda: number,
-        "bool": lambda: isinstance(value, bool),
-        "str": lambda: isinstance(value, str),
-        "dict": lambda: isinstance(value, dict), "Dict": lambda: isinstance(value, dict),
-        "list": lambda: isinstance(value, list), "List": lambda: isinstance(value, list),
-        "tuple": lambda: isinstance(value, (list, tuple)) and (
-            not args or (len(args) == len(value) and all(_matches(v, a) for v, a in zip(value, args)))),
-    }
-    return checks.get(name, lambda: False)()  # classes, schedules, devices: not settable from a YAML
+    """The names of the algorithm's policies ("MlpPolicy", ...), from SB3's source."""
+    return class_dict_keys(*ALGORITHM_SOURCES[algo], "policy_aliases")
 
 
 def _type_name(value) -> str:
@@ -249,7 +167,7 @@ def _check_normalize(value, problems) -> dict | None:
     for key, item in kwargs.items():
         if key not in parameters:
             problems.append(f"normalize: unknown VecNormalize argument {key!r}; allowed: {sorted(parameters)}")
-        elif not _matches(item, parameters[key].annotation):
+        elif not matches(item, parameters[key].annotation):
             problems.append(f"normalize: {key}={item!r} ({_type_name(item)}) does not fit "
                             f"VecNormalize's {parameters[key].describe()}")
     return dict(kwargs)
@@ -335,7 +253,7 @@ def _check_algorithm_key(algo, key, value, parameters, problems):
         except (ValueError, SyntaxError) as error:
             problems.append(f"{key}: cannot read {value!r} ({error}); allowed: a 'dict(...)' string or a mapping")
             return
-    if not _matches(value, parameter.annotation):
+    if not matches(value, parameter.annotation):
         problems.append(f"{key}: got {value!r} ({_type_name(value)}); allowed: {ALGORITHM_SOURCES[algo][1]}'s "
                         f"{parameter.describe()}")
 
