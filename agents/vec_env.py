@@ -13,9 +13,7 @@ step later, so the scenarios drawn are the same as the native env's.
 Optionally a *base policy* (anything with a batched ``predict``, e.g. the LQR
 tracker) makes the agent learn a residual: the action sent to the environment is
 ``clip(base(obs) + residual_scale * agent_action, -1, 1)``
-(:mod:`agents.residual`). ``terminal_miss_weight`` (per metre) subtracts a smooth
-miss term at every episode end, successes included (the env's own miss penalty
-only applies outside the capture radius).
+(:mod:`agents.residual`). Rewards are the environment's own.
 """
 from __future__ import annotations
 
@@ -39,13 +37,12 @@ class SB3CableVecEnv(VecEnv):
     """
 
     def __init__(self, num_envs: int = 8, env_kwargs: dict | None = None, base_policy=None,
-                 residual_scale: float = 0.2, terminal_miss_weight: float = 0.0):
+                 residual_scale: float = 0.2):
         self.venv = CableRendezvousVectorEnv(num_envs=num_envs, **(env_kwargs or {}))
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self.env_kwargs = dict(env_kwargs or {})
         self.base_policy = base_policy
         self.residual_scale = float(residual_scale)
-        self.terminal_miss_weight = float(terminal_miss_weight)
         self._actions: np.ndarray | None = None
         self._last_obs: np.ndarray | None = None
 
@@ -80,10 +77,6 @@ class SB3CableVecEnv(VecEnv):
         ended = np.flatnonzero(dones)
         if len(ended):
             for i in ended:
-                if self.terminal_miss_weight:
-                    # a smooth terminal term on top of the env's reward: -w per metre of miss, for every end
-                    miss = infos[i].get("miss_distance", infos[i]["distance_to_target"])
-                    rewards[i] -= self.terminal_miss_weight * min(float(miss), 1000.0)
                 infos[i]["terminal_observation"] = obs[i].copy()
                 infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             # Same-step autoreset (SB3): reload the ended rows now from their own generators, as the native
@@ -138,12 +131,11 @@ def _item(value):
 
 
 def make_sb3_vec_env(n_envs: int, env_kwargs: dict | None = None, seed: int | None = None, base_policy=None,
-                     residual_scale: float = 0.2, monitor: bool = True, terminal_miss_weight: float = 0.0):
+                     residual_scale: float = 0.2, monitor: bool = True):
     """An :class:`SB3CableVecEnv` seeded ``seed`` (sub-environment i: ``seed + i``), wrapped in ``VecMonitor``."""
     from stable_baselines3.common.vec_env import VecMonitor
 
-    env = SB3CableVecEnv(n_envs, env_kwargs, base_policy=base_policy, residual_scale=residual_scale,
-                         terminal_miss_weight=terminal_miss_weight)
+    env = SB3CableVecEnv(n_envs, env_kwargs, base_policy=base_policy, residual_scale=residual_scale)
     if seed is not None:
         env.seed(seed)
     return VecMonitor(env, info_keywords=("is_success",)) if monitor else env
