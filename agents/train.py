@@ -21,6 +21,7 @@ A run that fails leaves no empty run directory behind.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import math
 import os
@@ -38,9 +39,11 @@ from agents.zoo_config import (ENV_ID, HYPERPARAMS_DIR, RESIDUAL_WRAPPER, Config
 __all__ = ["EVAL_SEED", "TEST_SEED", "load_hyperparams", "build_env", "evaluate_agent", "plot_learning_curves",
            "train", "main", "load_agent"]  # load_agent: re-exported for agents.train.load_agent's old users
 
-#: The seeds of the evaluation during training (kept apart from compare's test seeds, 1000..1099).
+#: The seeds of the evaluation during training (kept apart from compare's test seeds, 1000..1199).
 EVAL_SEED = 5000
 TEST_SEED = 1000
+#: Demonstration episodes of run seed ``s`` start at ``DEMONSTRATION_SEED + DEMONSTRATION_SEED * s``: far from both.
+DEMONSTRATION_SEED = 100_000
 
 
 def load_hyperparams(path, env_id: str = ENV_ID) -> dict:
@@ -133,8 +136,15 @@ def _run_directory(run_dir: Path):
         raise
 
 
-def _callbacks(config: TrainConfig, run_dir: Path, eval_env, save, max_minutes, verbose):
-    """Evaluation (best model saved by ``save``), checkpoints (the same format) and the wall-clock limit."""
+def _write_csv_atomically(path: Path, header: list[str], rows: list[list]) -> None:
+    temporary = path.with_name(path.name + ".tmp")
+    temporary.write_text("\n".join(",".join(str(v) for v in row) for row in [header, *rows]) + "\n")
+    os.replace(temporary, path)
+
+
+def _callbacks(config: TrainConfig, run_dir: Path, eval_env, save, max_minutes, verbose, run_started: float, model):
+    """Evaluation (best model saved by ``save``), checkpoints (the same format), the actor warm-up and the
+    wall-clock limit (``max_minutes`` from ``run_started``, the run's start, demonstrations included)."""
     from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
     class SaveBest(BaseCallback):
@@ -146,12 +156,27 @@ def _callbacks(config: TrainConfig, run_dir: Path, eval_env, save, max_minutes, 
             return True
 
     class SeededEvalCallback(EvalCallback):
-        """``EvalCallback`` that re-seeds its env before every evaluation: the same episodes each time."""
+        """``EvalCallback`` that re-seeds its env before every evaluation (the same episodes each time),
+        evaluates once before the first step too (a pretrained policy is a candidate for the best model),
+        and writes ``evaluations.csv`` (steps, wall time since the run's start, success rate, mean return)."""
+
+        def _on_training_start(self) -> None:
+            super()._on_training_start()
+            self.rows = []
+            self._on_step()  # n_calls is 0: an evaluation of the starting policy
 
         def _on_step(self) -> bool:
-            if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+            evaluate = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
+            if evaluate:
                 self.eval_env.seed(EVAL_SEED)
-            return super()._on_step()
+            result = super()._on_step()
+            if evaluate:
+                success = float(np.mean(self._is_success_buffer)) if self._is_success_buffer else float("nan")
+                self.rows.append([self.num_timesteps, round(time.perf_counter() - run_started, 2), success,
+                                  self.last_mean_reward])
+                _write_csv_atomically(run_dir / "evaluations.csv",
+                                      ["timesteps", "wall_time_s", "success_rate", "mean_reward"], self.rows)
+            return result
 
     class Checkpoints(BaseCallback):
         """``checkpoints/<algo>_<steps>_steps.zip`` every ``checkpoint_freq`` env steps, self-contained."""
@@ -167,13 +192,29 @@ def _callbacks(config: TrainConfig, run_dir: Path, eval_env, save, max_minutes, 
             return True
 
     class WallClockLimit(BaseCallback):
-        """Stops training after ``max_minutes`` of wall time (the model is then saved as usual)."""
-
-        def _on_training_start(self) -> None:
-            self.started = time.perf_counter()
+        """Stops training ``max_minutes`` after the run's start (the model is then saved as usual)."""
 
         def _on_step(self) -> bool:
-            return time.perf_counter() - self.started < 60.0 * max_minutes
+            return time.perf_counter() - run_started < 60.0 * max_minutes
+
+    class ActorWarmup(BaseCallback):
+        """Freezes the policy for the first ``actor_warmup_steps`` env steps: the critic or value function
+        learns the pretrained policy's returns before the policy follows its gradients."""
+
+        def _on_training_start(self) -> None:
+            from agents.demonstrations import policy_parameters
+
+            self.parameters = policy_parameters(model)
+            self.frozen = config.actor_warmup_steps > 0
+            for parameter in self.parameters:
+                parameter.requires_grad_(not self.frozen)
+
+        def _on_step(self) -> bool:
+            if self.frozen and self.num_timesteps >= config.actor_warmup_steps:
+                for parameter in self.parameters:
+                    parameter.requires_grad_(True)
+                self.frozen = False
+            return True
 
     callbacks = []
     if eval_env is not None:
@@ -183,6 +224,8 @@ def _callbacks(config: TrainConfig, run_dir: Path, eval_env, save, max_minutes, 
             deterministic=True, verbose=verbose))
     if config.checkpoint_freq > 0:
         callbacks.append(Checkpoints(max(config.checkpoint_freq // config.n_envs, 1)))
+    if config.actor_warmup_steps > 0:
+        callbacks.append(ActorWarmup())
     if max_minutes is not None:
         callbacks.append(WallClockLimit())
     return callbacks
@@ -190,12 +233,14 @@ def _callbacks(config: TrainConfig, run_dir: Path, eval_env, save, max_minutes, 
 
 def train(algo: str, seed: int = 0, n_timesteps: int | None = None, hyperparams_path=None, log_dir="runs",
           progress_bar: bool = True, eval_freq: int | None = None, n_eval_episodes: int | None = None,
-          final_eval_episodes: int = 100, tensorboard: bool = True, verbose: int = 1,
-          max_minutes: float | None = None, overrides: dict | None = None, residual: bool = False) -> dict:
+          final_eval_episodes: int = 200, tensorboard: bool = True, verbose: int = 1,
+          max_minutes: float | None = None, overrides: dict | None = None, residual: bool = False,
+          project_overrides: dict | None = None) -> dict:
     """Train ``algo`` ('ppo' or 'sac'); returns the run record (also written as ``run.json``).
 
     ``hyperparams_path`` defaults to ``agents/hyperparams/<algo>.yml`` (``<algo>_residual.yml``
-    with ``residual``); ``overrides`` replace keys of its env block (e.g. a smaller
+    with ``residual``); ``overrides`` replace keys of its env block and ``project_overrides``
+    keys of its ``towcable:`` section (e.g. a smaller
     ``n_steps`` in tests); ``n_timesteps``, ``eval_freq``, ``n_eval_episodes`` the file's.
     The file and these are validated before anything is built (``ValueError``).
     """
@@ -205,7 +250,7 @@ def train(algo: str, seed: int = 0, n_timesteps: int | None = None, hyperparams_
     if hyperparams_path is not None and residual:
         raise ConfigError("give either a hyperparameter file or residual=True (which picks <algo>_residual.yml)")
     hyperparams_path = Path(hyperparams_path) if hyperparams_path else default_path(algo, residual)
-    config = _command_line_overrides(load_config(hyperparams_path, algo, overrides), n_timesteps, eval_freq,
+    config = _command_line_overrides(load_config(hyperparams_path, algo, overrides, project_overrides), n_timesteps, eval_freq,
                                      n_eval_episodes)
     if max_minutes is not None and (isinstance(max_minutes, bool) or not isinstance(max_minutes, (int, float))
                                     or not math.isfinite(max_minutes) or max_minutes <= 0):
@@ -258,16 +303,26 @@ def _run(config: TrainConfig, cls, algo_kwargs: dict, seed: int, run_dir: Path, 
     def save(path: Path, extra: dict):
         save_agent(model, path, {**record, **extra}, vec_normalize=env if config.normalize is not None else None)
 
-    callbacks = _callbacks(config, run_dir, eval_env, save, max_minutes, verbose)
     started = time.perf_counter()
     try:
+        if config.demonstrations is not None:
+            from agents.demonstrations import pretrain
+
+            rounds = pretrain(model, config.demonstrations, seed=DEMONSTRATION_SEED * (1 + seed),
+                              env_kwargs=config.env_kwargs, progress=progress_bar,
+                              log=print if verbose else (lambda *_: None))
+            record["demonstrations"] = {**dataclasses.asdict(config.demonstrations), "rounds": rounds,
+                                        "first_seed": DEMONSTRATION_SEED * (1 + seed),
+                                        "wall_time_s": time.perf_counter() - started}
+            save(run_dir / "pretrained_model.zip", {"timesteps_at_save": 0})
+        callbacks = _callbacks(config, run_dir, eval_env, save, max_minutes, verbose, started, model)
         model.learn(total_timesteps=config.n_timesteps, callback=CallbackList(callbacks),
                     progress_bar=progress_bar, tb_log_name=config.algo)
         wall = time.perf_counter() - started
         record.update({"wall_time_s": wall, "timesteps_done": int(model.num_timesteps),
                        "steps_per_s": model.num_timesteps / wall})
         save(run_dir / "model.zip", {})
-        for name in ("model.zip", "best_model.zip"):
+        for name in ("pretrained_model.zip", "model.zip", "best_model.zip"):
             path = run_dir / name
             if path.exists() and final_eval_episodes > 0:
                 figures = evaluate_agent(load_agent(path), episodes=final_eval_episodes, env_kwargs=config.env_kwargs)

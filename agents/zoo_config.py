@@ -68,6 +68,10 @@ PROJECT_KEYS = {
     "eval_freq": ("env steps between evaluations, an integer (<= 0: no evaluation)", 20_000),
     "n_eval_episodes": ("episodes per evaluation, an integer >= 1", 50),
     "checkpoint_freq": ("env steps between checkpoints, an integer (<= 0: none)", 100_000),
+    "actor_warmup_steps": ("env steps of RL at the start with the policy (actor) frozen, so that the critic or "
+                           "value function learns first, an integer >= 0", 0),
+    "demonstrations": ("null, or a mapping of agents.demonstrations.DemonstrationConfig's fields: pretrain the "
+                       "policy by behaviour cloning and DAgger from an expert before RL", None),
 }
 REMOVED_KEYS = {"terminal_miss_weight": "removed: the environment's reward grades misses itself"}
 ALGORITHM_SOURCES = {"ppo": ("stable_baselines3.ppo.ppo", "PPO"), "sac": ("stable_baselines3.sac.sac", "SAC")}
@@ -104,6 +108,8 @@ class TrainConfig:
     eval_freq: int
     n_eval_episodes: int
     checkpoint_freq: int
+    actor_warmup_steps: int
+    demonstrations: Any  # agents.demonstrations.DemonstrationConfig, or None: no pretraining
     zoo_block: dict  # the env block as read (with overrides), for the run record
     project: dict  # the towcable section as read
 
@@ -287,11 +293,36 @@ def _check_project(section, problems) -> dict:
             problems.append(f"{PROJECT_SECTION}.{key}: unknown key; allowed: {list(PROJECT_KEYS)}")
             continue
         meaning = PROJECT_KEYS[key][0]
-        if isinstance(item, bool) or not isinstance(item, int) or (key == "n_eval_episodes" and item < 1):
+        if key == "demonstrations":
+            values[key] = _check_demonstrations(item, problems)
+            continue
+        if isinstance(item, bool) or not isinstance(item, int) or (
+                key in ("n_eval_episodes", "actor_warmup_steps") and item < (key == "n_eval_episodes")):
             problems.append(f"{PROJECT_SECTION}.{key}: got {item!r} ({_type_name(item)}); allowed: {meaning}")
             continue
         values[key] = item
     return {key: values.get(key, default) for key, (_, default) in PROJECT_KEYS.items()}
+
+
+def _check_demonstrations(value, problems):
+    """A :class:`~agents.demonstrations.DemonstrationConfig` from the section's mapping, or None."""
+    from agents.demonstrations import DemonstrationConfig
+
+    if value is None:
+        return None
+    fields = [f.name for f in dataclasses.fields(DemonstrationConfig)]
+    if not isinstance(value, dict):
+        problems.append(f"{PROJECT_SECTION}.demonstrations: got {value!r}; allowed: null or a mapping of {fields}")
+        return None
+    unknown = sorted(set(value) - set(fields))
+    if unknown:
+        problems.append(f"{PROJECT_SECTION}.demonstrations: unknown key(s) {unknown}; allowed: {fields}")
+        return None
+    try:
+        return DemonstrationConfig(**value)
+    except (TypeError, ValueError) as error:
+        problems.append(f"{PROJECT_SECTION}.{error}")
+        return None
 
 
 def validate(data, algo: str, where="hyperparameters") -> TrainConfig:
@@ -339,6 +370,9 @@ def validate(data, algo: str, where="hyperparameters") -> TrainConfig:
     residual = _check_env_wrapper(block.get("env_wrapper"), problems)
     env_kwargs = _check_env_kwargs(block.get("env_kwargs"), problems)
     project = _check_project(data.get(PROJECT_SECTION), problems)
+    if project["demonstrations"] is not None and normalize is not None:
+        problems.append(f"{PROJECT_SECTION}.demonstrations: needs normalize: false (the policy is fitted on raw "
+                        "observations, which VecNormalize's running statistics would then shift)")
     if problems:
         raise ConfigError(f"{where}: invalid hyperparameters for {algo}:\n  - " + "\n  - ".join(problems))
     algo_kwargs = {k: v for k, v in block.items() if k not in ZOO_KEYS}
@@ -346,6 +380,7 @@ def validate(data, algo: str, where="hyperparameters") -> TrainConfig:
                        normalize=normalize, residual=residual, env_kwargs=env_kwargs, policy_kwargs=policy_kwargs,
                        algo_kwargs=algo_kwargs, eval_freq=project["eval_freq"],
                        n_eval_episodes=project["n_eval_episodes"], checkpoint_freq=project["checkpoint_freq"],
+                       actor_warmup_steps=project["actor_warmup_steps"], demonstrations=project["demonstrations"],
                        zoo_block=block, project=dict(data.get(PROJECT_SECTION) or {}))
 
 
@@ -368,11 +403,14 @@ def default_path(algo: str, residual: bool = False) -> Path:
     return HYPERPARAMS_DIR / f"{algo}{'_residual' if residual else ''}.yml"
 
 
-def load_config(path, algo: str, overrides: dict | None = None) -> TrainConfig:
-    """The validated :class:`TrainConfig` of a file; ``overrides`` replace keys of its env block first."""
+def load_config(path, algo: str, overrides: dict | None = None, project_overrides: dict | None = None) -> TrainConfig:
+    """The validated :class:`TrainConfig` of a file; ``overrides`` replace keys of its env block first,
+    ``project_overrides`` keys of its ``towcable:`` section."""
     data = read_yaml(path)
     if overrides and isinstance(data, dict) and isinstance(data.get(ENV_ID), dict):
         data = {**data, ENV_ID: {**data[ENV_ID], **overrides}}
+    if project_overrides and isinstance(data, dict):
+        data = {**data, PROJECT_SECTION: {**(data.get(PROJECT_SECTION) or {}), **project_overrides}}
     return validate(data, algo, where=str(path))
 
 

@@ -7,7 +7,7 @@ import pytest
 
 import towcable_env  # noqa: F401
 from agents import load_agent
-from agents.loading import read_metadata
+from agents.loading import algorithm_class, read_metadata
 from agents.train import load_hyperparams, train
 from agents.vec_env import SB3CableVecEnv, make_sb3_vec_env
 
@@ -18,6 +18,10 @@ SMALL = {
     "sac": {"n_envs": 4, "learning_starts": 64, "batch_size": 32, "buffer_size": 1000, "train_freq": 4,
             "gradient_steps": 1},
 }
+
+
+#: Demonstrations of a few seconds for tests (the shipped files pretrain for minutes).
+TINY_DEMONSTRATIONS = {"episodes": 3, "dagger_rounds": 0, "epochs": 1, "batch_size": 256}
 
 
 def test_adapter_same_step_autoreset_matches_native_env():
@@ -76,14 +80,16 @@ def test_train_from_yaml_saves_a_loadable_plain_model(algo, tmp_path):
     """The default YAML trains a plain policy; its final evaluation loads it (today: TypeError on float(None))."""
     assert load_hyperparams(f"agents/hyperparams/{algo}.yml")["policy"] == "MlpPolicy"
     record = train(algo, seed=1, n_timesteps=256, log_dir=tmp_path, progress_bar=False, eval_freq=128,
-                   n_eval_episodes=2, final_eval_episodes=2, tensorboard=False, verbose=0, overrides=SMALL[algo])
+                   n_eval_episodes=2, final_eval_episodes=2, tensorboard=False, verbose=0, overrides=SMALL[algo],
+                   project_overrides={"demonstrations": TINY_DEMONSTRATIONS, "actor_warmup_steps": 0})
     run = tmp_path / f"{algo}_seed1"
     for name in ("model.zip", "best_model.zip", "run.json", "evaluations.npz", "learning_curve.png"):
         assert (run / name).exists(), name
     assert [p.name for p in run.glob("*.json")] == ["run.json"] and not list(run.glob("*.npz.*"))  # no sidecars
     metadata = read_metadata(run / "model.zip")
     assert metadata["algo"] == algo and metadata["seed"] == 1 and metadata["residual"] is False
-    assert "final_eval" in metadata and metadata["observation_normalization"] is not None
+    normalized = load_hyperparams(f"agents/hyperparams/{algo}.yml").get("normalize") not in (False, None)
+    assert "final_eval" in metadata and (metadata["observation_normalization"] is not None) == normalized
     assert record["timesteps_done"] >= 256 and "final_eval_model" in record
     policy = load_agent(run / "model.zip")
     assert policy.residual is False
@@ -158,3 +164,52 @@ def test_shipped_agents_load(name):
     else:  # trained on an older observation: a clear error, not a wrong action
         with pytest.raises(ValueError, match="observations must have shape"):
             policy.predict(env_obs)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_demonstrations_pretrain_then_rl_with_the_actor_frozen(algo, tmp_path):
+    """A tiny run: behaviour cloning and one DAgger round, the pretrained model saved and evaluated at step 0,
+    and RL that leaves the policy untouched while ``actor_warmup_steps`` lasts."""
+    import yaml
+
+    from agents.demonstrations import policy_parameters
+
+    block = {**load_hyperparams(f"agents/hyperparams/{algo}.yml"), **SMALL[algo], "normalize": False}
+    demonstrations = {**TINY_DEMONSTRATIONS, "dagger_rounds": 1, "epochs": 2}
+    path = tmp_path / "tiny.yml"
+    path.write_text(yaml.safe_dump({"CableRendezvous-v0": block, "towcable": {
+        "eval_freq": 10_000, "n_eval_episodes": 2, "checkpoint_freq": 0, "actor_warmup_steps": 10_000,
+        "demonstrations": demonstrations}}))
+    record = train(algo, seed=2, n_timesteps=256, hyperparams_path=path, log_dir=tmp_path, progress_bar=False,
+                   final_eval_episodes=0, tensorboard=False, verbose=0)
+    run = tmp_path / f"{algo}_seed2"
+    rounds = record["demonstrations"]["rounds"]
+    assert [r["round"] for r in rounds] == [0, 1] and rounds[1]["samples"] > rounds[0]["samples"] > 100
+    assert record["demonstrations"]["first_seed"] == 300_000  # apart from the eval (5000..) and test (1000..) seeds
+    with open(run / "evaluations.csv") as handle:
+        lines = handle.read().splitlines()
+    assert lines[0] == "timesteps,wall_time_s,success_rate,mean_reward" and lines[1].startswith("0,")
+    pretrained = algorithm_class(algo).load(run / "pretrained_model.zip", device="cpu")
+    final = algorithm_class(algo).load(run / "model.zip", device="cpu")
+    for before, after in zip(policy_parameters(pretrained), policy_parameters(final)):
+        np.testing.assert_array_equal(before.detach().numpy(), after.detach().numpy())
+    assert read_metadata(run / "pretrained_model.zip")["residual"] is False
+
+
+def test_demonstrations_are_validated_with_the_file(tmp_path):
+    import yaml
+
+    from agents.zoo_config import load_config
+
+    block = load_hyperparams("agents/hyperparams/sac.yml")
+    for section, match in (({"demonstrations": {"episodes": 0}}, "episodes"),
+                           ({"demonstrations": {"epoch": 3}}, r"unknown key\(s\) \['epoch'\]"),
+                           ({"actor_warmup_steps": -1}, "actor_warmup_steps")):
+        path = tmp_path / "bad.yml"
+        path.write_text(yaml.safe_dump({"CableRendezvous-v0": {**block, "normalize": False}, "towcable": section}))
+        with pytest.raises(ValueError, match=match):
+            load_config(path, "sac")
+    path.write_text(yaml.safe_dump({"CableRendezvous-v0": {**block, "normalize": True},
+                                    "towcable": {"demonstrations": {}}}))
+    with pytest.raises(ValueError, match="normalize: false"):
+        load_config(path, "sac")

@@ -1,25 +1,41 @@
 # rl-baselines3-zoo layout: the env id, then its hyperparameters (the zoo reads only this block).
 #   python -m rl_zoo3.train --algo ppo --env CableRendezvous-v0 --gym-packages towcable_env -conf agents/hyperparams/ppo.yml
 #   towcable train --algo ppo
-# Plain PPO: the agent's action goes to the environment as it is. Residual variant: ppo_residual.yml.
+# Plain PPO: observation in, action out. Residual variant: ppo_residual.yml.
 CableRendezvous-v0:
-  n_envs: 16
-  n_timesteps: !!float 1e6
+  n_envs: 8
+  n_timesteps: !!float 1.5e6
   policy: 'MlpPolicy'
-  normalize: "dict(norm_obs=True, norm_reward=True)"
-  n_steps: 256
-  batch_size: 256
-  n_epochs: 10
-  gamma: 0.99
-  gae_lambda: 0.95
-  learning_rate: !!float 3e-4
-  clip_range: 0.2
+  normalize: false             # the observations are of order one already; demonstrations need raw ones
+  env_kwargs:
+    gamma: 0.999               # the reward's shaping at the agent's discount (towcable_env.reward)
+  n_steps: 1024
+  batch_size: 1024
+  n_epochs: 5
+  gamma: 0.999                 # a 40-s manoeuvre at 10 Hz: an effective horizon of about 1000 steps
+  gae_lambda: 0.98
+  learning_rate: lin_3e-5      # small: fine-tuning the pretrained policy, not learning from scratch
+  clip_range: 0.1
+  target_kl: 0.02
   ent_coef: 0.0
-  max_grad_norm: 0.5
-  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+  max_grad_norm: 5.0           # the value loss (returns of order 10-50) must not clip the policy's gradient away
+  policy_kwargs: "dict(log_std_init=-2.5, net_arch=dict(pi=[256, 256, 256], vf=[256, 256, 256]))"
 
 # towcable train's own settings; the zoo ignores this section (its --eval-freq / --save-freq are its own).
 towcable:
-  eval_freq: 40000          # env steps between evaluations on the seeds 5000.. (<= 0: none)
-  n_eval_episodes: 50
-  checkpoint_freq: 200000   # env steps between checkpoints (<= 0: none)
+  eval_freq: 25000             # env steps between evaluations on the seeds 5000.. (<= 0: none)
+  n_eval_episodes: 100
+  checkpoint_freq: 250000      # env steps between checkpoints (<= 0: none)
+  actor_warmup_steps: 150000   # the value function learns the pretrained policy's returns first
+  demonstrations:              # behaviour cloning from the tuned LQR tracker before RL (agents.demonstrations)
+    expert: lqr
+    safety_margin: 30.0
+    terminal_tip_weight: !!float 1e6
+    episodes: 400
+    dagger_rounds: 0
+    action_noise: 0.1
+    epochs: 80
+    batch_size: 1024
+    learning_rate: !!float 1e-3
+    final_learning_rate: !!float 2e-5
+    log_std: -2.5

@@ -1,0 +1,222 @@
+"""Demonstrations for plain agents: behaviour cloning and DAgger from a baseline expert.
+
+The tip answers the controls tens of seconds late, so a coordinated 40-s manoeuvre is
+hard to find by exploration alone (issue 7's measurements). The field's standard aid
+is to start from demonstrations: an *expert* (a baseline policy, by default the tuned
+LQR tracker) labels observations with its actions, the learner's own policy network
+(an SB3 PPO or SAC model) is fitted to those labels by supervised learning, and
+DAgger (Ross, Gordon and Bagnell, 2011) then flies the learner, has the expert
+label the states the learner visits, and refits on everything gathered. The first
+round flies the expert with Gaussian action noise (DART, Laskey et al., 2017), so
+that the data holds the corrections from slightly-off states.
+
+The expert is used in training only. The result is an ordinary SB3 model, observation
+in, action out: RL (``model.learn``) goes on from it, and at run time nothing of the
+expert remains.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+__all__ = ["DemonstrationConfig", "collect", "deterministic_actions", "fit_policy", "policy_parameters", "pretrain"]
+
+
+@dataclasses.dataclass(frozen=True)
+class DemonstrationConfig:
+    """How a model is pretrained from an expert (the ``demonstrations`` section of a YAML).
+
+    ``expert``: ``"lqr"`` (the LQR tracker, :func:`agents.residual.lqr_policy`) with
+    ``safety_margin`` (m) and ``terminal_tip_weight``. ``episodes`` per round,
+    ``dagger_rounds`` after the first, ``action_noise`` (std of the noise added to the
+    expert's actions in the first round), ``epochs``, ``batch_size`` and
+    ``learning_rate`` of each fit (Adam, the rate decaying geometrically to
+    ``final_learning_rate``: the last, small steps are what make the fit precise
+    enough to land within metres), ``log_std`` the exploration the fitted policy
+    starts RL with (its Gaussian's log standard deviation, before SAC's squashing).
+    """
+
+    expert: str = "lqr"
+    safety_margin: float = 30.0
+    terminal_tip_weight: float = 1e6
+    episodes: int = 200
+    dagger_rounds: int = 4
+    action_noise: float = 0.1
+    epochs: int = 80
+    batch_size: int = 1024
+    learning_rate: float = 1e-3
+    final_learning_rate: float = 2e-5
+    log_std: float = -2.5
+
+    def __post_init__(self) -> None:
+        if self.expert != "lqr":
+            raise ValueError(f"demonstrations.expert must be 'lqr', got {self.expert!r}")
+        for name in ("episodes", "epochs", "batch_size"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"demonstrations.{name} must be an integer >= 1, got {value!r}")
+        if isinstance(self.dagger_rounds, bool) or not isinstance(self.dagger_rounds, (int, np.integer)) \
+                or self.dagger_rounds < 0:
+            raise ValueError(f"demonstrations.dagger_rounds must be an integer >= 0, got {self.dagger_rounds!r}")
+        for name in ("safety_margin", "terminal_tip_weight", "action_noise", "learning_rate", "final_learning_rate",
+                     "log_std"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not np.isfinite(value):
+                raise ValueError(f"demonstrations.{name} must be a finite number, got {value!r}")
+        if (self.action_noise < 0 or self.learning_rate <= 0 or self.final_learning_rate <= 0
+                or self.safety_margin < 0 or self.terminal_tip_weight < 0):
+            raise ValueError("demonstrations: action_noise, safety_margin and terminal_tip_weight must be >= 0, "
+                             f"learning_rate and final_learning_rate > 0; got {self}")
+
+    def make_expert(self):
+        from agents.residual import lqr_policy
+
+        return lqr_policy(self.safety_margin, self.terminal_tip_weight)
+
+
+def collect(expert, episodes: int, seed: int, env_kwargs: dict | None = None, learner=None,
+            action_noise: float = 0.0, batch: int = 256) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Fly ``episodes`` episodes (seeds ``seed + i``) and label every observation with ``expert``'s action.
+
+    The flying policy is ``learner`` (anything with SB3's batched ``predict``) or,
+    if None, the expert, with ``N(0, action_noise^2)`` added to its actions. Returns
+    (observations (k, d), expert actions (k, 3), statistics of the flown episodes).
+    """
+    from towcable_env.vector_env import CableRendezvousVectorEnv
+
+    rng = np.random.default_rng(seed)
+    observations, labels, successes, misses = [], [], [], []
+    for first in range(0, episodes, batch):
+        n = min(batch, episodes - first)
+        env = CableRendezvousVectorEnv(num_envs=n, **(env_kwargs or {}))
+        obs, _ = env.reset(seed=[seed + first + i for i in range(n)])
+        active = np.ones(n, dtype=bool)
+        actions = np.zeros((n, 3))
+        while active.any():
+            rows = np.flatnonzero(active)
+            label, _ = expert.predict(obs[rows], deterministic=True)
+            observations.append(obs[rows].copy())
+            labels.append(np.asarray(label, dtype=np.float32))
+            if learner is None:
+                flown = label + action_noise * rng.standard_normal(label.shape)
+            else:
+                flown, _ = learner.predict(obs[rows], deterministic=True)
+            actions[:] = 0.0
+            actions[rows] = np.clip(flown, -1.0, 1.0)
+            obs, _, terminated, truncated, info = env.step(actions)
+            for i in rows[(terminated | truncated)[rows]]:
+                successes.append(bool(info["is_success"][i]))
+                misses.append(float(info["miss_distance"][i]))
+                active[i] = False
+        env.close()
+    stats = {"episodes": episodes, "success_rate": float(np.mean(successes)),
+             "miss_median_m": float(np.median(misses)), "samples": int(sum(len(o) for o in observations))}
+    return np.concatenate(observations), np.concatenate(labels), stats
+
+
+def deterministic_actions(model, observations):
+    """The policy's deterministic action in [-1, 1] as a differentiable tensor, and its log-std tensor.
+
+    SAC: the squashed mean, ``tanh(mu)``, and the actor's log-std output; PPO: the
+    Gaussian's mean (SB3 clips it to the action bounds when it acts) and its
+    state-independent log-std parameter.
+    """
+    from stable_baselines3 import PPO, SAC
+
+    if isinstance(model, SAC):
+        mean, log_std, _ = model.actor.get_action_dist_params(observations)
+        return model.actor.action_dist.actions_from_params(mean, log_std, deterministic=True), log_std
+    if isinstance(model, PPO):
+        distribution = model.policy.get_distribution(observations)
+        return distribution.distribution.mean, model.policy.log_std
+    raise ValueError(f"demonstrations support PPO and SAC models, got {type(model).__name__}")
+
+
+def policy_parameters(model) -> list:
+    """The parameters of ``model``'s policy (actor) alone: SAC's actor, PPO's policy network, action head and log-std."""
+    from stable_baselines3 import PPO, SAC
+
+    if isinstance(model, SAC):
+        return list(model.actor.parameters())
+    if isinstance(model, PPO):
+        policy = model.policy
+        if not getattr(policy, "share_features_extractor", True) or list(policy.features_extractor.parameters()):
+            # A learned feature extractor shared with the value function would be frozen or fitted with it.
+            raise ValueError("demonstrations and actor_warmup_steps need PPO's default feature extractor (Flatten)")
+        return [*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters(), policy.log_std]
+    raise ValueError(f"demonstrations support PPO and SAC models, got {type(model).__name__}")
+
+
+def fit_policy(model, observations: np.ndarray, labels: np.ndarray, epochs: int, batch_size: int,
+               learning_rate: float, log_std: float, seed: int = 0, final_learning_rate: float | None = None,
+               progress: bool = False) -> float:
+    """Fit ``model``'s policy to the labels (mean squared error) and its log-std to ``log_std``; the last epoch's loss.
+
+    The learning rate decays geometrically from ``learning_rate`` to ``final_learning_rate``
+    (default: constant) over the epochs.
+    """
+    import torch
+
+    generator = torch.Generator().manual_seed(seed)
+    policy = model.actor if hasattr(model, "actor") else model.policy
+    optimizer = torch.optim.Adam(policy_parameters(model), lr=learning_rate)
+    decay = (final_learning_rate / learning_rate) ** (1.0 / max(epochs - 1, 1)) if final_learning_rate else 1.0
+    scheduler = torch.optim.lr_scheduler.ExponentialLR(optimizer, gamma=decay)
+    obs = torch.as_tensor(observations, dtype=torch.float32)
+    # tanh cannot reach +-1: saturated labels are fitted to just inside, as SB3 clips SAC's actions.
+    target = torch.as_tensor(np.clip(labels, -0.995, 0.995), dtype=torch.float32)
+    policy.set_training_mode(True)
+    last = float("nan")
+    from tqdm.auto import trange
+
+    for _ in trange(epochs, desc="behaviour cloning", unit="epoch", disable=not progress, leave=False):
+        order = torch.randperm(len(obs), generator=generator)
+        total, count = 0.0, 0
+        for start in range(0, len(obs), batch_size):
+            index = order[start:start + batch_size]
+            action, predicted_log_std = deterministic_actions(model, obs[index])
+            loss = ((action - target[index]) ** 2).sum(dim=1).mean()
+            loss = loss + 0.01 * ((predicted_log_std - log_std) ** 2).mean()
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            total, count = total + float(loss.detach()) * len(index), count + len(index)
+        last = total / count
+        scheduler.step()
+    policy.set_training_mode(False)
+    return last
+
+
+def pretrain(model, config: DemonstrationConfig, seed: int, env_kwargs: dict | None = None, log=print,
+             progress: bool = False) -> list[dict]:
+    """Behaviour cloning, then ``config.dagger_rounds`` rounds of DAgger, on ``model``; one record per round.
+
+    Episodes are seeded from ``seed`` on (``config.episodes`` fresh seeds per round): keep
+    them apart from the evaluation and test seeds.
+    """
+    expert = config.make_expert()
+    history = []
+    started = time.perf_counter()
+    observations, labels, stats = collect(expert, config.episodes, seed, env_kwargs, action_noise=config.action_noise)
+    data = [(observations, labels)]
+    for round_index in range(config.dagger_rounds + 1):
+        all_obs = np.concatenate([o for o, _ in data])
+        all_labels = np.concatenate([a for _, a in data])
+        loss = fit_policy(model, all_obs, all_labels, config.epochs, config.batch_size, config.learning_rate,
+                          config.log_std, seed=seed + round_index, final_learning_rate=config.final_learning_rate,
+                          progress=progress)
+        # The learner flies new episodes (fresh seeds every round); the expert labels what it sees.
+        round_seed = seed + (round_index + 1) * config.episodes
+        observations, labels, flown = collect(expert, config.episodes, round_seed, env_kwargs, learner=model)
+        data.append((observations, labels))
+        record = {"round": round_index, "samples": int(len(all_obs)), "loss": loss,
+                  "learner_success_rate": flown["success_rate"], "learner_miss_median_m": flown["miss_median_m"],
+                  "expert_success_rate": stats["success_rate"] if round_index == 0 else None,
+                  "wall_time_s": time.perf_counter() - started}
+        history.append(record)
+        log(f"demonstrations round {round_index}: {len(all_obs)} samples, loss {loss:.2e}, learner success "
+            f"{100 * flown['success_rate']:.0f} % (median miss {flown['miss_median_m']:.2f} m), "
+            f"{record['wall_time_s']:.0f} s")
+    return history
