@@ -52,7 +52,7 @@ TRAINED_DIR = Path(__file__).resolve().parent / "trained"
 # tracked with a terminal tip weight (baselines.lqr.LQRTracker).
 MARGIN_LQR = 30.0
 TIP_WEIGHT_LQR = 1e6
-SHIPPED = (("PPO (residual)", "ppo.zip"), ("SAC (residual)", "sac.zip"))
+SHIPPED = (("PPO", "ppo.zip"), ("SAC", "sac.zip"))
 DEFAULT_SEEDS = range(1000, 1100)
 COLUMNS = ("policy", "scenario", "episodes", "successes", "success_rate", "success_ci_low", "success_ci_high",
            "miss_mean_m", "miss_median_m", "miss_p95_m", "rendezvous_time_mean_s", "touchdowns", "effort_mean_s",

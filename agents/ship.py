@@ -1,40 +1,63 @@
-"""Copy a run's best model (chosen on the eval seeds 5000.., not the test seeds) into ``agents/trained/``.
+"""Keep finished runs in the repository and ship, per algorithm, the model selected on the evaluation seeds.
 
-    python -m agents.ship runs/ppo_seed0 ppo [runs/sac_seed0 sac ...]
+    python -m agents.ship runs/ppo_seed0 [runs/ppo_seed1 ...]    # record runs (any algorithm)
+    python -m agents.ship --ship ppo runs/ppo_seed*              # ... and ship the best of them
 
-Writes ``agents/trained/<name>.zip`` (self-contained: its ``towcable.json`` gets the run's
-wall time and budget, ``shipped_from`` and a ``label``; see :mod:`agents.loading`),
-``<name>_evaluations.npz`` and ``learning_curves.png`` (all runs given).
+Each run's ``run.json`` (its record: seed, budget, wall time, final figures on the test seeds)
+and ``evaluations.csv`` (the learning curve on the evaluation seeds) are copied to
+``agents/trained/runs/<run>/``, so that runs made at different times stay side by side.
+``--ship ALGO`` copies, among the given runs of that algorithm, the ``best_model.zip`` whose
+evaluation return (seeds 5000.., never the test seeds) was highest to
+``agents/trained/<algo>.zip``, with ``shipped_from`` and a ``label`` in its metadata
+(:mod:`agents.loading`). ``agents/trained/learning_curves.png`` is redrawn from every
+recorded run, and ``agents/trained/runs/summary.md`` tabulates them.
 """
 from __future__ import annotations
 
+import argparse
 import json
 import shutil
 import sys
 from pathlib import Path
 
-from agents.compare import TRAINED_DIR
+import numpy as np
+
 from agents.loading import read_metadata, update_metadata
 from agents.train import plot_learning_curves
 
+TRAINED_DIR = Path(__file__).resolve().parent / "trained"
+RUNS_DIR = TRAINED_DIR / "runs"
+RUN_FILES = ("run.json", "evaluations.csv")
 
-def ship(run_dir, name: str, which: str = "best_model") -> Path:
-    """``<run_dir>/<which>.zip`` as ``agents/trained/<name>.zip`` with the run's record in its metadata."""
+
+def record_run(run_dir) -> Path:
+    """Copy a finished run's record files to ``agents/trained/runs/<run name>/``."""
     run_dir = Path(run_dir)
-    source = run_dir / f"{which}.zip"
-    if not source.exists():
-        raise FileNotFoundError(f"no {source}")
-    metadata = read_metadata(source)
-    if metadata is None:
-        raise ValueError(f"{source} has no towcable.json member (not saved by towcable train)")
-    run_record = run_dir / "run.json"
-    final = json.loads(run_record.read_text()) if run_record.exists() else {}
-    changes = {key: final[key] for key in ("wall_time_s", "timesteps_done", "steps_per_s", "max_minutes")
-               if key in final and key not in metadata}
+    missing = [name for name in RUN_FILES if not (run_dir / name).exists()]
+    if missing:
+        raise FileNotFoundError(f"{run_dir} has no {', '.join(missing)} (not a finished towcable train run)")
+    target = RUNS_DIR / run_dir.name
+    target.mkdir(parents=True, exist_ok=True)
+    for name in RUN_FILES:
+        shutil.copyfile(run_dir / name, target / name)
+    return target
+
+
+def ship(run_dirs, algo: str) -> Path:
+    """The best ``best_model.zip`` of the ``algo`` runs among ``run_dirs`` as ``agents/trained/<algo>.zip``."""
+    candidates = []
+    for run_dir in map(Path, run_dirs):
+        source = run_dir / "best_model.zip"
+        metadata = read_metadata(source) if source.exists() else None
+        if metadata is not None and metadata.get("algo") == algo:
+            candidates.append((float(metadata["best_mean_reward"]), source, metadata))
+    if not candidates:
+        raise FileNotFoundError(f"no {algo} best_model.zip saved by towcable train among {list(map(str, run_dirs))}")
+    _, source, metadata = max(candidates, key=lambda c: c[0])
     kind = " (residual)" if metadata.get("residual") else ""
-    changes.update({"shipped_from": str(source), "label": f"{name.upper()}{kind}"})
-    target = TRAINED_DIR / f"{name}.zip"
-    TRAINED_DIR.mkdir(parents=True, exist_ok=True)
+    changes = {"shipped_from": str(source), "label": f"{algo.upper()}{kind}",
+               "selected_among": [str(c[1]) for c in candidates]}
+    target = TRAINED_DIR / f"{algo}.zip"
     temporary = target.with_name(f".{target.name}.shipping.zip")
     try:
         shutil.copyfile(source, temporary)
@@ -42,16 +65,44 @@ def ship(run_dir, name: str, which: str = "best_model") -> Path:
         temporary.replace(target)
     finally:
         temporary.unlink(missing_ok=True)
-    if (run_dir / "evaluations.npz").exists():
-        shutil.copyfile(run_dir / "evaluations.npz", TRAINED_DIR / f"{name}_evaluations.npz")
     return target
 
 
+def summary_table(runs_dir=RUNS_DIR) -> str:
+    """Markdown: each recorded run's budget and its selected model's figures on the test seeds, then mean +- std."""
+    lines = ["| run | env steps | wall (min) | success (test seeds) | miss median (m) | touchdown (s) | cost J |",
+             "|---|---|---|---|---|---|---|"]
+    by_algo: dict[str, list[float]] = {}
+    for run in sorted(Path(runs_dir).glob("*/run.json")):
+        record = json.loads(run.read_text())
+        figures = record.get("final_eval_best_model") or record.get("final_eval_model") or {}
+        if not figures:
+            continue
+        by_algo.setdefault(record["algo"], []).append(figures["success_rate"])
+        lines.append(f"| {run.parent.name} | {record['timesteps_done']:,} | {record['wall_time_s'] / 60:.1f} | "
+                     f"{100 * figures['success_rate']:.1f} % | {figures['miss_median_m']:.2f} | "
+                     f"{figures['rendezvous_time_mean_s']:.2f} | {figures['cost_J_mean']:.3f} |")
+    for algo, rates in sorted(by_algo.items()):
+        lines.append(f"| **{algo}: mean ± std over {len(rates)} seeds** | | | "
+                     f"**{100 * np.mean(rates):.1f} ± {100 * np.std(rates, ddof=1 if len(rates) > 1 else 0):.1f} %** "
+                     "| | | |")
+    return "\n".join(lines)
+
+
 def main(argv) -> int:
-    pairs = list(zip(argv[0::2], argv[1::2]))
-    for run_dir, name in pairs:
-        print(f"shipped {ship(run_dir, name)}")
-    print(f"wrote {plot_learning_curves([run for run, _ in pairs], TRAINED_DIR / 'learning_curves.png')}")
+    parser = argparse.ArgumentParser(prog="python -m agents.ship", description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", help="run directories of towcable train")
+    parser.add_argument("--ship", choices=("ppo", "sac"), help="also ship the best of these runs of this algorithm")
+    args = parser.parse_args(argv)
+    for run_dir in args.runs:
+        print(f"recorded {record_run(run_dir)}")
+    if args.ship:
+        print(f"shipped {ship(args.runs, args.ship)}")
+    recorded = sorted(path.parent for path in RUNS_DIR.glob("*/evaluations.csv"))
+    print(f"wrote {plot_learning_curves(recorded, TRAINED_DIR / 'learning_curves.png')}")
+    table = summary_table()
+    (RUNS_DIR / "summary.md").write_text(table + "\n")
+    print(table)
     return 0
 
 

@@ -15,7 +15,8 @@ A run directory ``<log-dir>/<algo>_seed<S>/`` gets ``model.zip`` and ``best_mode
 SB3's archive with our ``towcable.json`` (residual settings, run record, final
 figures) and the VecNormalize statistics inside (:mod:`agents.loading`);
 ``checkpoints/<algo>_<steps>_steps.zip`` (the same format); ``run.json`` (the run
-record); ``evaluations.npz`` and ``learning_curve.png``; TensorBoard logs in ``tb/``.
+record); ``evaluations.csv`` (steps, wall time, success rate, mean return per evaluation; SB3's
+``evaluations.npz`` too) and ``learning_curve.png``; TensorBoard logs in ``tb/``.
 A run that fails leaves no empty run directory behind.
 """
 from __future__ import annotations
@@ -74,28 +75,32 @@ def evaluate_agent(policy, episodes: int = 100, seed: int = TEST_SEED, env_kwarg
     return {k: v for k, v in result.summary().items() if k != "policy"}
 
 
+def read_evaluations(run_dir) -> dict[str, np.ndarray]:
+    """A run's ``evaluations.csv`` (timesteps, wall_time_s, success_rate, mean_reward) as arrays."""
+    path = Path(run_dir) / "evaluations.csv"
+    rows = np.genfromtxt(path, delimiter=",", names=True, dtype=float, ndmin=1)
+    return {name: np.asarray(rows[name]) for name in rows.dtype.names}
+
+
 def plot_learning_curves(run_dirs, output) -> Path:
-    """Eval success rate and mean return against timesteps, from each run's ``evaluations.npz``."""
+    """Evaluation success rate against env steps and against wall time, one line per run (``evaluations.csv``)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    figure, (ax_success, ax_return) = plt.subplots(1, 2, figsize=(11, 4))
+    figure, (ax_steps, ax_wall) = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
     for run_dir in run_dirs:
         run_dir = Path(run_dir)
-        file = run_dir / "evaluations.npz"
-        if not file.exists():
+        if not (run_dir / "evaluations.csv").exists():
             continue
-        with np.load(file) as data:
-            steps = data["timesteps"]
-            ax_return.plot(steps, data["results"].mean(axis=1), label=run_dir.name)
-            if "successes" in data and data["successes"].size:
-                ax_success.plot(steps, 100 * data["successes"].mean(axis=1), label=run_dir.name)
-    ax_success.set_title("eval success rate (%)")
-    ax_return.set_title("eval mean return")
-    for axis in (ax_success, ax_return):
-        axis.set_xlabel("timesteps")
+        data = read_evaluations(run_dir)
+        ax_steps.plot(data["timesteps"], 100 * data["success_rate"], marker=".", label=run_dir.name)
+        ax_wall.plot(data["wall_time_s"] / 60.0, 100 * data["success_rate"], marker=".", label=run_dir.name)
+    ax_steps.set_xlabel("env steps of RL (0: the pretrained policy)")
+    ax_wall.set_xlabel("wall time since the run's start, demonstrations included (min)")
+    ax_steps.set_ylabel(f"success on the evaluation seeds {EVAL_SEED}.. (%)")
+    for axis in (ax_steps, ax_wall):
         axis.grid(alpha=0.3)
         if axis.get_legend_handles_labels()[0]:
             axis.legend(fontsize=8)

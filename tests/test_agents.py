@@ -83,7 +83,7 @@ def test_train_from_yaml_saves_a_loadable_plain_model(algo, tmp_path):
                    n_eval_episodes=2, final_eval_episodes=2, tensorboard=False, verbose=0, overrides=SMALL[algo],
                    project_overrides={"demonstrations": TINY_DEMONSTRATIONS, "actor_warmup_steps": 0})
     run = tmp_path / f"{algo}_seed1"
-    for name in ("model.zip", "best_model.zip", "run.json", "evaluations.npz", "learning_curve.png"):
+    for name in ("model.zip", "best_model.zip", "run.json", "evaluations.csv", "learning_curve.png"):
         assert (run / name).exists(), name
     assert [p.name for p in run.glob("*.json")] == ["run.json"] and not list(run.glob("*.npz.*"))  # no sidecars
     metadata = read_metadata(run / "model.zip")
