@@ -3,30 +3,29 @@
 #   towcable train --algo ppo
 # Plain PPO: observation in, action out. Residual variant: ppo_residual.yml.
 CableRendezvous-v0:
-  n_envs: 8
-  n_timesteps: !!float 1.5e6
+  n_envs: 64                   # large batches: a rollout of 32,768 steps holds about 80 episodes' ends
+  n_timesteps: !!float 3e6
   policy: 'MlpPolicy'
   normalize: false             # the observations are of order one already; demonstrations need raw ones
   env_kwargs:
     gamma: 0.999               # the reward's shaping at the agent's discount (towcable_env.reward)
-  n_steps: 1024
-  batch_size: 1024
-  n_epochs: 5
+  n_steps: 512
+  batch_size: 4096
+  n_epochs: 3
   gamma: 0.999                 # a 40-s manoeuvre at 10 Hz: an effective horizon of about 1000 steps
   gae_lambda: 0.98
-  learning_rate: lin_3e-5      # small: fine-tuning the pretrained policy, not learning from scratch
+  learning_rate: !!float 1e-5  # small: fine-tuning the pretrained policy, not learning from scratch
   clip_range: 0.1
-  target_kl: 0.02
   ent_coef: 0.0
   max_grad_norm: 5.0           # the value loss (returns of order 10-50) must not clip the policy's gradient away
   policy_kwargs: "dict(log_std_init=-2.5, net_arch=dict(pi=[256, 256, 256], vf=[256, 256, 256]))"
 
 # towcable train's own settings; the zoo ignores this section (its --eval-freq / --save-freq are its own).
 towcable:
-  eval_freq: 25000             # env steps between evaluations on the seeds 5000.. (<= 0: none)
+  eval_freq: 50000             # env steps between evaluations on the seeds 5000.. (<= 0: none)
   n_eval_episodes: 100
   checkpoint_freq: 250000      # env steps between checkpoints (<= 0: none)
-  actor_warmup_steps: 150000   # the value function learns the pretrained policy's returns first
+  actor_warmup_steps: 300000   # the value function learns the pretrained policy's returns first
   demonstrations:              # behaviour cloning from the tuned LQR tracker before RL (agents.demonstrations)
     expert: lqr
     safety_margin: 30.0
