@@ -4,7 +4,7 @@
 # Plain SAC: observation in, action out. Residual variant: sac_residual.yml.
 CableRendezvous-v0:
   n_envs: 8
-  n_timesteps: !!float 5e5
+  n_timesteps: !!float 2e5
   policy: 'MlpPolicy'
   normalize: false             # the observations are of order one already; demonstrations need raw ones
   env_kwargs:
