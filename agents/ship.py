@@ -54,9 +54,13 @@ def ship(run_dirs, algo: str) -> Path:
     if not candidates:
         raise FileNotFoundError(f"no {algo} best_model.zip saved by towcable train among {list(map(str, run_dirs))}")
     _, source, metadata = max(candidates, key=lambda c: c[0])
+    run_record = source.parent / "run.json"
+    final = json.loads(run_record.read_text()) if run_record.exists() else {}
     kind = " (residual)" if metadata.get("residual") else ""
-    changes = {"shipped_from": str(source), "label": f"{algo.upper()}{kind}",
-               "selected_among": [str(c[1]) for c in candidates]}
+    changes = {key: final[key] for key in ("wall_time_s", "timesteps_done", "steps_per_s", "demonstrations")
+               if key in final}
+    changes.update({"shipped_from": str(source), "label": f"{algo.upper()}{kind}",
+                    "selected_among": [str(c[1]) for c in candidates]})
     target = TRAINED_DIR / f"{algo}.zip"
     temporary = target.with_name(f".{target.name}.shipping.zip")
     try:
@@ -69,23 +73,39 @@ def ship(run_dirs, algo: str) -> Path:
 
 
 def summary_table(runs_dir=RUNS_DIR) -> str:
-    """Markdown: each recorded run's budget and its selected model's figures on the test seeds, then mean +- std."""
-    lines = ["| run | env steps | wall (min) | success (test seeds) | miss median (m) | touchdown (s) | cost J |",
-             "|---|---|---|---|---|---|---|"]
-    by_algo: dict[str, list[float]] = {}
+    """Markdown: each recorded run's budget, its pretrained and its selected model's figures on the test seeds,
+    then, per algorithm, the mean and standard deviation over the seeds."""
+    lines = ["| run | env steps of RL | wall (min) | pretrained: success | selected: success (95 % CI) | "
+             "selected at step | miss median / p95 (m) | touchdown (s) | cost J |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    by_algo: dict[str, dict[str, list[float]]] = {}
     for run in sorted(Path(runs_dir).glob("*/run.json")):
         record = json.loads(run.read_text())
-        figures = record.get("final_eval_best_model") or record.get("final_eval_model") or {}
-        if not figures:
+        selected = record.get("final_eval_best_model") or record.get("final_eval_model")
+        if not selected:
             continue
-        by_algo.setdefault(record["algo"], []).append(figures["success_rate"])
+        pretrained = record.get("final_eval_pretrained_model")
+        rates = by_algo.setdefault(record["algo"], {"pretrained": [], "selected": []})
+        rates["selected"].append(selected["success_rate"])
+        if pretrained:
+            rates["pretrained"].append(pretrained["success_rate"])
+        evaluations = np.genfromtxt(run.parent / "evaluations.csv", delimiter=",", names=True, ndmin=1)
+        at = int(evaluations["timesteps"][int(np.argmax(evaluations["mean_reward"]))])
         lines.append(f"| {run.parent.name} | {record['timesteps_done']:,} | {record['wall_time_s'] / 60:.1f} | "
-                     f"{100 * figures['success_rate']:.1f} % | {figures['miss_median_m']:.2f} | "
-                     f"{figures['rendezvous_time_mean_s']:.2f} | {figures['cost_J_mean']:.3f} |")
+                     + (f"{100 * pretrained['success_rate']:.1f} % | " if pretrained else "- | ")
+                     + f"{100 * selected['success_rate']:.1f} % [{100 * selected['success_ci_low']:.0f}, "
+                     f"{100 * selected['success_ci_high']:.0f}] | {at:,} | {selected['miss_median_m']:.2f} / "
+                     f"{selected['miss_p95_m']:.2f} | {selected['rendezvous_time_mean_s']:.2f} | "
+                     f"{selected['cost_J_mean']:.3f} |")
+
+    def spread(values):
+        if not values:
+            return "-"
+        return f"{100 * np.mean(values):.1f} ± {100 * (np.std(values, ddof=1) if len(values) > 1 else 0.0):.1f} %"
+
     for algo, rates in sorted(by_algo.items()):
-        lines.append(f"| **{algo}: mean ± std over {len(rates)} seeds** | | | "
-                     f"**{100 * np.mean(rates):.1f} ± {100 * np.std(rates, ddof=1 if len(rates) > 1 else 0):.1f} %** "
-                     "| | | |")
+        lines.append(f"| **{algo}, mean ± std over {len(rates['selected'])} seeds** | | | "
+                     f"**{spread(rates['pretrained'])}** | **{spread(rates['selected'])}** | | | | |")
     return "\n".join(lines)
 
 

@@ -145,25 +145,25 @@ def test_vecnormalize_statistics_roundtrip(tmp_path):
 
 
 @pytest.mark.parametrize("name", ["ppo.zip", "sac.zip"])
-def test_shipped_agents_load(name):
-    """The shipped residual agents (their sidecars embedded) load; they act on observations of their own size."""
+def test_shipped_agents_are_plain_and_fly_the_paper_gusts_to_the_target(name):
+    """The shipped agents: plain SB3 models (observation in, action out), self-contained, under 5 MB,
+    selected on the evaluation seeds; each flies the paper's two gusts to a rendezvous."""
     from agents.compare import TRAINED_DIR
 
     path = TRAINED_DIR / name
-    if not path.exists():
-        pytest.skip(f"{path} not shipped")
     assert path.stat().st_size < 5e6
     metadata = read_metadata(path)
-    assert {"algo", "seed", "n_timesteps", "hyperparams", "residual"} <= set(metadata)
+    assert metadata["residual"] is False and metadata["algo"] == name[:3]
+    assert {"seed", "timesteps_done", "wall_time_s", "final_eval", "best_mean_reward"} <= set(metadata)
     policy = load_agent(path)
-    assert policy.residual is metadata["residual"]
-    env_obs = gym.make("CableRendezvous-v0").reset(seed=0)[0]
-    if env_obs.shape == policy.model.observation_space.shape:
-        action, _ = policy.predict(env_obs)
-        assert action.shape == (3,) and np.all(np.isfinite(action))
-    else:  # trained on an older observation: a clear error, not a wrong action
-        with pytest.raises(ValueError, match="observations must have shape"):
-            policy.predict(env_obs)
+    assert policy.residual is False
+    env = gym.make("CableRendezvous-v0")
+    observation, _ = env.reset(seed=0, options={"gusts": "paper"})
+    while True:
+        observation, _, terminated, truncated, info = env.step(policy.predict(observation)[0])
+        if terminated or truncated:
+            break
+    assert info["termination_reason"] == "touchdown" and info["is_success"], info
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
@@ -213,3 +213,28 @@ def test_demonstrations_are_validated_with_the_file(tmp_path):
                                     "towcable": {"demonstrations": {}}}))
     with pytest.raises(ValueError, match="normalize: false"):
         load_config(path, "sac")
+
+
+def test_ship_records_runs_and_tabulates_pretrained_against_selected(tmp_path, monkeypatch):
+    import json
+
+    import agents.ship as ship
+
+    figures = {"success_rate": 0.9, "success_ci_low": 0.85, "success_ci_high": 0.94, "miss_median_m": 1.5,
+               "miss_p95_m": 4.0, "rendezvous_time_mean_s": 41.8, "cost_J_mean": 3.05}
+    for seed, pretrained in ((0, 0.8), (1, 0.7)):
+        run = tmp_path / "runs" / f"ppo_seed{seed}"
+        run.mkdir(parents=True)
+        (run / "run.json").write_text(json.dumps({
+            "algo": "ppo", "timesteps_done": 1000, "wall_time_s": 120.0, "final_eval_best_model": figures,
+            "final_eval_pretrained_model": {**figures, "success_rate": pretrained}}))
+        (run / "evaluations.csv").write_text("timesteps,wall_time_s,success_rate,mean_reward\n0,1,0.5,10\n500,2,0.9,12\n")
+    monkeypatch.setattr(ship, "RUNS_DIR", tmp_path / "kept")
+    for seed in (0, 1):
+        assert (ship.record_run(tmp_path / "runs" / f"ppo_seed{seed}") / "run.json").exists()
+    table = ship.summary_table(tmp_path / "kept").splitlines()
+    assert table[2].startswith("| ppo_seed0 | 1,000 | 2.0 | 80.0 % | 90.0 % [85, 94] | 500 |")
+    assert "**75.0 ± 7.1 %**" in table[-1] and "**90.0 ± 0.0 %**" in table[-1]
+    with pytest.raises(FileNotFoundError, match="evaluations.csv"):
+        (tmp_path / "runs" / "ppo_seed0" / "evaluations.csv").unlink()
+        ship.record_run(tmp_path / "runs" / "ppo_seed0")
