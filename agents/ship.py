@@ -74,7 +74,7 @@ def ship(run_dirs, algo: str) -> Path:
 
 def summary_table(runs_dir=RUNS_DIR) -> str:
     """Markdown: each recorded run's budget, its pretrained and its selected model's figures on the test seeds,
-    then, per algorithm, the mean and standard deviation over the seeds."""
+    then, per configuration (the run's name without ``_seed<S>``), the mean and standard deviation over the seeds."""
     lines = ["| run | env steps of RL | wall (min) | pretrained: success | selected: success (95 % CI) | "
              "selected at step | miss median / p95 (m) | touchdown (s) | cost J |",
              "|---|---|---|---|---|---|---|---|---|"]
@@ -85,7 +85,8 @@ def summary_table(runs_dir=RUNS_DIR) -> str:
         if not selected:
             continue
         pretrained = record.get("final_eval_pretrained_model")
-        rates = by_algo.setdefault(record["algo"], {"pretrained": [], "selected": []})
+        # One group per configuration: the run's name without its seed (ppo_seed0, ppo_paper_expert_seed0, ...).
+        rates = by_algo.setdefault(run.parent.name.rsplit("_seed", 1)[0], {"pretrained": [], "selected": []})
         rates["selected"].append(selected["success_rate"])
         if pretrained:
             rates["pretrained"].append(pretrained["success_rate"])

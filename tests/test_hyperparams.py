@@ -14,10 +14,11 @@ from agents.zoo_config import (ENV_ID, HYPERPARAMS_DIR, PROJECT_KEYS, PROJECT_SE
                                RESIDUAL_WRAPPER_KWARGS, load_config)
 
 REPO = Path(__file__).resolve().parents[1]
-SHIPPED = {"ppo.yml": "ppo", "sac.yml": "sac", "ppo_residual.yml": "ppo", "sac_residual.yml": "sac"}
+SHIPPED = {"ppo.yml": "ppo", "sac.yml": "sac", "ppo_residual.yml": "ppo", "sac_residual.yml": "sac",
+           "ppo_paper_expert.yml": "ppo"}
 
 
-def test_the_shipped_files_are_the_four_we_test():
+def test_the_shipped_files_are_the_ones_we_test():
     assert sorted(p.name for p in HYPERPARAMS_DIR.glob("*.yml")) == sorted(SHIPPED)
 
 
