@@ -28,7 +28,7 @@ __all__ = ["SOLUTION_PATH", "load_solution", "lqr_policy", "residual_action", "R
 SOLUTION_PATH = Path(__file__).resolve().parent / "trained" / "solution.npz"
 
 
-#: The default safety margin of ``solve_rendezvous`` (m above MODEL.md's altitude and pull-out floors).
+#: The default safety margin of ``solve_rendezvous`` (m above docs/model.md's altitude and pull-out floors).
 DEFAULT_MARGIN = DEFAULT_SAFETY_MARGIN
 
 

@@ -2,14 +2,14 @@
 
 The paper (Sgarioto and Trivailo, IFAC 2005, section 4.3) flies the optimum
 through gusts with LQR feedback, ``Q = 10 I`` and ``R = I`` in non-dimensional
-units. :class:`LQRTracker` linearizes MODEL.md's dynamics along the optimum,
+units. :class:`LQRTracker` linearizes docs/model.md's dynamics along the optimum,
 
     d(dx)/dt = A(t) dx + B(t) du,   A = df/dx,  B = df/du,
 
 with CasADi's exact Jacobians of :func:`baselines.pseudospectral._nondimensional_dynamics`
 (the model's :func:`towcable_env.model.state_derivative` on symbols; nothing here
 restates the equations of motion), evaluated on the solution's LGL interpolants.
-Everything inside is non-dimensional (MODEL.md's scales), so that ``Q`` and ``R``
+Everything inside is non-dimensional (docs/model.md's scales), so that ``Q`` and ``R``
 weigh quantities of order one; :meth:`LQRTracker.control` takes and returns SI.
 
 Two readings of "LQR along the trajectory" are offered (``mode``):
@@ -56,7 +56,7 @@ from towcable_env import model
 __all__ = ["LQRTracker", "RiccatiError", "MODES", "DEFAULT_Q", "DEFAULT_R"]
 
 MODES = ("finite-horizon", "frozen-time")
-#: The paper's weights, in MODEL.md's non-dimensional units.
+#: The paper's weights, in docs/model.md's non-dimensional units.
 DEFAULT_Q = 10.0 * np.eye(model.STATE_DIM)
 DEFAULT_R = np.eye(model.CONTROL_DIM)
 

@@ -1,12 +1,12 @@
 """The rendezvous optimum by the Legendre-Gauss-Lobatto pseudospectral method.
 
-The optimal-control problem of ``shared/MODEL.md`` ("The rendezvous scenario"),
+The optimal-control problem of ``docs/model.md`` ("The rendezvous scenario"),
 transcribed as the paper did (Sgarioto and Trivailo, IFAC 2005): states and
 controls at the N+1 LGL nodes, the dynamics collocated with the LGL
 differentiation matrix, the cost integrated by LGL quadrature, a free final time,
 mesh continuation N = 30 -> 50 -> 70 -> 90 and several final-time guesses.
 
-Everything is non-dimensional inside the NLP (MODEL.md's scales: length 1000 m,
+Everything is non-dimensional inside the NLP (docs/model.md's scales: length 1000 m,
 speed 65 m/s, time L/V0, acceleration V0^2/L), so that every unknown is of order
 one. The equations of motion are :func:`towcable_env.model.state_derivative`,
 called once on CasADi symbols; nothing here restates them.
@@ -38,7 +38,7 @@ __all__ = ["SolverError", "RendezvousSolution", "solve_rendezvous", "CONSTRAINT_
 
 CONSTRAINT_SETS = ("operational", "paper")
 
-# MODEL.md's operational constraints (SI), defined with the model.
+# docs/model.md's operational constraints (SI), defined with the model.
 MIN_ALTITUDE = model.MIN_ALTITUDE
 PULL_OUT_ACCELERATION = model.MAX_CLIMB_ACCELERATION
 CABLE_LENGTH_RANGE = model.CABLE_LENGTH_RANGE
@@ -112,7 +112,7 @@ class RendezvousSolution:
     the nodes the solution is the Lagrange polynomial through them (the method's
     own representation): :meth:`state_at`, :meth:`control_at`.
 
-    ``cost = cost_time + cost_effort`` (MODEL.md's units). ``stages``: one dict per
+    ``cost = cost_time + cost_effort`` (docs/model.md's units). ``stages``: one dict per
     mesh of the best start (``node_count, status, iterations, build_time,
     solve_time``; ``build_time`` is that NLP's, built once per process and reused
     by later starts; ``first_status`` where a failed attempt was retried).
@@ -234,7 +234,7 @@ def _tip(state, lower_link):
 
 
 def _nondimensional_dynamics(params: model.CableParams) -> casadi.Function:
-    """``f_nd(x_nd, u_nd) = f(x_nd S, u_nd a) T / S``: MODEL.md's dynamics in its units, no wind."""
+    """``f_nd(x_nd, u_nd) = f(x_nd S, u_nd a) T / S``: docs/model.md's dynamics in its units, no wind."""
     x = casadi.SX.sym("x", model.STATE_DIM)
     u = casadi.SX.sym("u", model.CONTROL_DIM)
     scale = model.STATE_SCALE
@@ -341,7 +341,7 @@ def _transcribe(node_count: int, constraints: str, params: model.CableParams, ip
         groups += [tip_height.T, speed_squared.T, pull_out.T]
     constraint_vector = casadi.vertcat(*groups)
 
-    # Objective (paper eq. 10, MODEL.md's units): t_f + 1/2 int |u|^2 dt, LGL quadrature.
+    # Objective (paper eq. 10, docs/model.md's units): t_f + 1/2 int |u|^2 dt, LGL quadrature.
     effort = 0.5 * (t_f / 2) * casadi.dot(casadi.sum1(U**2).T, casadi.DM(weights))
     objective = t_f + effort
 
@@ -515,7 +515,7 @@ def _validated(node_counts, constraints, target, initial_state, final_time_guess
         raise ValueError(f"target must be a finite (x, y) pair in m, got {target!r}")
     initial_state = np.asarray(initial_state, dtype=float)
     if initial_state.shape != (model.STATE_DIM,) or not np.all(np.isfinite(initial_state)):
-        raise ValueError(f"initial_state must be 10 finite numbers (MODEL.md's state), got {initial_state!r}")
+        raise ValueError(f"initial_state must be 10 finite numbers (docs/model.md's state), got {initial_state!r}")
     try:
         guesses = tuple(float(g) for g in final_time_guesses)
     except (TypeError, ValueError):
@@ -560,14 +560,14 @@ def solve_rendezvous(
     ipopt_options: dict[str, Any] | None = None,
     safety_margin: float = DEFAULT_SAFETY_MARGIN,
 ) -> RendezvousSolution:
-    """Solve the rendezvous problem (MODEL.md) by LGL pseudospectral collocation.
+    """Solve the rendezvous problem (docs/model.md) by LGL pseudospectral collocation.
 
     For each final-time guess (s): the dynamics under zero control give the first
     guess at ``node_counts[0]`` nodes, and each later mesh starts from the
     previous optimum. The best successful start is returned; every start is
     recorded in ``solution.starts``.
 
-    ``constraints="operational"`` (default) adds MODEL.md's operational
+    ``constraints="operational"`` (default) adds docs/model.md's operational
     constraints to the paper's control bounds; ``"paper"`` is the paper's bare
     problem. ``processes`` > 1 runs the starts in that many worker processes
     (``spawn``ed: a script calling this needs the ``if __name__ == "__main__":``
@@ -577,8 +577,8 @@ def solve_rendezvous(
     twice as long), see ``benchmarks/bench_pseudospectral.py``. ``ipopt_options`` (names without
     the ``ipopt.`` prefix) override the defaults of every stage. ``safety_margin``
     (m, default 1) raises the operational altitude and pull-out floors above
-    MODEL.md's 100 m, so that the optimum, which rides the pull-out bound, still
-    meets the environment's exact check when replayed; 0 gives MODEL.md's problem.
+    docs/model.md's 100 m, so that the optimum, which rides the pull-out bound, still
+    meets the environment's exact check when replayed; 0 gives docs/model.md's problem.
 
     Raises :class:`SolverError` if no start succeeds; ``ValueError`` for invalid
     arguments.

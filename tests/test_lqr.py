@@ -16,7 +16,7 @@ def frozen(solution):
 
 
 def nondimensional_derivative(state_nd, control_nd):
-    """MODEL.md's dynamics in its units, through the model's own function (test-only)."""
+    """docs/model.md's dynamics in its units, through the model's own function (test-only)."""
     derivative = model.state_derivative(state_nd * model.STATE_SCALE, control_nd * model.ACCELERATION_SCALE)
     return derivative * model.TIME_SCALE / model.STATE_SCALE
 

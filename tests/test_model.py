@@ -2,7 +2,7 @@
 
 The checks are independent of the implementation where it matters:
 
-* the reference vectors of ``shared/reference/eom_vectors.json`` (an independent
+* the reference vectors of ``tests/data/eom_vectors.json`` (an independent
   symbolic Kane derivation) are reproduced by every form of ``state_derivative``
   (one NumPy state, a batch, CasADi SX and MX);
 * with the air switched off and the aircraft at constant velocity, the mechanical
@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
 import re
 from pathlib import Path
 
@@ -55,19 +54,12 @@ ATOL = 1e-12
 
 
 def _reference_path() -> Path:
-    override = os.environ.get("TOWCABLE_SHARED_DIR")
-    shared = Path(override) if override else Path(__file__).resolve().parents[2] / "shared"
-    return shared / "reference" / "eom_vectors.json"
+    return Path(__file__).resolve().parent / "data" / "eom_vectors.json"
 
 
 @pytest.fixture(scope="module")
 def reference():
     path = _reference_path()
-    if not path.is_file():
-        pytest.skip(
-            f"reference EOM vectors not found at {path} "
-            "(set TOWCABLE_SHARED_DIR to the folder that holds reference/eom_vectors.json)"
-        )
     data = json.loads(path.read_text())
     cases = data["cases"]
     assert len(cases) > 0
@@ -568,7 +560,7 @@ def test_velocities_are_derivatives_of_positions(samples):
             _along_flow(lambda s: link_centre_positions(s, params)[1], state, derivative),
             lower_v, rtol=0, atol=1e-6,
         )
-        # The upper velocity is that of the material point at s = l/2 (MODEL.md's r1),
+        # The upper velocity is that of the material point at s = l/2 (docs/model.md's r1),
         # which moves out along the link at ld; the geometric centre moves at ld/2.
         e1 = np.array([-math.sin(state[2]), -math.cos(state[2])])
         np.testing.assert_allclose(

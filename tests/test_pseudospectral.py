@@ -120,7 +120,7 @@ def test_paper_problem_has_only_the_control_bounds():
     assert np.all(np.abs(solution.controls) <= model.CONTROL_BOUNDS * (1 + ND_TOLERANCE))
     np.testing.assert_allclose(model.tip_position(solution.states[-1]), model.TARGET_POSITION, atol=LENGTH_TOLERANCE)
     # Unconstrained by the operational limits, this optimum flies the aircraft
-    # lower than they allow (MODEL.md: through the ground).
+    # lower than they allow (docs/model.md: through the ground).
     assert model.pull_out_margin(solution.states).min() < MIN_ALTITUDE
 
 

@@ -181,7 +181,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     def solver_options(sub):
         sub.add_argument("--constraints", choices=("operational", "paper"), default="operational",
-                         help="MODEL.md's operational problem, or the paper's bare one (default: %(default)s)")
+                         help="docs/model.md's operational problem, or the paper's bare one (default: %(default)s)")
         sub.add_argument("--nodes", type=int, nargs="+", default=[30, 50, 70, 90], help="mesh continuation")
         sub.add_argument("--guesses", type=float, nargs="+", default=[25, 30, 35, 40, 45],
                          help="final-time guesses, s")

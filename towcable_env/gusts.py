@@ -1,10 +1,10 @@
-"""Wind gusts: MODEL.md's pulse shapes, the paper's two-gust preset and a random sampler.
+"""Wind gusts: docs/model.md's pulse shapes, the paper's two-gust preset and a random sampler.
 
 A gust of amplitude ``(Wx, Wy)``, onset ``t0`` and duration ``T`` blows
 ``(Wx, Wy) * shape((t - t0) / T)`` for ``t0 <= t <= t0 + T`` and nothing outside;
 gusts add. The wind is uniform in space. Shapes (``phase = (t - t0) / T``):
 
-* ``"half-sine"`` (default, MODEL.md's reading of the paper): ``sin(pi phase)``,
+* ``"half-sine"`` (default, docs/model.md's reading of the paper): ``sin(pi phase)``,
   one positive lobe;
 * ``"full-sine"``: ``sin(2 pi phase)``, a whole period with zero mean;
 * ``"one-minus-cosine"``: ``(1 - cos(2 pi phase)) / 2``, the standard discrete gust.

@@ -1,4 +1,4 @@
-"""The towed two-link cable-body model of ``shared/MODEL.md``, written once.
+"""The towed two-link cable-body model of ``docs/model.md``, written once.
 
 Everything in the project (the Gymnasium environment, its native vector version,
 the pseudospectral optimizer and the LQR tracker) calls the equations of motion
@@ -35,7 +35,7 @@ CONTROL_DIM = 3
 #: Control bounds of the paper's eq. 12 (m/s^2): |xdd| <= 10, |ydd| <= 7.5, |ldd| <= 7.5.
 CONTROL_BOUNDS = np.array([10.0, 7.5, 7.5])
 
-#: Non-dimensional scales (MODEL.md): length 1000 m, speed 65 m/s.
+#: Non-dimensional scales (docs/model.md): length 1000 m, speed 65 m/s.
 LENGTH_SCALE = 1000.0
 SPEED_SCALE = 65.0
 TIME_SCALE = LENGTH_SCALE / SPEED_SCALE
@@ -51,7 +51,7 @@ INITIAL_STATE = np.array([0.0, 0.0, 0.0, 0.0, 500.0, 65.0, 0.0, 0.0, 0.0, 0.0])
 TARGET_POSITION = np.array([2000.0, -1500.0])
 GROUND_HEIGHT = -1500.0
 
-# MODEL.md's operational limits: the environment ends episodes on them and the
+# docs/model.md's operational limits: the environment ends episodes on them and the
 # optimizer's default problem constrains them.
 MIN_ALTITUDE = 100.0  # m above the ground: the aircraft's floor, and after pulling out
 MAX_CLIMB_ACCELERATION = 7.5  # m/s^2, the ydd bound the aircraft pulls out with
@@ -64,7 +64,7 @@ class CableParams:
     """Physical parameters (paper Table 1). Every field is validated on construction.
 
     Buoyancy is neglected; the smoothing ``abs_epsilon`` replaces ``|z|`` by
-    ``sqrt(z^2 + eps^2)`` in the drag so that it is differentiable (MODEL.md).
+    ``sqrt(z^2 + eps^2)`` in the drag so that it is differentiable (docs/model.md).
     """
 
     gravity: float = 9.81
@@ -232,7 +232,7 @@ def _is_casadi(*values: Any) -> bool:
 
 
 def state_derivative(state, control, wind=(0.0, 0.0), wind_rate=(0.0, 0.0), params: CableParams | None = None):
-    """Time derivative of the 10-state vector (SI units, MODEL.md's order).
+    """Time derivative of the 10-state vector (SI units, docs/model.md's order).
 
     Accepts
 
@@ -374,7 +374,7 @@ def link_centre_velocities(state, params: CableParams | None = None) -> tuple[np
 def pull_out_margin(state, ground_height: float = GROUND_HEIGHT, max_climb_acceleration: float = MAX_CLIMB_ACCELERATION):
     """Aircraft altitude above ground minus its stopping distance when descending (m).
 
-    MODEL.md's operational constraint asks this to stay at least 100 m: with
+    docs/model.md's operational constraint asks this to stay at least 100 m: with
     ``ydd`` limited to ``max_climb_acceleration`` the aircraft can still pull out.
     """
     state = np.asarray(state, dtype=float)
@@ -384,7 +384,7 @@ def pull_out_margin(state, ground_height: float = GROUND_HEIGHT, max_climb_accel
 
 
 def to_nondimensional(state) -> np.ndarray:
-    """SI state to MODEL.md's non-dimensional state (lengths / 1000 m, speeds / 65 m/s)."""
+    """SI state to docs/model.md's non-dimensional state (lengths / 1000 m, speeds / 65 m/s)."""
     return np.asarray(state, dtype=float) / STATE_SCALE
 
 

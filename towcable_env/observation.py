@@ -5,7 +5,7 @@ An observation is 17 float32 entries, each of order one:
 =====  ==================================================  =========
 index  entry                                                unit
 =====  ==================================================  =========
-0-9    the state ``(x, y, theta1, theta2, l, xd, yd,        MODEL.md's
+0-9    the state ``(x, y, theta1, theta2, l, xd, yd,        docs/model.md's
        theta1d, theta2d, ld)`` made non-dimensional         scales
 10-11  target minus tip, ``(dx, dy)``                        1000 m
 12     elapsed time                                         1000 m / 65 m/s

@@ -1,6 +1,6 @@
 """Side-view rendering of the towed cable-body (pygame, Gymnasium classic-control style).
 
-:class:`CableRenderer` draws one frame of the model of ``shared/MODEL.md``: the
+:class:`CableRenderer` draws one frame of the model of ``docs/model.md``: the
 aircraft at ``A = (x, y)``, the reeled upper link (aircraft to joint), the 500 m
 lower link (joint to payload), the payload, the target on the ground, the ground
 itself, an optional trail of past payload positions and a heads-up display (time,
