@@ -114,21 +114,18 @@ class EpisodeResults:
 
 
 def run_episodes(policy, seeds, options=None, env_kwargs=None, label="policy", scenario="random",
-                 record_tips=False, progress=None, max_episode_steps=None) -> EpisodeResults:
+                 record_tips=False, progress=None) -> EpisodeResults:
     """Run one episode per seed, all in one native vector env; ``policy.predict`` on the running batch.
 
-    An episode ends when it is terminated or truncated, whichever the env reports;
-    ``max_episode_steps`` goes to the vector env only when given (else its own time limit).
+    An episode ends when it is terminated or truncated, whichever the env reports (the
+    env's own ``time_limit``, an env keyword argument, ends every episode).
     """
     from towcable_env.vector_env import CableRendezvousVectorEnv
 
     n = len(seeds)
-    env_kwargs = dict(env_kwargs or {})
-    if max_episode_steps is not None:
-        env_kwargs["max_episode_steps"] = max_episode_steps
-    env = CableRendezvousVectorEnv(num_envs=n, **env_kwargs)
+    env = CableRendezvousVectorEnv(num_envs=n, **dict(env_kwargs or {}))
     obs, info = env.reset(seed=[int(s) for s in seeds], options=options)
-    dt = env.config.control_period if hasattr(env.config, "control_period") else 0.1
+    dt = env.config.control_period
     action_size = int(np.prod(env.single_action_space.shape))
     active = np.ones(n, dtype=bool)
     success = np.zeros(n, dtype=bool)

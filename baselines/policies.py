@@ -4,7 +4,7 @@
 observations alone: :func:`towcable_env.observation.state_from_observation`
 recovers the SI state and the elapsed time, and the action is the control scaled
 by :data:`towcable_env.model.CONTROL_BOUNDS`, clipped to [-1, 1], float32. One
-observation (13,) gives one action (3,); a batch (n, 13) gives (n, 3), as SB3's
+observation (17,) gives one action (3,); a batch (n, 17) gives (n, 3), as SB3's
 ``predict`` does, so the same evaluation loop serves both baselines and agents.
 
 * :class:`OpenLoopPolicy`: the optimum's control, replayed by time.
@@ -80,7 +80,7 @@ class BaselinePolicy:
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """Action(s) for observation(s), as SB3's ``model.predict``: returns ``(action, state)``.
 
-        ``observation``: (13,) or (n, 13). ``state`` (the recurrent state) is
+        ``observation``: (17,) or (n, 17). ``state`` (the recurrent state) is
         returned unchanged; ``episode_start`` and ``deterministic`` are accepted and
         ignored (the policies are deterministic and memoryless).
         """
