@@ -181,7 +181,7 @@ def default_policies(models=(), include_shipped=True, include_margin_lqr=None) -
     from agents.residual import load_solution, lqr_policy
     from baselines.policies import OpenLoopPolicy
 
-    load_agent = _load_agent_function()
+    from agents.loading import load_agent
 
     solution = load_solution()
     policies = [("open loop", OpenLoopPolicy(solution)), ("LQR", lqr_policy())]
@@ -195,15 +195,6 @@ def default_policies(models=(), include_shipped=True, include_margin_lqr=None) -
     for path in models:
         policies.append((Path(path).stem, load_agent(path)))
     return policies
-
-
-def _load_agent_function():
-    """``agents.load_agent`` where the package exports it, else ``agents.train.load_agent``."""
-    try:
-        from agents import load_agent
-    except ImportError:
-        from agents.train import load_agent
-    return load_agent
 
 
 def check_seeds(seeds) -> list[int]:
