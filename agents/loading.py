@@ -26,13 +26,13 @@ from __future__ import annotations
 import io
 import json
 import math
-import os
 import sys
-import uuid
 import zipfile
 from pathlib import Path
 
 import numpy as np
+
+from agents.files import write_atomically
 
 __all__ = ["METADATA_MEMBER", "NORMALIZATION_MEMBER", "ALGORITHMS", "algorithm_class", "save_agent",
            "read_metadata", "update_metadata", "embed_sidecars", "load_agent", "vecnormalize_arrays",
@@ -121,21 +121,6 @@ def obs_normalizer_from_file(path):
 
 
 # -- archives ----------------------------------------------------------------------------------------------------
-def _temporary_beside(path: Path) -> Path:
-    return path.with_name(f".{path.stem}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp.zip")
-
-
-def _write_atomically(path: Path, write) -> None:
-    """``write(temporary_path)``, then ``os.replace`` onto ``path``; the temporary file never stays behind."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = _temporary_beside(path)
-    try:
-        write(temporary)
-        os.replace(temporary, path)
-    finally:
-        temporary.unlink(missing_ok=True)
-
-
 def _metadata_bytes(metadata: dict) -> bytes:
     return json.dumps(metadata, indent=2, default=str).encode()
 
@@ -189,7 +174,7 @@ def save_agent(model, path, metadata: dict, vec_normalize=None) -> Path:
             if vec_normalize is not None:
                 archive.writestr(NORMALIZATION_MEMBER, _npz_bytes(vecnormalize_arrays(vec_normalize)))
 
-    _write_atomically(path, write)
+    write_atomically(path, write, suffix=".zip")
     return path
 
 
@@ -205,7 +190,7 @@ def _rewrite_members(path: Path, members: dict) -> None:
                 if data is not None:
                     target.writestr(name, data)
 
-    _write_atomically(path, write)
+    write_atomically(path, write)
 
 
 def _open_model_archive(path) -> Path:

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.files import copy_atomically, write_atomically, write_text_atomically
 from agents.loading import read_metadata, update_metadata
 from agents.train import plot_learning_curves
 
@@ -39,7 +40,7 @@ def record_run(run_dir) -> Path:
     target = RUNS_DIR / run_dir.name
     target.mkdir(parents=True, exist_ok=True)
     for name in RUN_FILES:
-        shutil.copyfile(run_dir / name, target / name)
+        copy_atomically(run_dir / name, target / name)
     return target
 
 
@@ -62,13 +63,12 @@ def ship(run_dirs, algo: str) -> Path:
     changes.update({"shipped_from": str(source), "label": f"{algo.upper()}{kind}",
                     "selected_among": [str(c[1]) for c in candidates]})
     target = TRAINED_DIR / f"{algo}.zip"
-    temporary = target.with_name(f".{target.name}.shipping.zip")
-    try:
+
+    def write(temporary: Path):
         shutil.copyfile(source, temporary)
         update_metadata(temporary, changes)
-        temporary.replace(target)
-    finally:
-        temporary.unlink(missing_ok=True)
+
+    write_atomically(target, write)
     return target
 
 
@@ -122,7 +122,7 @@ def main(argv) -> int:
     recorded = sorted(path.parent for path in RUNS_DIR.glob("*/evaluations.csv"))
     print(f"wrote {plot_learning_curves(recorded, TRAINED_DIR / 'learning_curves.png')}")
     table = summary_table()
-    (RUNS_DIR / "summary.md").write_text(table + "\n")
+    write_text_atomically(RUNS_DIR / "summary.md", table + "\n")
     print(table)
     return 0
 

@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.files import write_text_atomically
 from agents.loading import ALGORITHMS, algorithm_class, load_agent, save_agent, update_metadata
 from agents.zoo_config import (ENV_ID, HYPERPARAMS_DIR, RESIDUAL_WRAPPER, ConfigError, TrainConfig,  # noqa: F401
                                algorithm_kwargs, check_policy_kwargs, default_path, load_config, read_yaml)
@@ -142,9 +143,7 @@ def _run_directory(run_dir: Path):
 
 
 def _write_csv_atomically(path: Path, header: list[str], rows: list[list]) -> None:
-    temporary = path.with_name(path.name + ".tmp")
-    temporary.write_text("\n".join(",".join(str(v) for v in row) for row in [header, *rows]) + "\n")
-    os.replace(temporary, path)
+    write_text_atomically(path, "\n".join(",".join(str(v) for v in row) for row in [header, *rows]) + "\n")
 
 
 def _callbacks(config: TrainConfig, run_dir: Path, eval_env, save, max_minutes, verbose, run_started: float, model):
@@ -334,7 +333,7 @@ def _run(config: TrainConfig, cls, algo_kwargs: dict, seed: int, run_dir: Path, 
                 update_metadata(path, {"final_eval": {
                     "seeds": f"{TEST_SEED}..{TEST_SEED + final_eval_episodes - 1}", **figures}})
                 record[f"final_eval_{path.stem}"] = figures
-        (run_dir / "run.json").write_text(json.dumps(record, indent=2, default=str))
+        write_text_atomically(run_dir / "run.json", json.dumps(record, indent=2, default=str))
         plot_learning_curves([run_dir], run_dir / "learning_curve.png")
     finally:
         env.close()

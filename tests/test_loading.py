@@ -221,3 +221,18 @@ def test_zoo_run_with_normalization_is_not_loaded_as_plain(model, tmp_path):
     (run / "CableRendezvous-v0" / "config.yml").write_text(
         "!!python/object/apply:collections.OrderedDict\n- - - n_envs\n    - 2\n")
     assert load_agent(run / "CableRendezvous-v0.zip").residual is False
+
+
+def test_atomic_writes_leave_the_old_file_and_no_temporary_when_writing_fails(tmp_path):
+    from agents.files import write_atomically, write_text_atomically
+
+    target = tmp_path / "evaluations.csv"
+    write_text_atomically(target, "old\n")
+
+    def broken(temporary):
+        temporary.write_text("half")
+        raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        write_atomically(target, broken)
+    assert target.read_text() == "old\n" and [p.name for p in tmp_path.iterdir()] == ["evaluations.csv"]

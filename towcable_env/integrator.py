@@ -27,7 +27,7 @@ import numba
 import numpy as np
 
 from .gusts import gust_shape, next_breakpoint, wind_and_rate
-from .jit import cached_njit
+from .jit import cached_njit, with_callees
 from .model import _make_equations
 from .sincos import sincos
 
@@ -37,9 +37,7 @@ _equations_given_trig = numba.njit(error_model="numpy", inline="always")(_make_e
 _sincos = numba.njit(error_model="numpy", inline="always")(sincos)
 _gust_shape = _jit(gust_shape)
 # gusts.py's own function, its callee bound to the compiled shape.
-_wind_and_rate = _jit(
-    type(wind_and_rate)(wind_and_rate.__code__, {**wind_and_rate.__globals__, "gust_shape": _gust_shape})
-)
+_wind_and_rate = _jit(with_callees(wind_and_rate, gust_shape=_gust_shape))
 _next_breakpoint = _jit(next_breakpoint)
 
 BLOCK = 64  # rows per SIMD block

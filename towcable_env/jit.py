@@ -50,3 +50,12 @@ def cached_njit(**options):
             return numba.njit(cache=True, **options)(function)
 
     return decorate
+
+
+def with_callees(function, **callees):
+    """``function`` with the named module-level callees replaced (for example by their compiled versions).
+
+    Numba compiles a call to a plain Python function only if that function is itself
+    compiled; this lets a pure function of another module be compiled as written there.
+    """
+    return type(function)(function.__code__, {**function.__globals__, **callees})

@@ -18,7 +18,7 @@ import numba
 import numpy as np
 
 from .integrator import _wind_and_rate, rk4_step_batch
-from .jit import cached_njit
+from .jit import cached_njit, with_callees
 from .model import ACCELERATION_SCALE, CONTROL_BOUNDS, TIME_SCALE, tip_kinematics_math
 from .observation import FEATURE_START, OBSERVATION_DIM, OBSERVATION_HIGH, OBSERVATION_LOW, impact_prediction, observation_entries
 from .reward import shaping_potential, step_reward, terminal_reward
@@ -33,15 +33,10 @@ LIMIT_NAMES = ("ground_height", "min_altitude", "max_climb_acceleration", "min_c
                "capture_radius", "time_limit")
 
 
-def _bind(function, **callees):
-    """``function`` compiled with the named module-level callees replaced by compiled ones."""
-    return numba.njit(type(function)(function.__code__, {**function.__globals__, **callees}))
-
-
 _tip_kinematics = numba.njit(tip_kinematics_math)
-_observation_entries = _bind(observation_entries, impact_prediction=numba.njit(impact_prediction))
+_observation_entries = numba.njit(with_callees(observation_entries, impact_prediction=numba.njit(impact_prediction)))
 _shaping_potential = numba.njit(shaping_potential)
-_step_reward = _bind(step_reward, terminal_reward=numba.njit(terminal_reward))
+_step_reward = numba.njit(with_callees(step_reward, terminal_reward=numba.njit(terminal_reward)))
 
 
 @numba.njit
@@ -147,7 +142,8 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
         distance_after = math.sqrt((target[0] - x1) ** 2 + (target[1] - y1) ** 2)
         reason = RUNNING
         miss = distance_after
-        end_time = times[i] + period
+        step_end = times[i] + period
+        end_time = step_end  # of the episode, if it ends here: the touchdown's instant replaces it
         # The aircraft's height and climb rate where the step ends, or where the tip crosses the ground.
         aircraft_y, aircraft_yd = state[1], state[6]
         if not finite:
@@ -170,10 +166,10 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
         elif state[4] > max_length:
             reason = CABLE_TOO_LONG
 
-        entries = _observation_entries(state, times[i] + period, (x1, y1, vx1, vy1), target)
+        entries = _observation_entries(state, step_end, (x1, y1, vx1, vy1), target)
         if _write_observation(observations[i], entries) and reason == RUNNING:
             reason = OUT_OF_BOUNDS
-        if reason == RUNNING and times[i] + 1.5 * period > time_limit:  # the last step of the time limit
+        if reason == RUNNING and step_end + 0.5 * period > time_limit:  # the last step of the time limit
             reason = TIME_LIMIT
 
         descent = min(aircraft_yd, 0.0)
@@ -182,7 +178,6 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
         successes[i] = success
         miss_distances[i] = miss
         distances[i] = distance_after
-        step_end = times[i] + period
         wx, wy, _, _ = _wind_and_rate(step_end, gust_rows[i], gust_codes[i], step_end)
         winds[i, 0], winds[i, 1] = wx, wy
         reasons[i] = reason

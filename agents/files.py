@@ -1,0 +1,37 @@
+"""Atomic writes: every file the agents package writes appears whole or not at all.
+
+A temporary file beside the target (same folder, so ``os.replace`` is a rename on one
+filesystem, with the target's suffix or the one given: SB3's ``save`` appends ``.zip`` to a
+name without it),
+then ``os.replace`` onto the target; the temporary file never stays behind.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import uuid
+from pathlib import Path
+
+__all__ = ["write_atomically", "write_text_atomically", "copy_atomically"]
+
+
+def write_atomically(path, write, suffix: str | None = None) -> None:
+    """``write(temporary_path)``, then ``os.replace`` onto ``path``; the temporary name ends in ``suffix``
+    (default: ``path``'s)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    suffix = path.suffix if suffix is None else suffix
+    temporary = path.with_name(f".{path.stem}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp{suffix}")
+    try:
+        write(temporary)
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
+
+
+def write_text_atomically(path, text: str) -> None:
+    write_atomically(path, lambda temporary: temporary.write_text(text))
+
+
+def copy_atomically(source, path) -> None:
+    write_atomically(path, lambda temporary: shutil.copyfile(source, temporary))
