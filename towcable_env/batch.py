@@ -108,10 +108,8 @@ class EpisodeBatch:
         Every key ``k`` comes with its mask ``_k`` (Gymnasium's convention);
         ``miss_distance`` is present only where an episode ended, and absent when none did.
         """
-        n = self.times.size
-        every = np.ones(n, dtype=np.bool_)
         ended = self.reasons != kernel.RUNNING
-        infos = {
+        values = {
             "time": self.times.copy(),
             "tip_position": self.tips[:, :2].copy(),
             "distance_to_target": self.distances.copy(),
@@ -120,7 +118,10 @@ class EpisodeBatch:
             "wind": self.winds.copy(),
             "termination_reason": _REASON_NAMES[self.reasons],
         }
-        infos = {key: value for name, array in infos.items() for key, value in ((name, array), ("_" + name, every.copy()))}
+        infos = {}
+        for name, array in values.items():  # every row has these keys
+            infos[name] = array
+            infos["_" + name] = np.ones(self.times.size, dtype=np.bool_)
         if ended.any():
             infos["miss_distance"] = np.where(ended, self.miss_distances, 0.0)
             infos["_miss_distance"] = ended
