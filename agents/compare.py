@@ -56,9 +56,10 @@ SHIPPED = (("PPO", "ppo.zip"), ("SAC", "sac.zip"))
 DEFAULT_SEEDS = range(1000, 1100)
 COLUMNS = ("policy", "scenario", "episodes", "successes", "success_rate", "success_ci_low", "success_ci_high",
            "miss_mean_m", "miss_median_m", "miss_p95_m", "rendezvous_time_mean_s", "touchdowns", "effort_mean_s",
-           "cost_J_mean", "decision_us")
+           "cost_J_mean", "cost_J_touchdown_mean", "regret_mean", "regret_p95", "regret_episodes", "decision_us")
 EPISODE_COLUMNS = ("policy", "scenario", "seed", "success", "miss_m", "touchdown", "end_time_s",
-                   "termination_reason", "cost_J", "effort_s")
+                   "termination_reason", "cost_J", "cost_J_touchdown", "cost_J_star", "regret", "effort_s")
+CLAIRVOYANT_COLUMNS = ("scenario", "seed", "cost_J_star", "final_time_s", "status")
 PAIRED_COLUMNS = ("scenario", "policy", "reference", "pairs", "success_rate", "reference_success_rate",
                   "success_diff", "policy_only", "reference_only", "mcnemar_p",
                   "cost_J_diff_mean", "cost_J_diff_low", "cost_J_diff_high",
@@ -82,6 +83,18 @@ class EpisodeResults:
     reasons: list
     tips: list | None = None
     seeds: np.ndarray | None = None
+    cost_J_touchdown: np.ndarray | None = None  # J to the instant the tip crossed the ground (NaN: no touchdown)
+    scenarios: list | None = None  # each episode's towcable_env.scenario.Scenario
+    cost_J_star: np.ndarray | None = None  # the episode's clairvoyant optimum (NaN: not solved)
+
+    @property
+    def regret(self) -> np.ndarray:
+        """``J - J*`` per episode: J to the touchdown instant against the clairvoyant optimum (NaN where
+        either is missing: an episode without touchdown has no comparable J)."""
+        n = self.success.size
+        if self.cost_J_touchdown is None or self.cost_J_star is None:
+            return np.full(n, np.nan)
+        return self.cost_J_touchdown - self.cost_J_star
 
     def summary(self) -> dict:
         miss = self.miss[np.isfinite(self.miss)]
@@ -89,6 +102,9 @@ class EpisodeResults:
         nan = float("nan")
         successes = int(self.success.sum())
         low, high = wilson_interval(successes, int(self.success.size))
+        regret = self.regret[np.isfinite(self.regret)]
+        touchdown_cost = (self.cost_J_touchdown[np.isfinite(self.cost_J_touchdown)]
+                          if self.cost_J_touchdown is not None else np.array([]))
         return {
             "policy": self.policy, "scenario": self.scenario, "episodes": int(self.success.size),
             "successes": successes, "success_rate": float(self.success.mean()),
@@ -100,17 +116,26 @@ class EpisodeResults:
             "touchdowns": int(self.touchdown.sum()),
             "effort_mean_s": float(self.effort.mean()),
             "cost_J_mean": float(self.cost_J.mean()),
+            "cost_J_touchdown_mean": float(touchdown_cost.mean()) if touchdown_cost.size else nan,
+            "regret_mean": float(regret.mean()) if regret.size else nan,
+            "regret_p95": float(np.percentile(regret, 95)) if regret.size else nan,
+            "regret_episodes": int(regret.size),
             "decision_us": 1e6 * self.decision_seconds / max(self.decisions, 1),
         }
 
     def episode_rows(self) -> list[dict]:
         """One row per episode (``EPISODE_COLUMNS``)."""
-        seeds = self.seeds if self.seeds is not None else np.full(self.success.size, -1)
+        n = self.success.size
+        seeds = self.seeds if self.seeds is not None else np.full(n, -1)
+        touchdown_cost = self.cost_J_touchdown if self.cost_J_touchdown is not None else np.full(n, np.nan)
+        star = self.cost_J_star if self.cost_J_star is not None else np.full(n, np.nan)
+        regret = self.regret
         return [{"policy": self.policy, "scenario": self.scenario, "seed": int(seeds[i]),
                  "success": bool(self.success[i]), "miss_m": float(self.miss[i]),
                  "touchdown": bool(self.touchdown[i]), "end_time_s": float(self.end_time[i]),
                  "termination_reason": self.reasons[i], "cost_J": float(self.cost_J[i]),
-                 "effort_s": float(self.effort[i])} for i in range(self.success.size)]
+                 "cost_J_touchdown": float(touchdown_cost[i]), "cost_J_star": float(star[i]),
+                 "regret": float(regret[i]), "effort_s": float(self.effort[i])} for i in range(n)]
 
 
 def run_episodes(policy, seeds, options=None, env_kwargs=None, label="policy", scenario="random",
@@ -119,13 +144,23 @@ def run_episodes(policy, seeds, options=None, env_kwargs=None, label="policy", s
 
     An episode ends when it is terminated or truncated, whichever the env reports (the
     env's own ``time_limit``, an env keyword argument, ends every episode).
+
+    ``predict`` is called as SB3 calls a recurrent policy: ``state`` (what the previous call
+    returned, per row) and ``episode_start`` (True on each episode's first observation) go
+    in, so per-episode baselines (:class:`baselines.episodic.EpisodicPolicy`) keep one
+    controller per episode; memoryless policies return ``state`` None. ``cost_J_touchdown``:
+    the env's ``cost_J`` charges the whole touchdown step; this charges it only up to the
+    crossing (the step's cost times the fraction of it flown, from the tip's height
+    interpolated linearly over the step), like with like against an optimum that ends there.
     """
     from towcable_env.vector_env import CableRendezvousVectorEnv
 
     n = len(seeds)
     env = CableRendezvousVectorEnv(num_envs=n, **dict(env_kwargs or {}))
     obs, info = env.reset(seed=[int(s) for s in seeds], options=options)
+    scenarios = env.scenarios
     dt = env.config.control_period
+    ground = cable_model.GROUND_HEIGHT
     action_size = int(np.prod(env.single_action_space.shape))
     active = np.ones(n, dtype=bool)
     success = np.zeros(n, dtype=bool)
@@ -138,11 +173,21 @@ def run_episodes(policy, seeds, options=None, env_kwargs=None, label="policy", s
     tips = [[info["tip_position"][i].copy()] for i in range(n)] if record_tips else None
     decision_seconds, decisions = 0.0, 0
     actions = np.zeros((n, action_size), dtype=np.float64)
+    cost_touchdown = np.full(n, np.nan)
+    previous_cost = np.zeros(n)
+    previous_height = info["tip_position"][:, 1].copy()
+    policy_state, episode_start = None, np.ones(n, dtype=bool)
     while active.any():
         rows = np.flatnonzero(active)
         started = time.perf_counter()
-        action, _ = policy.predict(obs[rows], deterministic=True)
+        action, state = policy.predict(obs[rows], state=None if policy_state is None else policy_state[rows],
+                                       episode_start=episode_start[rows], deterministic=True)
         decision_seconds += time.perf_counter() - started
+        episode_start[rows] = False
+        if state is not None:
+            if policy_state is None:
+                policy_state = np.full(n, -1, dtype=np.int64)
+            policy_state[rows] = np.asarray(state).reshape(rows.size)
         decisions += rows.size
         action = np.clip(np.asarray(action, dtype=np.float64).reshape(rows.size, action_size), -1.0, 1.0)
         actions[:] = 0.0
@@ -161,33 +206,46 @@ def run_episodes(policy, seeds, options=None, env_kwargs=None, label="policy", s
             reasons[i] = str(info["termination_reason"][i]) or ("time limit" if truncated[i] else "terminated")
             touchdown[i] = reasons[i] == "touchdown"
             cost[i] = float(info["cost_J"][i])
+            if touchdown[i]:  # the share of the last step flown before the crossing (tip height, linear)
+                above, below = previous_height[i] - ground, previous_height[i] - info["tip_position"][i, 1]
+                flown = min(max(above / below, 0.0), 1.0) if below > 0 else 1.0
+                cost_touchdown[i] = previous_cost[i] + flown * (cost[i] - previous_cost[i])
+        previous_cost[rows] = info["cost_J"][rows]
+        previous_height[rows] = info["tip_position"][rows, 1]
         active[ended] = False
         if progress is not None and len(ended):
             progress.update(len(ended))
     env.close()
     return EpisodeResults(label, scenario, success, miss, end_time, touchdown, effort, cost, decision_seconds,
                           decisions, reasons, [np.array(t) for t in tips] if record_tips else None,
-                          seeds=np.array([int(s) for s in seeds]))
+                          seeds=np.array([int(s) for s in seeds]), cost_J_touchdown=cost_touchdown,
+                          scenarios=scenarios)
 
 
-def default_policies(models=(), include_shipped=True, include_margin_lqr=None) -> list[tuple[str, object]]:
-    """(label, policy): open loop, LQR, the residual agents' base LQR, the shipped agents present, then each model file.
+def default_policies(models=(), include_shipped=True, include_margin_lqr=None,
+                     include_nmpc=False) -> list[tuple[str, object]]:
+    """(label, policy): open loop, LQR, the tuned LQR, NMPC (``include_nmpc``), the shipped agents present,
+    then each model file.
 
-    A model file that is missing raises ``FileNotFoundError``, one that is not a model ``ValueError``.
-    ``include_margin_lqr`` defaults to ``include_shipped``.
+    The baselines fly each episode's own optimum (:class:`baselines.scenario_policies.ScenarioPolicy`),
+    so random targets and starts are flown too. A model file that is missing raises
+    ``FileNotFoundError``, one that is not a model ``ValueError``. ``include_margin_lqr`` defaults
+    to ``include_shipped``.
     """
     if include_margin_lqr is None:
         include_margin_lqr = include_shipped
-    from agents.residual import load_solution, lqr_policy
-    from baselines.policies import OpenLoopPolicy
+    from baselines.scenario_policies import ScenarioPolicy
 
     from agents.loading import load_agent
 
-    solution = load_solution()
-    policies = [("open loop", OpenLoopPolicy(solution)), ("LQR", lqr_policy())]
+    policies = [("open loop", ScenarioPolicy("open-loop")), ("LQR", ScenarioPolicy("lqr"))]
     if include_margin_lqr:
         policies.append((f"LQR ({MARGIN_LQR:g} m margin, tip weight {TIP_WEIGHT_LQR:g})",
-                         lqr_policy(MARGIN_LQR, TIP_WEIGHT_LQR)))
+                         ScenarioPolicy("lqr", safety_margin=MARGIN_LQR, terminal_tip_weight=TIP_WEIGHT_LQR)))
+    if include_nmpc:
+        from baselines.mpc import NMPCPolicy
+
+        policies.append(("NMPC (N = 30, every 1 s)", NMPCPolicy()))
     if include_shipped:
         for label, name in SHIPPED:
             if (TRAINED_DIR / name).exists():
@@ -227,14 +285,48 @@ def resolve_reference(labels, reference: str | None) -> str | None:
     return matches[0]
 
 
+#: The second scenario set: random targets and starts (the env's default ranges).
+RANDOM_START_KWARGS = {"randomize_target": True, "randomize_initial_state": True}
+DEFAULT_START_SEEDS = range(2000, 2050)
+
+
+def attach_regret(results, processes: int | None = None, progress: bool = True) -> list[dict]:
+    """Solve the clairvoyant optimum J* of every episode of ``results`` that has scenarios (once per
+    scenario set and seed, in worker processes, kept on disk) and set each result's ``cost_J_star``.
+
+    Returns one row per solved episode (``scenario``, ``seed``, ``cost_J_star``, ``final_time_s``, ``status``).
+    """
+    from baselines.clairvoyant import clairvoyant_costs
+
+    rows = []
+    for name in dict.fromkeys(r.scenario for r in results if r.scenarios is not None):
+        group = [r for r in results if r.scenario == name]
+        first = group[0]
+        solved = clairvoyant_costs(first.scenarios, processes=processes, progress=progress)
+        star = np.array([entry["cost"] for entry in solved])
+        for result in group:
+            if not np.array_equal(result.seeds, first.seeds):
+                raise ValueError(f"{result.policy!r} ran other seeds on {name!r} than {first.policy!r}")
+            result.cost_J_star = star
+        rows += [{"scenario": name, "seed": int(seed), "cost_J_star": entry["cost"],
+                  "final_time_s": entry["final_time"], "status": entry["status"]}
+                 for seed, entry in zip(first.seeds, solved)]
+    return rows
+
+
 def compare(policies, episodes: int | None = None, seed: int | None = None, output_dir="outputs/compare",
-            progress: bool = True, plots: bool = True, seeds=None, reference: str | None = None) -> list[dict]:
-    """Run ``policies`` [(label, policy)] on the scenario set; write CSV/Markdown/plots; return the summary rows.
+            progress: bool = True, plots: bool = True, seeds=None, reference: str | None = None,
+            start_seeds=None, regret: bool = False, processes: int | None = None) -> list[dict]:
+    """Run ``policies`` [(label, policy)] on the scenario sets; write CSV/Markdown/plots; return the summary rows.
 
     The random-gust episodes are seeded ``seeds`` (default ``range(1000, 1100)``); ``episodes`` and
     ``seed`` are the older spelling, ``range(seed, seed + episodes)`` (defaults 100 and 1000), and
-    cannot be combined with ``seeds``. ``reference``: the label (or a unique part of it) that the
-    paired comparison sets every other policy against; ``None``: every pair of policies.
+    cannot be combined with ``seeds``. ``start_seeds``: a second set, random gusts with random
+    targets and starts (:data:`RANDOM_START_KWARGS`), one episode per seed (None: not run).
+    ``reference``: the label (or a unique part of it) that the paired comparison sets every other
+    policy against; ``None``: every pair of policies. ``regret``: solve every random episode's
+    clairvoyant optimum J* (``processes`` workers, default the CPU count; kept on disk) and report
+    ``J - J*``.
     """
     from tqdm.auto import tqdm
 
@@ -244,6 +336,7 @@ def compare(policies, episodes: int | None = None, seed: int | None = None, outp
         first = 1000 if seed is None else seed
         seeds = range(first, first + (100 if episodes is None else episodes))
     seeds = check_seeds(seeds)
+    start_seeds = check_seeds(start_seeds) if start_seeds is not None else []
     labels = [label for label, _ in policies]
     repeated = sorted({label for label in labels if labels.count(label) > 1})
     if repeated:
@@ -251,19 +344,31 @@ def compare(policies, episodes: int | None = None, seed: int | None = None, outp
     reference = resolve_reference(labels, reference)
     output_dir = Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
-    scenarios = [("paper gusts", [0], {"gusts": "paper"}), ("no gusts", [0], {"gusts": "none"})]
+    scenarios = [("paper gusts", [0], {"gusts": "paper"}, None), ("no gusts", [0], {"gusts": "none"}, None)]
     if seeds:
-        scenarios.append((f"random gusts ({seeds_label(seeds)})", seeds, None))
-    total = len(policies) * sum(len(s) for _, s, _ in scenarios)
+        scenarios.append((f"random gusts ({seeds_label(seeds)})", seeds, None, None))
+    if start_seeds:
+        scenarios.append((f"random targets and starts ({seeds_label(start_seeds)})", start_seeds, None,
+                          RANDOM_START_KWARGS))
+    total = len(policies) * sum(len(s) for _, s, _, _ in scenarios)
     bar = tqdm(total=total, desc="episodes", unit="ep", disable=not progress)
     results: list[EpisodeResults] = []
     try:
         for label, policy in policies:
-            for name, scenario_seeds, options in scenarios:
-                results.append(run_episodes(policy, scenario_seeds, options, label=label, scenario=name,
-                                            record_tips=name == "paper gusts", progress=bar))
+            for name, scenario_seeds, options, env_kwargs in scenarios:
+                if hasattr(policy, "reset"):
+                    policy.reset()  # per-episode baselines: a fresh set of controllers per scenario set
+                result = run_episodes(policy, scenario_seeds, options, env_kwargs=env_kwargs, label=label,
+                                      scenario=name, record_tips=name == "paper gusts", progress=bar)
+                if not name.startswith("random"):
+                    result.scenarios = None  # regret on the random sets only
+                results.append(result)
+                if hasattr(policy, "solve_statistics"):
+                    print(f"{label} on {name}: {policy.solve_statistics()}")
     finally:
         bar.close()
+    if regret:
+        write_csv(attach_regret(results, processes, progress), output_dir / "clairvoyant.csv", CLAIRVOYANT_COLUMNS)
     rows = [r.summary() for r in results]
     write_csv(rows, output_dir / "comparison.csv", COLUMNS)
     write_csv([row for r in results for row in r.episode_rows()], output_dir / "episodes.csv", EPISODE_COLUMNS)
@@ -276,10 +381,19 @@ def compare(policies, episodes: int | None = None, seed: int | None = None, outp
     print(table)
     print("\npaired on the same seeds (policy minus reference; 95 % intervals, exact McNemar p):\n")
     print(paired_table)
+    if regret:
+        for r in results:
+            finite = r.regret[np.isfinite(r.regret)]
+            if finite.size:
+                print(f"{r.policy} on {r.scenario}: smallest regret {finite.min():+.5f} "
+                      f"({int((finite < -1e-3).sum())} episodes below -1e-3)")
     if plots:
         plot_tip_paths([r for r in results if r.scenario == "paper gusts"], output_dir / "tip_paths_paper.png")
-        plot_miss_distribution([r for r in results if r.scenario.startswith("random")],
+        plot_miss_distribution([r for r in results if r.scenario.startswith("random gusts")],
                                output_dir / "miss_distribution.png")
+        if regret:
+            plot_regret_distribution([r for r in results if r.scenario.startswith("random")],
+                                     output_dir / "regret_distribution.png")
     return rows
 
 
@@ -336,7 +450,7 @@ def _percent_interval(low: float, high: float) -> str:
 
 def markdown_table(rows) -> str:
     header = ("policy", "scenario", "episodes", "success [95 % CI]", "miss mean (m)", "median (m)", "p95 (m)",
-              "rendezvous time (s)", "effort (s)", "cost J", "µs/decision")
+              "rendezvous time (s)", "effort (s)", "cost J", "regret J - J* mean", "p95", "µs/decision")
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
         lines.append("| " + " | ".join([
@@ -344,8 +458,16 @@ def markdown_table(rows) -> str:
             f"{100 * r['success_rate']:.0f} % {_percent_interval(r['success_ci_low'], r['success_ci_high'])}",
             f"{r['miss_mean_m']:.2f}", f"{r['miss_median_m']:.2f}", f"{r['miss_p95_m']:.2f}",
             f"{r['rendezvous_time_mean_s']:.2f}", f"{r['effort_mean_s']:.2f}", f"{r['cost_J_mean']:.3f}",
+            _regret_text(r["regret_mean"], r["regret_episodes"], r["episodes"]), _regret_text(r["regret_p95"]),
             f"{r['decision_us']:.1f}"]) + " |")
     return "\n".join(lines)
+
+
+def _regret_text(value: float, count: int | None = None, episodes: int | None = None) -> str:
+    if not np.isfinite(value):
+        return "-"
+    text = f"{value:.4f}"
+    return text + (f" ({count} of {episodes})" if count is not None and count != episodes else "")
 
 
 def paired_markdown_table(rows) -> str:
@@ -404,13 +526,42 @@ def plot_miss_distribution(results, path) -> None:
     plt.close(figure)
 
 
+def plot_regret_distribution(results, path) -> None:
+    """One panel per random scenario set: the distribution of ``J - J*`` per policy (touchdowns only)."""
+    plt = _pyplot()
+    names = list(dict.fromkeys(r.scenario for r in results))
+    if not names:
+        return
+    figure, axes = plt.subplots(1, len(names), figsize=(7 * len(names), 4.5), squeeze=False)
+    for axis, name in zip(axes[0], names):
+        for result in (r for r in results if r.scenario == name):
+            regret = np.sort(result.regret[np.isfinite(result.regret)])
+            if regret.size:
+                axis.step(np.maximum(regret, 1e-5), np.arange(1, regret.size + 1) / result.success.size,
+                          where="post", label=f"{result.policy} (mean {regret.mean():.4f})")
+        axis.set_xscale("log")
+        axis.set_xlabel("regret J - J* (clairvoyant optimum; 1e-5 and below at the left edge)")
+        axis.set_ylabel("fraction of episodes")
+        axis.set_title(name)
+        axis.grid(alpha=0.3)
+        axis.legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
 def main(args) -> int:
-    """``towcable compare``: ``args.seeds`` (a range) or ``args.episodes``/``args.seed``, ``args.reference``."""
-    policies = default_policies(args.model or (), include_shipped=not args.no_shipped)
+    """``towcable compare``: ``args.seeds`` (a range) or ``args.episodes``/``args.seed``, ``args.reference``,
+    ``args.start_seeds``, ``args.no_regret``, ``args.no_nmpc``."""
+    policies = default_policies(args.model or (), include_shipped=not args.no_shipped,
+                                include_nmpc=not getattr(args, "no_nmpc", False))
     seeds = getattr(args, "seeds", None)
+    regret = not getattr(args, "no_regret", False)
     compare(policies, episodes=getattr(args, "episodes", None), seed=getattr(args, "seed", None),
             seeds=seeds, reference=getattr(args, "reference", None), output_dir=args.output_dir,
-            progress=not args.no_progress_bar)
-    print(f"\nwrote {Path(args.output_dir) / 'comparison.csv'}, comparison.md, episodes.csv, paired.csv, paired.md, "
-          "tip_paths_paper.png, miss_distribution.png")
+            progress=not args.no_progress_bar, start_seeds=getattr(args, "start_seeds", None), regret=regret,
+            processes=getattr(args, "processes", None))
+    written = "comparison.csv, comparison.md, episodes.csv, paired.csv, paired.md, tip_paths_paper.png, " \
+              "miss_distribution.png" + (", clairvoyant.csv, regret_distribution.png" if regret else "")
+    print(f"\nwrote to {Path(args.output_dir)}: {written}")
     return 0

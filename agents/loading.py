@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.files import write_atomically
+from towcable_env.files import write_atomically
 
 __all__ = ["METADATA_MEMBER", "NORMALIZATION_MEMBER", "ALGORITHMS", "algorithm_class", "save_agent",
            "read_metadata", "update_metadata", "embed_sidecars", "load_agent", "vecnormalize_arrays",

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.files import copy_atomically, write_atomically, write_text_atomically
+from towcable_env.files import copy_atomically, write_atomically, write_text_atomically
 from agents.loading import read_metadata, update_metadata
 from agents.train import plot_learning_curves
 

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.files import write_text_atomically
+from towcable_env.files import write_text_atomically
 from agents.loading import ALGORITHMS, algorithm_class, load_agent, save_agent, update_metadata
 from agents.zoo_config import (ENV_ID, HYPERPARAMS_DIR, RESIDUAL_WRAPPER, ConfigError, TrainConfig,  # noqa: F401
                                algorithm_kwargs, check_policy_kwargs, default_path, load_config, read_yaml)

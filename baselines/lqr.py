@@ -6,7 +6,7 @@ units. :class:`LQRTracker` linearizes docs/model.md's dynamics along the optimum
 
     d(dx)/dt = A(t) dx + B(t) du,   A = df/dx,  B = df/du,
 
-with CasADi's exact Jacobians of :func:`baselines.pseudospectral._nondimensional_dynamics`
+with CasADi's exact Jacobians of :func:`baselines.transcription.nondimensional_dynamics`
 (the model's :func:`towcable_env.model.state_derivative` on symbols; nothing here
 restates the equations of motion), evaluated on the solution's LGL interpolants.
 Everything inside is non-dimensional (docs/model.md's scales), so that ``Q`` and ``R``
@@ -50,7 +50,8 @@ import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from baselines import lgl
-from baselines.pseudospectral import RendezvousSolution, _nondimensional_dynamics
+from baselines.pseudospectral import RendezvousSolution
+from baselines.transcription import nondimensional_dynamics
 from towcable_env import model
 
 __all__ = ["LQRTracker", "RiccatiError", "MODES", "DEFAULT_Q", "DEFAULT_R"]
@@ -145,6 +146,10 @@ class LQRTracker:
                  grid_step: float = 0.05, rtol: float = 1e-10, terminal_tip_weight: float = 0.0):
         if not isinstance(solution, RendezvousSolution):
             raise ValueError(f"solution must be a baselines.pseudospectral.RendezvousSolution, got {solution!r}")
+        if solution.initial_time != 0.0 or len(solution.segment_starts) != 1:
+            raise ValueError("the LQR tracker follows a nominal flight from an episode's start: one mesh segment "
+                             f"from 0 s, got {len(solution.segment_starts)} segment(s) from "
+                             f"{solution.initial_time:g} s")
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if (isinstance(grid_step, bool) or not isinstance(grid_step, (int, float))
@@ -179,7 +184,7 @@ class LQRTracker:
     @staticmethod
     def _jacobian_function(params: model.CableParams) -> casadi.Function:
         """``(x_nd, u_nd) -> (A, B)``: CasADi's exact Jacobians of the non-dimensional dynamics."""
-        f_nd = _nondimensional_dynamics(params)
+        f_nd = nondimensional_dynamics(params)
         x = casadi.SX.sym("x", model.STATE_DIM)
         u = casadi.SX.sym("u", model.CONTROL_DIM)
         f = f_nd(x, u)

@@ -31,11 +31,33 @@ import numpy as np
 from towcable_env import model
 from towcable_env.observation import OBSERVATION_DIM, state_from_observation
 
-__all__ = ["BaselinePolicy", "OpenLoopPolicy", "LQRPolicy", "NOMINAL_SAMPLINGS"]
+__all__ = ["BaselinePolicy", "OpenLoopPolicy", "LQRPolicy", "NOMINAL_SAMPLINGS", "held_control"]
 
 #: How the nominal control is read over one held control period.
 NOMINAL_SAMPLINGS = ("average", "point")
 QUADRATURE_POINTS = 5
+
+
+_UNIT_POINTS, _UNIT_WEIGHTS = np.polynomial.legendre.leggauss(QUADRATURE_POINTS)
+_UNIT_POINTS, _UNIT_WEIGHTS = 0.5 * (_UNIT_POINTS + 1.0), 0.5 * _UNIT_WEIGHTS  # on [0, 1], summing to 1
+
+
+def held_control(solution, t, period: float) -> np.ndarray:
+    """The mean of ``solution``'s control (m/s^2) over ``[t, t + period]``; shape ``t.shape + (3,)``.
+
+    The constant that best replaces the control over a zero-order hold (the least-squares
+    fit, and the one that gives the same velocity change): the part of the interval
+    before ``t_f`` by Gauss-Legendre quadrature on the interpolant, the part after it at
+    ``u(t_f)`` (where the interpolant's clamp has a kink).
+    """
+    t = np.maximum(np.asarray(t, dtype=float), 0.0)
+    final_time = float(solution.final_time)
+    before = np.clip(final_time - t, 0.0, period)  # length of the interval's part before t_f
+    points = t[..., None] + before[..., None] * _UNIT_POINTS  # (..., q)
+    values = solution.control_at(points)  # (..., q, 3)
+    integral = np.einsum("q,...qk->...k", _UNIT_WEIGHTS, values) * before[..., None]
+    integral = integral + (period - before)[..., None] * solution.control_at(final_time)
+    return integral / period
 
 
 class BaselinePolicy:
@@ -50,28 +72,15 @@ class BaselinePolicy:
         self.solution = solution
         self.control_period = float(control_period)
         self.nominal = nominal
-        points, weights = np.polynomial.legendre.leggauss(QUADRATURE_POINTS)
-        self._unit_points = 0.5 * (points + 1.0)  # on [0, 1]
-        self._unit_weights = 0.5 * weights  # sum to 1
 
     def nominal_control(self, t) -> np.ndarray:
         """The nominal control (m/s^2) the policy holds from time(s) ``t``; shape ``t.shape + (3,)``.
 
-        ``"average"``: the mean of ``u_nom`` over ``[t, t + control_period]``, the
-        part before ``t_f`` by Gauss-Legendre quadrature, the part after it at
-        ``u_nom(t_f)`` (where the interpolant's clamp has a kink); ``"point"``: ``u_nom(t)``.
+        ``"average"``: :func:`held_control`; ``"point"``: ``u_nom(t)``.
         """
-        solution = self.solution
-        t = np.maximum(np.asarray(t, dtype=float), 0.0)
         if self.nominal == "point":
-            return solution.control_at(t)
-        final_time, period = float(solution.final_time), self.control_period
-        before = np.clip(final_time - t, 0.0, period)  # length of the interval's part before t_f
-        points = t[..., None] + before[..., None] * self._unit_points  # (..., q)
-        values = solution.control_at(points)  # (..., q, 3)
-        integral = np.einsum("q,...qk->...k", self._unit_weights, values) * before[..., None]
-        integral = integral + (period - before)[..., None] * solution.control_at(final_time)
-        return integral / period
+            return self.solution.control_at(np.maximum(np.asarray(t, dtype=float), 0.0))
+        return held_control(self.solution, t, self.control_period)
 
     def control(self, state: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Control (m/s^2), shape (n, 3), for SI states (n, 10) at times (n,)."""

@@ -1,21 +1,25 @@
 """The rendezvous optimum by the Legendre-Gauss-Lobatto pseudospectral method.
 
 The optimal-control problem of ``docs/model.md`` ("The rendezvous scenario"),
-transcribed as the paper did (Sgarioto and Trivailo, IFAC 2005): states and
-controls at the N+1 LGL nodes, the dynamics collocated with the LGL
-differentiation matrix, the cost integrated by LGL quadrature, a free final time,
-mesh continuation N = 30 -> 50 -> 70 -> 90 and several final-time guesses.
+transcribed as the paper did (Sgarioto and Trivailo, IFAC 2005; the NLP in
+:mod:`baselines.transcription`): states and controls at the N+1 LGL nodes, the
+dynamics collocated with the LGL differentiation matrix, the cost integrated by LGL
+quadrature, a free final time, mesh continuation N = 30 -> 50 -> 70 -> 90 and several
+final-time guesses.
 
-Everything is non-dimensional inside the NLP (docs/model.md's scales: length 1000 m,
-speed 65 m/s, time L/V0, acceleration V0^2/L), so that every unknown is of order
-one. The equations of motion are :func:`towcable_env.model.state_derivative`,
-called once on CasADi symbols; nothing here restates them.
+Beyond the paper's one problem, any start: an initial state at an ``initial_time``
+(solution times are absolute, so a plan solved mid-flight replays from there), any
+target, a known ``wind`` (the mesh split at the gusts' edges) and a ``guess`` (a
+previous solution, shifted onto the new mesh, solved with IPOPT's warm-start options).
+:class:`RendezvousProblem` is one NLP built once and re-solved for new starts, what a
+receding-horizon controller needs.
 
     >>> solution = solve_rendezvous()                      # doctest: +SKIP
     >>> solution.final_time, solution.cost, solution.verify()["max_error_percent"]
 """
 from __future__ import annotations
 
+import collections
 import concurrent.futures
 import dataclasses
 import json
@@ -26,32 +30,44 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-import casadi
 import numpy as np
 from scipy.integrate import solve_ivp
 from tqdm.auto import tqdm
 
 from baselines import lgl
+from baselines.transcription import (
+    CABLE_LENGTH_RANGE,
+    CONSTRAINT_SETS,
+    FINAL_TIME_RANGE,
+    MIN_ALTITUDE,
+    MIN_CABLE_LENGTH_PAPER,
+    PULL_OUT_ACCELERATION,
+    SPEED_RANGE,
+    Transcription,
+    WindLayout,
+    nondimensional_dynamics,
+    transcribe,
+)
 from towcable_env import model
+from towcable_env.gusts import Gust, GustSchedule
 
-__all__ = ["SolverError", "RendezvousSolution", "solve_rendezvous", "CONSTRAINT_SETS"]
+__all__ = ["SolverError", "RendezvousSolution", "RendezvousProblem", "solve_rendezvous", "CONSTRAINT_SETS",
+           "nondimensional_dynamics"]
 
-CONSTRAINT_SETS = ("operational", "paper")
+# Re-exported for the users of this module's names (the transcription defines them).
+_ = (CABLE_LENGTH_RANGE, MIN_ALTITUDE, MIN_CABLE_LENGTH_PAPER, PULL_OUT_ACCELERATION, SPEED_RANGE)
 
-# docs/model.md's operational constraints (SI), defined with the model.
-MIN_ALTITUDE = model.MIN_ALTITUDE
-PULL_OUT_ACCELERATION = model.MAX_CLIMB_ACCELERATION
-CABLE_LENGTH_RANGE = model.CABLE_LENGTH_RANGE
-SPEED_RANGE = model.SPEED_RANGE
 # The optimum rides the pull-out bound at t_f, and the environment checks it exactly at
 # touchdown: a solution on the bound to IPOPT's tolerance (99.99998 m) replayed there
 # (0.1 s holds, gusts) fails the check half the time. The aircraft's bounds are
 # tightened by this much (m) unless solve_rendezvous is told otherwise.
 DEFAULT_SAFETY_MARGIN = 1.0
-# Not constraints of the problem but the box the search happens in: the final time,
-# and (paper problem) an upper link of at least 1 m, where the model is defined at all.
-FINAL_TIME_RANGE = (1.0, 300.0)  # s
-MIN_CABLE_LENGTH_PAPER = 1.0  # m
+# A segment of a wind-split mesh gets nodes in proportion to its share of the flight,
+# but at least this many: on the paper's gusts 10 or 14 nodes in the first 2.5 s (the hanging
+# cable's fast start) end in other, worse optima (J 3.173, 2.991); 20 and more agree to 1e-10.
+MIN_SEGMENT_NODES = 20
+# How often a wind-split mesh is re-split when the optimum's final time moves past a gust edge.
+MAX_RESPLITS = 4
 
 SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
@@ -67,9 +83,9 @@ BASE_IPOPT_OPTIONS = {
     "tol": 1e-8,
     "max_iter": 300,  # successful stages took at most ~100; a failing one then retries
 }
-# Stages after the first start at the interpolated solution of the previous one,
-# already near the optimum: a small initial barrier and no push away from the
-# bounds keep IPOPT there (6 iterations at N = 90 instead of 66).
+# Stages after the first (and any solve from a guess) start near the optimum: a small
+# initial barrier and no push away from the bounds keep IPOPT there (6 iterations at
+# N = 90 instead of 66). Without them a primal guess alone saves little.
 WARM_IPOPT_OPTIONS = {
     "warm_start_init_point": "yes",
     "mu_init": 1e-5,
@@ -83,7 +99,6 @@ WARM_IPOPT_OPTIONS = {
 # time guesses 25..45 s it solved every start where the monotone update ran out of
 # iterations (it is not the default: from some guesses it ends in worse optima).
 FIRST_STAGE_FALLBACK = {"mu_strategy": "adaptive"}
-
 
 class SolverError(RuntimeError):
     """IPOPT did not solve a stage (or no start solved the problem).
@@ -99,26 +114,47 @@ class SolverError(RuntimeError):
         self.starts = starts or []
 
 
+
 # ---------------------------------------------------------------------------
 # The continuous solution
+
+
+def _gusts_to_json(wind: GustSchedule | None) -> str:
+    if wind is None:
+        return "null"
+    return json.dumps([dataclasses.asdict(gust) for gust in wind.gusts])
+
+
+def _gusts_from_json(text: str) -> GustSchedule | None:
+    rows = json.loads(text)
+    if rows is None:
+        return None
+    return GustSchedule(tuple(Gust(tuple(row["amplitude"]), row["onset"], row["duration"], row["shape"])
+                              for row in rows))
 
 
 @dataclasses.dataclass(eq=False)
 class RendezvousSolution:
     """The pseudospectral optimum: node values in SI units and how it was found.
 
-    ``nodes`` are the LGL points ``tau`` in [-1, 1], ``times = (tau + 1) t_f / 2``;
-    ``states`` (N+1, 10) and ``controls`` (N+1, 3) are the values there. Between
-    the nodes the solution is the Lagrange polynomial through them (the method's
-    own representation): :meth:`state_at`, :meth:`control_at`.
+    The flight runs from ``initial_time`` (s, 0 for an episode's start) to
+    ``final_time`` (s, absolute: the touchdown time) over one or several mesh
+    segments; ``segment_starts`` indexes each segment's first node (``[0]``: one
+    segment, the paper's mesh). ``nodes`` are each segment's LGL points ``tau`` in
+    [-1, 1], ``times`` the absolute times of the nodes; ``states`` (n, 10) and
+    ``controls`` (n, 3) are the values there (the nodes at a segment edge appear
+    twice, once per segment). Between the nodes the solution is the Lagrange
+    polynomial through its segment's nodes (the method's own representation):
+    :meth:`state_at`, :meth:`control_at`.
 
-    ``cost = cost_time + cost_effort`` (docs/model.md's units). ``stages``: one dict per
-    mesh of the best start (``node_count, status, iterations, build_time,
-    solve_time``; ``build_time`` is that NLP's, built once per process and reused
-    by later starts; ``first_status`` where a failed attempt was retried).
-    ``starts``: one dict per final-time guess (``final_time_guess, success,
-    status, stage`` (N of the failed stage, or None), ``final_time, cost,
-    wall_time``).
+    ``cost = cost_time + cost_effort`` (docs/model.md's units) of the flight from
+    ``initial_time``: its time term is ``(t_f - t_0) / (L/V0)``. ``wind``: the gusts the
+    optimizer knew (None: calm air). ``stages``: one dict per mesh of the best start
+    (``node_count, status, iterations, build_time, solve_time``; ``build_time`` is that
+    NLP's, built once per process and reused by later starts and solves;
+    ``first_status`` where a failed attempt was retried). ``starts``: one dict per
+    start (``final_time_guess, success, status, stage`` (N of the failed stage, or
+    None), ``final_time, cost, wall_time``).
     """
 
     nodes: np.ndarray = dataclasses.field(repr=False)
@@ -135,21 +171,45 @@ class RendezvousSolution:
     target: np.ndarray
     initial_state: np.ndarray = dataclasses.field(repr=False)
     params: model.CableParams = dataclasses.field(default_factory=model.CableParams, repr=False)
+    initial_time: float = 0.0
+    segment_starts: np.ndarray = dataclasses.field(default_factory=lambda: np.array([0]), repr=False)
+    wind: GustSchedule | None = dataclasses.field(default=None, repr=False)
 
     _ARRAYS = ("nodes", "times", "states", "controls", "target", "initial_state")
     _FLOATS = ("final_time", "cost", "cost_time", "cost_effort")
 
-    def _tau(self, t) -> np.ndarray:
-        t = np.clip(np.asarray(t, dtype=float), 0.0, self.final_time)
-        return 2.0 * t / self.final_time - 1.0
+    def __post_init__(self) -> None:
+        self.segment_starts = np.asarray(self.segment_starts, dtype=int)
+        ends = [*self.segment_starts[1:], self.nodes.size]
+        self._segments = [slice(int(a), int(b)) for a, b in zip(self.segment_starts, ends)]
+        self._edges = np.array([self.times[s.start] for s in self._segments] + [self.final_time])
+        self._weights = [lgl.barycentric_weights(self.nodes[s]) for s in self._segments]
+
+    @property
+    def segment_edges(self) -> np.ndarray:
+        """The segments' start times and the final time (s, absolute), ascending."""
+        return self._edges.copy()
+
+    def _interpolate(self, values: np.ndarray, t) -> np.ndarray:
+        t = np.clip(np.asarray(t, dtype=float), self.initial_time, self.final_time)
+        flat = t.reshape(-1)
+        segment = np.clip(np.searchsorted(self._edges, flat, side="right") - 1, 0, len(self._segments) - 1)
+        result = np.empty((flat.size, values.shape[1]))
+        for k, columns in enumerate(self._segments):
+            rows = segment == k
+            if rows.any():
+                start, end = self._edges[k], self._edges[k + 1]
+                tau = 2.0 * (flat[rows] - start) / (end - start) - 1.0
+                result[rows] = lgl.interpolate(self.nodes[columns], values[columns], tau, self._weights[k])
+        return result.reshape(t.shape + (values.shape[1],))
 
     def state_at(self, t) -> np.ndarray:
-        """State (SI) at time(s) ``t`` (s), clipped to [0, t_f]; shape ``t.shape + (10,)``."""
-        return lgl.interpolate(self.nodes, self.states, self._tau(t))
+        """State (SI) at absolute time(s) ``t`` (s), clipped to [t_0, t_f]; shape ``t.shape + (10,)``."""
+        return self._interpolate(self.states, t)
 
     def control_at(self, t) -> np.ndarray:
-        """Control (m/s^2) at time(s) ``t`` (s), clipped to [0, t_f]; shape ``t.shape + (3,)``."""
-        return lgl.interpolate(self.nodes, self.controls, self._tau(t))
+        """Control (m/s^2) at absolute time(s) ``t`` (s), clipped to [t_0, t_f]; shape ``t.shape + (3,)``."""
+        return self._interpolate(self.controls, t)
 
     def as_policy(self, control_period: float = 0.1):
         """This optimum replayed open loop: a :class:`baselines.policies.OpenLoopPolicy`."""
@@ -161,7 +221,8 @@ class RendezvousSolution:
         """Re-integrate the dynamics under the interpolated controls (the paper's check).
 
         DOP853 with relative tolerance ``rtol`` (absolute ``rtol`` times each
-        state's scale) from the initial state, no wind. Returns
+        state's scale) from the initial state at ``initial_time``, segment by segment,
+        in the wind the optimizer knew. Returns
 
         * ``error_percent``: per state, the largest difference from the
           pseudospectral states at the nodes, in percent of that state's range
@@ -172,21 +233,27 @@ class RendezvousSolution:
         """
         if not (isinstance(rtol, (int, float)) and 0 < rtol < 1):
             raise ValueError(f"rtol must be a number in (0, 1), got {rtol!r}")
-        params = self.params
-        weights = lgl.barycentric_weights(self.nodes)
+        params, wind = self.params, self.wind
+        integrated, state = [], np.asarray(self.initial_state, dtype=float)
+        for k, columns in enumerate(self._segments):
+            start, end = self._edges[k], self._edges[k + 1]
+            nodes, values, weights = self.nodes[columns], self.controls[columns], self._weights[k]
 
-        def rhs(t, state):
-            tau = 2.0 * min(max(t, 0.0), self.final_time) / self.final_time - 1.0
-            control = lgl.interpolate(self.nodes, self.controls, tau, weights)
-            return model.state_derivative(state, control, params=params)
+            def rhs(t, x, start=start, end=end, nodes=nodes, values=values, weights=weights):
+                tau = 2.0 * (min(max(t, start), end) - start) / (end - start) - 1.0
+                control = lgl.interpolate(nodes, values, tau, weights)
+                if wind is None:
+                    return model.state_derivative(x, control, params=params)
+                middle = min(max(t, start), end) if start < t < end else 0.5 * (start + end)
+                return model.state_derivative(x, control, wind.wind(t), _wind_rate(wind, t, middle), params=params)
 
-        result = solve_ivp(
-            rhs, (0.0, self.final_time), self.initial_state, method="DOP853",
-            t_eval=self.times, rtol=rtol, atol=rtol * model.STATE_SCALE,
-        )
-        if not result.success:
-            raise RuntimeError(f"re-integration failed: {result.message}")
-        integrated = result.y.T
+            result = solve_ivp(rhs, (start, end), state, method="DOP853", t_eval=np.clip(self.times[columns], start, end),
+                               rtol=rtol, atol=rtol * model.STATE_SCALE, dense_output=True)
+            if not result.success:
+                raise RuntimeError(f"re-integration failed: {result.message}")
+            integrated.append(result.y.T)
+            state = result.sol(end)
+        integrated = np.concatenate(integrated)
         spread = np.ptp(self.states, axis=0)
         spread = np.where(spread > 0, spread, model.STATE_SCALE)
         percent = 100.0 * np.max(np.abs(integrated - self.states), axis=0) / spread
@@ -199,7 +266,7 @@ class RendezvousSolution:
         }
 
     def save(self, path) -> None:
-        """Write to ``.npz`` (no pickles: records and parameters as JSON strings)."""
+        """Write to ``.npz`` (no pickles: records, parameters and gusts as JSON strings)."""
         arrays = {name: getattr(self, name) for name in self._ARRAYS}
         arrays.update({name: np.array(getattr(self, name)) for name in self._FLOATS})
         np.savez(
@@ -209,10 +276,14 @@ class RendezvousSolution:
             stages=np.array([json.dumps(stage) for stage in self.stages], dtype=str),
             starts=np.array([json.dumps(start) for start in self.starts], dtype=str),
             params=np.array(json.dumps(dataclasses.asdict(self.params))),
+            initial_time=np.array(self.initial_time),
+            segment_starts=self.segment_starts,
+            wind=np.array(_gusts_to_json(self.wind)),
         )
 
     @classmethod
     def load(cls, path) -> "RendezvousSolution":
+        """Read a file :meth:`save` wrote (files from before segments and initial times: one segment from 0 s)."""
         with np.load(path, allow_pickle=False) as data:
             return cls(
                 **{name: data[name] for name in cls._ARRAYS},
@@ -221,164 +292,123 @@ class RendezvousSolution:
                 stages=[json.loads(text) for text in data["stages"]],
                 starts=[json.loads(text) for text in data["starts"]],
                 params=model.CableParams(**json.loads(str(data["params"]))),
+                initial_time=float(data["initial_time"]) if "initial_time" in data else 0.0,
+                segment_starts=data["segment_starts"] if "segment_starts" in data else np.array([0]),
+                wind=_gusts_from_json(str(data["wind"])) if "wind" in data else None,
             )
 
 
+def _wind_rate(wind: GustSchedule, t: float, active_time: float) -> np.ndarray:
+    """The wind's rate at ``t``, the gusts counted as at ``active_time`` (the side of an edge a step lies on)."""
+    from towcable_env.gusts import wind_and_rate
+
+    rows, codes = wind.arrays
+    return np.array(wind_and_rate(float(t), rows, codes, float(active_time))[2:])
+
+
 # ---------------------------------------------------------------------------
-# The transcription
+# Built NLPs, per process, with the seconds each took to build: a multi-start and a
+# receding-horizon controller reuse them (target and initial state are only bounds).
+
+_TRANSCRIPTIONS: collections.OrderedDict = collections.OrderedDict()
+_TRANSCRIPTION_CACHE_SIZE = 64  # wind-split meshes are built per gust schedule
 
 
-def _tip(state, lower_link):
-    """Tip position (2 x k) of non-dimensional states (10 x k), from the model's kinematics."""
-    return casadi.vertcat(*model.tip_kinematics_casadi(state, lower_link)[:2])
-
-
-def _nondimensional_dynamics(params: model.CableParams) -> casadi.Function:
-    """``f_nd(x_nd, u_nd) = f(x_nd S, u_nd a) T / S``: docs/model.md's dynamics in its units, no wind."""
-    x = casadi.SX.sym("x", model.STATE_DIM)
-    u = casadi.SX.sym("u", model.CONTROL_DIM)
-    scale = model.STATE_SCALE
-    f = model.state_derivative(x * scale, u * model.ACCELERATION_SCALE, params=params)
-    return casadi.Function("f_nd", [x, u], [f * model.TIME_SCALE / scale], ["x", "u"], ["f"])
-
-
-@dataclasses.dataclass
-class _Transcription:
-    """One NLP at one node count; target and initial state enter only as bounds."""
-
-    node_count: int
-    nodes: np.ndarray
-    weights: np.ndarray
-    solver: casadi.Function
-    constraints: str
-    params: model.CableParams
-
-    @property
-    def n(self) -> int:
-        return self.node_count + 1
-
-    def pack(self, states_nd, controls_nd, final_time_nd) -> np.ndarray:
-        return np.concatenate([np.ravel(states_nd), np.ravel(controls_nd), [final_time_nd]])
-
-    def unpack(self, z):
-        z = np.asarray(z, dtype=float).ravel()
-        n = self.n
-        return z[: 10 * n].reshape(n, 10), z[10 * n : 13 * n].reshape(n, 3), float(z[-1])
-
-    def bounds(self, initial_state, target, safety_margin: float = 0.0) -> dict:
-        """``lbx, ubx, lbg, ubg`` (non-dimensional) for this initial state and target.
-
-        ``safety_margin`` (m) raises the aircraft's altitude and pull-out floors.
-        """
-        floor = model.GROUND_HEIGHT + MIN_ALTITUDE + safety_margin
-        n, L = self.n, model.LENGTH_SCALE
-        state_lower = np.full((n, 10), -np.inf)
-        state_upper = np.full((n, 10), np.inf)
-        state_lower[0] = state_upper[0] = initial_state / model.STATE_SCALE
-        state_lower[-1, 7:] = state_upper[-1, 7:] = 0.0  # theta1d = theta2d = ld = 0 at t_f
-        if self.constraints == "operational":
-            state_lower[1:, 1] = floor / L
-            state_lower[1:, 4], state_upper[1:, 4] = np.array(CABLE_LENGTH_RANGE) / L
-        else:
-            state_lower[1:, 4] = MIN_CABLE_LENGTH_PAPER / L
-        control_bound = np.tile(model.CONTROL_BOUNDS / model.ACCELERATION_SCALE, (n, 1))
-        time_range = np.array(FINAL_TIME_RANGE) / model.TIME_SCALE
-        lbx = self.pack(state_lower, -control_bound, time_range[0])
-        ubx = self.pack(state_upper, control_bound, time_range[1])
-
-        tip_target = np.asarray(target, dtype=float) / L
-        lbg, ubg = [np.zeros(10 * n), tip_target], [np.zeros(10 * n), tip_target]
-        if self.constraints == "operational":
-            N = self.node_count
-            ground = model.GROUND_HEIGHT / L
-            lbg += [np.full(N - 1, ground), np.full(N, (SPEED_RANGE[0] / model.SPEED_SCALE) ** 2),
-                    np.full(N, floor / L)]
-            ubg += [np.full(N - 1, np.inf), np.full(N, (SPEED_RANGE[1] / model.SPEED_SCALE) ** 2),
-                    np.full(N, np.inf)]
-        return {"lbx": lbx, "ubx": ubx, "lbg": np.concatenate(lbg), "ubg": np.concatenate(ubg)}
-
-    def costs(self, controls_nd, final_time_nd) -> tuple[float, float]:
-        """Time term ``t_f / (L/V0)`` and effort term ``1/2 int |u_nd|^2 dt_nd`` by LGL quadrature."""
-        effort = 0.5 * (final_time_nd / 2.0) * float(self.weights @ np.sum(np.square(controls_nd), axis=1))
-        return final_time_nd, effort
-
-
-def _transcribe(node_count: int, constraints: str, params: model.CableParams, ipopt_options: dict) -> _Transcription:
-    """Write the rendezvous NLP at N+1 LGL nodes, as it reads on paper."""
-    N, n = node_count, node_count + 1
-    nodes, weights = lgl.nodes_and_weights(N)
-    D = lgl.differentiation_matrix(nodes)
-    L, V = model.LENGTH_SCALE, model.SPEED_SCALE
-    lower_link = params.lower_link_length / L
-
-    # Variables: non-dimensional states (10 x n) and controls (3 x n) at the nodes, t_f.
-    z = casadi.MX.sym("z", 13 * n + 1)
-    X = casadi.reshape(z[: 10 * n], 10, n)
-    U = casadi.reshape(z[10 * n : 13 * n], 3, n)
-    t_f = z[-1]
-
-    # Dynamics, collocated at every node: D X = (t_f / 2) f(X, U), i.e. X D^T in
-    # CasADi's column-per-node layout; f is mapped over the nodes, built once.
-    derivative_at_nodes = casadi.vec(casadi.mtimes(X, D.T))
-    dynamics_at_nodes = casadi.vec(t_f / 2 * _nondimensional_dynamics(params).map(n)(X, U))
-
-    # Boundary conditions: X[:, 0] and the final rates are fixed by bounds; the tip
-    # at t_f is on the target.
-    groups = [derivative_at_nodes - dynamics_at_nodes, _tip(X[:, -1], lower_link)]
-
-    if constraints == "operational":
-        # Path constraints at nodes 1..N (node 0 is the given initial state); the tip
-        # at N is already pinned to the target, so "not below ground" runs to N-1.
-        after = X[:, 1:]
-        tip_height = _tip(after[:, :-1], lower_link)[1, :]
-        speed_squared = after[5, :] ** 2 + after[6, :] ** 2
-        # Altitude minus the stopping distance yd^2/(2 a) when descending. min(yd, 0)^2
-        # is continuously differentiable, which is all IPOPT needs. The continuous
-        # problem only needs it at t_f (earlier it follows from the altitude bound at
-        # later times), so asking it at every node changes nothing but robustness.
-        descent = casadi.fmin(after[6, :] * V, 0.0)
-        pull_out = (after[1, :] * L - descent**2 / (2 * PULL_OUT_ACCELERATION)) / L
-        groups += [tip_height.T, speed_squared.T, pull_out.T]
-    constraint_vector = casadi.vertcat(*groups)
-
-    # Objective (paper eq. 10, docs/model.md's units): t_f + 1/2 int |u|^2 dt, LGL quadrature.
-    effort = 0.5 * (t_f / 2) * casadi.dot(casadi.sum1(U**2).T, casadi.DM(weights))
-    objective = t_f + effort
-
-    # The Jacobian, assembled per group: CasADi colours a Jacobian as a whole, and
-    # the dense D X term would force ~N directional derivatives through the mapped
-    # dynamics (80 ms per evaluation at N = 90); differentiated apart, the linear
-    # term costs one product and the dynamics ~14 directions (5 ms).
-    jacobian = casadi.vertcat(
-        casadi.jacobian(derivative_at_nodes, z) - casadi.jacobian(dynamics_at_nodes, z),
-        *[casadi.jacobian(group, z) for group in groups[1:]],
-    )
-    p = casadi.MX.sym("p", 0)
-    jac_g = casadi.Function("nlp_jac_g", [z, p], [constraint_vector, jacobian], ["x", "p"], ["g", "jac_g_x"])
-
-    options = {"print_time": False, "jac_g": jac_g}
-    options.update({f"ipopt.{key}": value for key, value in ipopt_options.items()})
-    solver = casadi.nlpsol(f"rendezvous_{N}", "ipopt", {"x": z, "f": objective, "g": constraint_vector}, options)
-    return _Transcription(N, nodes, weights, solver, constraints, params)
-
-
-# Built solvers, per process, with the seconds each took to build: a multi-start
-# reuses them (target and initial state are only bounds).
-_TRANSCRIPTIONS: dict[tuple, tuple[_Transcription, float]] = {}
-
-
-def _transcription(node_count, constraints, params, ipopt_options) -> tuple[_Transcription, float]:
-    """The NLP at ``node_count`` nodes and the time its build took (when it was built)."""
-    key = (node_count, constraints, params, repr(sorted(ipopt_options.items())))
-    if key not in _TRANSCRIPTIONS:
+def _transcription(segment_node_counts, constraints, params, ipopt_options, wind=None) -> tuple[Transcription, float]:
+    """The NLP on these segments and the time its build took (when it was built)."""
+    key = (tuple(segment_node_counts), constraints, params, repr(sorted(ipopt_options.items())), wind)
+    if key in _TRANSCRIPTIONS:
+        _TRANSCRIPTIONS.move_to_end(key)
+    else:
         start = time.perf_counter()
-        transcription = _transcribe(node_count, constraints, params, ipopt_options)
+        transcription = transcribe(segment_node_counts, constraints, params, ipopt_options, wind)
         _TRANSCRIPTIONS[key] = transcription, time.perf_counter() - start
+        while len(_TRANSCRIPTIONS) > _TRANSCRIPTION_CACHE_SIZE:
+            _TRANSCRIPTIONS.popitem(last=False)
     return _TRANSCRIPTIONS[key]
 
 
+def _segment_node_counts(layout: WindLayout | None, node_count: int, duration: float) -> tuple:
+    """``node_count`` shared among the segments of ``layout`` in proportion to their durations."""
+    if layout is None or not layout.edges:
+        return (node_count,)
+    bounds = [layout.initial_time, *layout.edges, max(layout.initial_time + duration, layout.edges[-1] + 1.0)]
+    lengths = np.diff(bounds)
+    return tuple(max(MIN_SEGMENT_NODES, int(round(node_count * length / lengths.sum()))) for length in lengths)
+
+
 # ---------------------------------------------------------------------------
-# Continuation over the meshes, for one final-time guess
+# One NLP, solved from any start
+
+
+def _zero_control_guess(times, initial_time, initial_state, params, wind):
+    """The paper's initial guess: the dynamics under zero control (in the known wind), sampled at ``times``."""
+
+    def rhs(t, state):
+        if wind is None:
+            return model.state_derivative(state, np.zeros(3), params=params)
+        return model.state_derivative(state, np.zeros(3), wind.wind(t), wind.wind_rate(t), params=params)
+
+    # In a wind, steps short enough not to jump a gust.
+    distinct, where = np.unique(times, return_inverse=True)  # segment edges appear twice
+    result = solve_ivp(rhs, (initial_time, times[-1]), initial_state, t_eval=distinct, rtol=1e-8,
+                       atol=1e-8 * model.STATE_SCALE, max_step=np.inf if wind is None else 0.5)
+    if not result.success:
+        raise RuntimeError(f"initial guess integration failed: {result.message}")
+    return result.y.T[where] / model.STATE_SCALE, np.zeros((times.size, 3))
+
+
+def _guess_on(transcription: Transcription, initial_time: float, initial_state, guess, duration: float, wind):
+    """The starting point ``z0`` on ``transcription``'s nodes for a flight of ``duration`` s: ``guess``
+    (a solution) evaluated at the new node times, or, without one, the zero-control flight."""
+    times = initial_time + transcription.local_times(duration)
+    if guess is None:
+        states_nd, controls_nd = _zero_control_guess(times, initial_time, initial_state, transcription.params, wind)
+    else:
+        states_nd = guess.state_at(times) / model.STATE_SCALE
+        controls_nd = guess.control_at(times) / model.ACCELERATION_SCALE
+        states_nd[0] = np.asarray(initial_state) / model.STATE_SCALE
+    return transcription.pack(states_nd, controls_nd, duration / model.TIME_SCALE)
+
+
+def _solve_stage(transcription, bounds, z0):
+    start = time.perf_counter()
+    result = transcription.solver(x0=z0, **bounds)
+    stats = transcription.solver.stats()
+    return result, stats, time.perf_counter() - start
+
+
+def _solution_from(transcription: Transcription, result, *, initial_time, initial_state, target, stages, starts,
+                   wind) -> RendezvousSolution:
+    """The SI solution of a solved stage."""
+    states_nd, controls_nd, duration_nd = transcription.unpack(result["x"])
+    cost_time, cost_effort = transcription.costs(controls_nd, duration_nd)
+    duration = duration_nd * model.TIME_SCALE
+    return RendezvousSolution(
+        nodes=transcription.nodes.copy(),
+        times=initial_time + transcription.local_times(duration),
+        states=states_nd * model.STATE_SCALE,
+        controls=controls_nd * model.ACCELERATION_SCALE,
+        final_time=initial_time + duration,
+        cost=float(result["f"]),
+        cost_time=cost_time,
+        cost_effort=cost_effort,
+        stages=stages,
+        starts=starts,
+        constraints=transcription.constraints,
+        target=np.array(target, dtype=float),
+        initial_state=np.array(initial_state, dtype=float),
+        params=transcription.params,
+        initial_time=float(initial_time),
+        segment_starts=transcription.segment_starts,
+        wind=wind,
+    )
+
+
+def _guess_duration(guess, initial_time: float, final_time_guess: float) -> float:
+    """The time to go (s) to start from: the guess's own, or ``final_time_guess``; at least 1 s."""
+    duration = final_time_guess if guess is None else guess.final_time - initial_time
+    return max(float(duration), FINAL_TIME_RANGE[0])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -392,101 +422,90 @@ class _Problem:
     params: model.CableParams
     ipopt_options: tuple  # (key, value) pairs, user options over the defaults
     safety_margin: float = DEFAULT_SAFETY_MARGIN
+    initial_time: float = 0.0
+    wind: GustSchedule | None = None
+    guess: RendezvousSolution | None = None
 
 
-def _zero_control_guess(nodes, final_time, initial_state, params):
-    """The paper's initial guess: the dynamics under zero control, sampled at the nodes."""
-    times = (nodes + 1.0) * final_time / 2.0
-    result = solve_ivp(
-        lambda t, state: model.state_derivative(state, np.zeros(3), params=params),
-        (0.0, final_time), initial_state, t_eval=times, rtol=1e-8, atol=1e-8 * model.STATE_SCALE,
-    )
-    if not result.success:
-        raise RuntimeError(f"initial guess integration failed: {result.message}")
-    return result.y.T / model.STATE_SCALE, np.zeros((nodes.size, 3)), final_time / model.TIME_SCALE
-
-
-def _solve_stage(transcription, bounds, guess):
-    start = time.perf_counter()
-    result = transcription.solver(x0=transcription.pack(*guess), **bounds)
-    stats = transcription.solver.stats()
-    return result, stats, time.perf_counter() - start
+def _stage(problem: _Problem, node_count: int, start_from, duration: float, first: bool):
+    """Solve one mesh from ``start_from`` (a solution, or None: zero control), re-splitting a
+    wind mesh until the optimum's final time leaves its gust edges where they were."""
+    user = dict(problem.ipopt_options)
+    cold = first and start_from is None
+    options = {**BASE_IPOPT_OPTIONS, **({} if cold else WARM_IPOPT_OPTIONS), **user}
+    record = {"node_count": node_count, "status": None, "iterations": 0, "build_time": 0.0, "solve_time": 0.0}
+    for _ in range(MAX_RESPLITS + 1):
+        layout = None
+        if problem.wind is not None:
+            layout = WindLayout.of(problem.wind, problem.initial_time, problem.initial_time + duration)
+        counts = _segment_node_counts(layout, node_count, duration)
+        transcription, build_time = _transcription(counts, problem.constraints, problem.params, options, layout)
+        bounds = transcription.bounds(problem.initial_state, problem.target, problem.safety_margin)
+        duration = max(duration, sum(transcription.fixed_durations) + 0.5)
+        z0 = _guess_on(transcription, problem.initial_time, problem.initial_state, start_from, duration, problem.wind)
+        result, stats, solve_time = _solve_stage(transcription, bounds, z0)
+        status = stats["return_status"]
+        record.update(iterations=record["iterations"] + int(stats["iter_count"]),
+                      build_time=record["build_time"] + build_time, solve_time=record["solve_time"] + solve_time)
+        if status not in SUCCESS_STATUSES:
+            # One retry from the same guess: a cold start with the adaptive barrier
+            # update, a warm one that went astray as IPOPT starts by default.
+            fallback = {**BASE_IPOPT_OPTIONS, **(FIRST_STAGE_FALLBACK if cold else {}), **user}
+            transcription, extra_build = _transcription(counts, problem.constraints, problem.params, fallback, layout)
+            result, stats, extra_solve = _solve_stage(transcription, bounds, z0)
+            record.update(first_status=status, iterations=record["iterations"] + int(stats["iter_count"]),
+                          build_time=record["build_time"] + extra_build,
+                          solve_time=record["solve_time"] + extra_solve)
+            status = stats["return_status"]
+        record["status"] = status
+        if status not in SUCCESS_STATUSES:
+            raise SolverError(f"IPOPT failed at N={node_count}: {status}", status=status, stage=node_count)
+        solution = _solution_from(transcription, result, initial_time=problem.initial_time,
+                                  initial_state=problem.initial_state, target=problem.target, stages=[], starts=[],
+                                  wind=problem.wind)
+        if layout is None or layout.matches(problem.wind, solution.final_time):
+            if layout is not None:
+                record["segment_node_counts"] = list(counts)
+            return solution, record
+        start_from, duration = solution, solution.final_time - problem.initial_time
+    raise SolverError(f"the optimum's final time kept crossing gust edges at N={node_count} "
+                      f"({MAX_RESPLITS} re-splits)", status="Mesh_Not_Settled", stage=node_count)
 
 
 def _continuation(problem: _Problem, final_time_guess: float, on_stage=None):
-    """Solve on each mesh in turn, each stage started from the previous optimum.
-
-    Returns the last stage's (transcription, states_nd, controls_nd, t_f_nd, objective)
-    and the stage records; raises :class:`SolverError` if a stage fails.
-    """
-    user = dict(problem.ipopt_options)
-    initial_state = np.array(problem.initial_state)
-    stages, previous = [], None
-    for node_count in problem.node_counts:
-        first = previous is None
-        options = {**BASE_IPOPT_OPTIONS, **({} if first else WARM_IPOPT_OPTIONS), **user}
-        transcription, build_time = _transcription(node_count, problem.constraints, problem.params, options)
-        bounds = transcription.bounds(initial_state, problem.target, problem.safety_margin)
-        if first:
-            guess = _zero_control_guess(transcription.nodes, final_time_guess, initial_state, problem.params)
-        else:
-            # The previous optimum is a polynomial in tau: evaluate it on the new nodes.
-            old, states_nd, controls_nd, final_time_nd, _ = previous
-            guess = (lgl.interpolate(old.nodes, states_nd, transcription.nodes),
-                     lgl.interpolate(old.nodes, controls_nd, transcription.nodes), final_time_nd)
-        result, stats, solve_time = _solve_stage(transcription, bounds, guess)
-        status = stats["return_status"]
-        record = {"node_count": node_count, "status": status, "iterations": int(stats["iter_count"]),
-                  "build_time": build_time, "solve_time": solve_time}
-        if status not in SUCCESS_STATUSES:
-            # One retry from the same guess: a first stage with the adaptive barrier
-            # update, a warm stage that went astray as IPOPT starts by default.
-            fallback = {**BASE_IPOPT_OPTIONS, **(FIRST_STAGE_FALLBACK if first else {}), **user}
-            transcription, extra_build = _transcription(node_count, problem.constraints, problem.params, fallback)
-            result, stats, extra_solve = _solve_stage(transcription, bounds, guess)
-            record.update(first_status=status, status=stats["return_status"],
-                          iterations=record["iterations"] + int(stats["iter_count"]),
-                          build_time=build_time + extra_build, solve_time=solve_time + extra_solve)
-            status = stats["return_status"]
+    """Solve on each mesh in turn, the first from the guess (or zero control), each later one
+    from the previous optimum. Returns the last solution and the stage records; raises
+    :class:`SolverError` if a stage fails."""
+    stages, solution = [], problem.guess
+    duration = _guess_duration(problem.guess, problem.initial_time, final_time_guess)
+    for index, node_count in enumerate(problem.node_counts):
+        try:
+            solution, record = _stage(problem, node_count, solution, duration, first=index == 0)
+        except SolverError as error:
+            raise SolverError(f"{error} (final-time guess {final_time_guess} s)", status=error.status,
+                              stage=error.stage) from None
         stages.append(record)
         if on_stage is not None:
             on_stage()
-        if status not in SUCCESS_STATUSES:
-            raise SolverError(
-                f"IPOPT failed at N={node_count} (final-time guess {final_time_guess} s): {status}",
-                status=status, stage=node_count,
-            )
-        states_nd, controls_nd, final_time_nd = transcription.unpack(result["x"])
-        previous = (transcription, states_nd, controls_nd, final_time_nd, float(result["f"]))
-    return previous, stages
+        duration = solution.final_time - problem.initial_time
+    return solution, stages
 
 
 def _run_start(problem: _Problem, final_time_guess: float, on_stage=None) -> dict:
     """One start; a failure is recorded, not raised (the multi-start decides)."""
-    record = {"final_time_guess": final_time_guess}
+    record = {"final_time_guess": _guess_duration(problem.guess, problem.initial_time, final_time_guess),
+              "from_guess": problem.guess is not None}
     started = time.perf_counter()
     try:
-        (transcription, states_nd, controls_nd, final_time_nd, objective), stages = _continuation(
-            problem, final_time_guess, on_stage)
+        solution, stages = _continuation(problem, final_time_guess, on_stage)
     except SolverError as error:
         record.update(success=False, status=error.status, stage=error.stage,
                       final_time=None, cost=None, wall_time=time.perf_counter() - started)
-        return {"record": record, "stages": None}
-    cost_time, cost_effort = transcription.costs(controls_nd, final_time_nd)
-    record.update(success=True, status=stages[-1]["status"], stage=None,
-                  final_time=final_time_nd * model.TIME_SCALE, cost=objective,
-                  wall_time=time.perf_counter() - started)
-    return {
-        "record": record,
-        "stages": stages,
-        "nodes": transcription.nodes,
-        "states": states_nd * model.STATE_SCALE,
-        "controls": controls_nd * model.ACCELERATION_SCALE,
-        "final_time": final_time_nd * model.TIME_SCALE,
-        "cost": objective,
-        "cost_time": cost_time,
-        "cost_effort": cost_effort,
-    }
+        return {"record": record, "solution": None}
+    record.update(success=True, status=stages[-1]["status"], stage=None, final_time=solution.final_time,
+                  cost=solution.cost, wall_time=time.perf_counter() - started)
+    solution.stages = stages
+    return {"record": record, "solution": solution}
 
 
 def _worker_initializer() -> None:
@@ -496,18 +515,15 @@ def _worker_initializer() -> None:
 
 
 # ---------------------------------------------------------------------------
-# The public entry point
+# The public entry points
 
 
-def _validated(node_counts, constraints, target, initial_state, final_time_guesses, params, processes, progress,
-               ipopt_options, safety_margin):
-    try:
-        counts = tuple(node_counts)
-    except TypeError:
-        counts = None
-    if (not counts or any(isinstance(c, bool) or not isinstance(c, (int, np.integer)) or c < 3 for c in counts)
-            or any(b <= a for a, b in zip(counts, counts[1:]))):
-        raise ValueError(f"node_counts must be a non-empty increasing sequence of integers >= 3, got {node_counts!r}")
+def _finite_number(value) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_)) \
+        and math.isfinite(value)
+
+
+def _validated_common(constraints, target, initial_state, params, ipopt_options, safety_margin, initial_time, guess):
     if constraints not in CONSTRAINT_SETS:
         raise ValueError(f"constraints must be one of {CONSTRAINT_SETS}, got {constraints!r}")
     target = np.asarray(target, dtype=float)
@@ -516,6 +532,34 @@ def _validated(node_counts, constraints, target, initial_state, final_time_guess
     initial_state = np.asarray(initial_state, dtype=float)
     if initial_state.shape != (model.STATE_DIM,) or not np.all(np.isfinite(initial_state)):
         raise ValueError(f"initial_state must be 10 finite numbers (docs/model.md's state), got {initial_state!r}")
+    if params is None:
+        params = model.DEFAULT_PARAMS
+    elif not isinstance(params, model.CableParams):
+        raise ValueError(f"params must be a towcable_env.model.CableParams or None, got {params!r}")
+    if ipopt_options is None:
+        ipopt_options = {}
+    elif not isinstance(ipopt_options, dict) or not all(isinstance(k, str) for k in ipopt_options):
+        raise ValueError(f"ipopt_options must be a dict of IPOPT option names to values, got {ipopt_options!r}")
+    if not _finite_number(safety_margin) or safety_margin < 0:
+        raise ValueError(f"safety_margin must be a finite number of metres >= 0, got {safety_margin!r}")
+    if not _finite_number(initial_time) or initial_time < 0:
+        raise ValueError(f"initial_time must be a finite number of seconds >= 0, got {initial_time!r}")
+    if guess is not None and not isinstance(guess, RendezvousSolution):
+        raise ValueError(f"guess must be a RendezvousSolution (a previous plan) or None, got {type(guess).__name__}")
+    return constraints, target, initial_state, params, ipopt_options
+
+
+def _validated(node_counts, constraints, target, initial_state, final_time_guesses, params, processes, progress,
+               ipopt_options, safety_margin, initial_time, wind, guess):
+    try:
+        counts = tuple(node_counts)
+    except TypeError:
+        counts = None
+    if (not counts or any(isinstance(c, bool) or not isinstance(c, (int, np.integer)) or c < 3 for c in counts)
+            or any(b <= a for a, b in zip(counts, counts[1:]))):
+        raise ValueError(f"node_counts must be a non-empty increasing sequence of integers >= 3, got {node_counts!r}")
+    constraints, target, initial_state, params, ipopt_options = _validated_common(
+        constraints, target, initial_state, params, ipopt_options, safety_margin, initial_time, guess)
     try:
         guesses = tuple(float(g) for g in final_time_guesses)
     except (TypeError, ValueError):
@@ -524,27 +568,21 @@ def _validated(node_counts, constraints, target, initial_state, final_time_guess
     if not guesses or not all(math.isfinite(g) and low <= g <= high for g in guesses):
         raise ValueError(f"final_time_guesses must be a non-empty sequence of seconds in [{low:g}, {high:g}], got "
                          f"{final_time_guesses!r}")
-    if params is None:
-        params = model.DEFAULT_PARAMS
-    elif not isinstance(params, model.CableParams):
-        raise ValueError(f"params must be a towcable_env.model.CableParams or None, got {params!r}")
     if processes is not None and (isinstance(processes, bool) or not isinstance(processes, int) or processes < 1):
         raise ValueError(f"processes must be None or an integer >= 1, got {processes!r}")
     if not isinstance(progress, bool):
         raise ValueError(f"progress must be True or False, got {progress!r}")
-    if ipopt_options is None:
-        ipopt_options = {}
-    elif not isinstance(ipopt_options, dict) or not all(isinstance(k, str) for k in ipopt_options):
-        raise ValueError(f"ipopt_options must be a dict of IPOPT option names to values, got {ipopt_options!r}")
-    if (isinstance(safety_margin, bool) or not isinstance(safety_margin, (int, float))
-            or not math.isfinite(safety_margin) or safety_margin < 0):
-        raise ValueError(f"safety_margin must be a finite number of metres >= 0, got {safety_margin!r}")
+    if wind is not None and not isinstance(wind, GustSchedule):
+        raise ValueError(f"wind must be a towcable_env.gusts.GustSchedule or None, got {type(wind).__name__}")
+    if wind is not None and not wind.gusts:
+        wind = None  # calm air: the paper's one-segment mesh
     problem = _Problem(
         node_counts=tuple(int(c) for c in counts), constraints=constraints, target=tuple(target.tolist()),
         initial_state=tuple(initial_state.tolist()), params=params,
         ipopt_options=tuple(sorted(ipopt_options.items())), safety_margin=float(safety_margin),
+        initial_time=float(initial_time), wind=wind, guess=guess,
     )
-    return problem, guesses
+    return problem, (guesses[0],) if guess is not None else guesses
 
 
 def solve_rendezvous(
@@ -559,12 +597,15 @@ def solve_rendezvous(
     progress: bool = True,
     ipopt_options: dict[str, Any] | None = None,
     safety_margin: float = DEFAULT_SAFETY_MARGIN,
+    initial_time: float = 0.0,
+    wind: GustSchedule | None = None,
+    guess: RendezvousSolution | None = None,
 ) -> RendezvousSolution:
     """Solve the rendezvous problem (docs/model.md) by LGL pseudospectral collocation.
 
-    For each final-time guess (s): the dynamics under zero control give the first
-    guess at ``node_counts[0]`` nodes, and each later mesh starts from the
-    previous optimum. The best successful start is returned; every start is
+    For each final-time guess (s, the time to go): the dynamics under zero control
+    give the first guess at ``node_counts[0]`` nodes, and each later mesh starts from
+    the previous optimum. The best successful start is returned; every start is
     recorded in ``solution.starts``.
 
     ``constraints="operational"`` (default) adds docs/model.md's operational
@@ -580,21 +621,30 @@ def solve_rendezvous(
     docs/model.md's 100 m, so that the optimum, which rides the pull-out bound, still
     meets the environment's exact check when replayed; 0 gives docs/model.md's problem.
 
+    ``initial_time`` (s): the clock at ``initial_state`` (a flight already under way);
+    the solution's times are absolute. ``wind``: a gust schedule known in advance; the
+    mesh is split into LGL segments at the gusts' onsets and ends inside the flight,
+    N shared among them by duration, states continuous across the edges (re-split and
+    re-solved when the optimum's final time moves past an edge). ``guess``: a previous
+    solution; it replaces the multi-start (``final_time_guesses`` is then not used), is
+    evaluated at the new nodes (shifted to ``initial_time``) and solved with IPOPT's
+    warm-start options.
+
     Raises :class:`SolverError` if no start succeeds; ``ValueError`` for invalid
     arguments.
     """
     problem, guesses = _validated(node_counts, constraints, target, initial_state, final_time_guesses, params,
-                                  processes, progress, ipopt_options, safety_margin)
+                                  processes, progress, ipopt_options, safety_margin, initial_time, wind, guess)
     processes = 1 if processes is None else min(processes, len(guesses))
     bar = tqdm(total=len(guesses) * len(problem.node_counts), desc="rendezvous stages", disable=not progress)
     try:
         if processes == 1:
-            outcomes = [_run_start(problem, guess, on_stage=lambda: bar.update(1)) for guess in guesses]
+            outcomes = [_run_start(problem, g, on_stage=lambda: bar.update(1)) for g in guesses]
         else:
             context = multiprocessing.get_context("spawn")  # no fork of a threaded process
             with concurrent.futures.ProcessPoolExecutor(
                     max_workers=processes, mp_context=context, initializer=_worker_initializer) as pool:
-                futures = [pool.submit(_run_start, problem, guess) for guess in guesses]
+                futures = [pool.submit(_run_start, problem, g) for g in guesses]
                 for future in concurrent.futures.as_completed(futures):
                     bar.update(len(problem.node_counts))
                 outcomes = [future.result() for future in futures]
@@ -602,26 +652,78 @@ def solve_rendezvous(
         bar.close()
 
     starts = [outcome["record"] for outcome in outcomes]
-    successful = [outcome for outcome in outcomes if outcome["record"]["success"]]
+    successful = [outcome["solution"] for outcome in outcomes if outcome["record"]["success"]]
     if not successful:
         statuses = ", ".join(f"{s['final_time_guess']:g} s: {s['status']} at N={s['stage']}" for s in starts)
         raise SolverError(f"no start solved the {problem.constraints} rendezvous problem ({statuses})",
                           status=starts[0]["status"], stage=starts[0]["stage"], starts=starts)
-    best = min(successful, key=lambda outcome: outcome["cost"])
-    nodes = best["nodes"]
-    return RendezvousSolution(
-        nodes=nodes,
-        times=(nodes + 1.0) * best["final_time"] / 2.0,
-        states=best["states"],
-        controls=best["controls"],
-        final_time=best["final_time"],
-        cost=best["cost"],
-        cost_time=best["cost_time"],
-        cost_effort=best["cost_effort"],
-        stages=best["stages"],
-        starts=starts,
-        constraints=problem.constraints,
-        target=np.array(problem.target),
-        initial_state=np.array(problem.initial_state),
-        params=problem.params,
-    )
+    best = min(successful, key=lambda solution: solution.cost)
+    best.starts = starts
+    return best
+
+
+class RendezvousProblem:
+    """One rendezvous NLP, built once, re-solved from any initial state, time and target.
+
+    What a receding-horizon controller needs: the transcription at ``node_count``
+    (one segment, no wind) is built at construction (``build_time``, s; a second
+    solver with IPOPT's warm-start options is built at the first solve from a guess)
+    and each :meth:`solve` only changes bounds and the starting point.
+
+        >>> problem = RendezvousProblem(30)                                  # doctest: +SKIP
+        >>> plan = problem.solve(state, initial_time=12.0, guess=previous)   # doctest: +SKIP
+        >>> plan.stages[0]["iterations"], plan.stages[0]["solve_time"]       # doctest: +SKIP
+
+    ``ipopt_options`` override the defaults (e.g. ``{"max_wall_time": 0.5}``: a solve
+    that runs past it fails with status ``Maximum_WallTime_Exceeded``).
+    """
+
+    def __init__(self, node_count: int = 30, *, constraints: str = "operational",
+                 params: model.CableParams | None = None, safety_margin: float = DEFAULT_SAFETY_MARGIN,
+                 ipopt_options: dict[str, Any] | None = None):
+        if isinstance(node_count, bool) or not isinstance(node_count, (int, np.integer)) or node_count < 3:
+            raise ValueError(f"node_count must be an integer >= 3, got {node_count!r}")
+        constraints, _, _, params, ipopt_options = _validated_common(
+            constraints, model.TARGET_POSITION, model.INITIAL_STATE, params, ipopt_options, safety_margin, 0.0, None)
+        self.node_count = int(node_count)
+        self.constraints = constraints
+        self.params = params
+        self.safety_margin = float(safety_margin)
+        self.ipopt_options = dict(ipopt_options)
+        _, self.build_time = self._transcription(warm=False)
+
+    def _transcription(self, warm: bool) -> tuple[Transcription, float]:
+        options = {**BASE_IPOPT_OPTIONS, **(WARM_IPOPT_OPTIONS if warm else {}), **self.ipopt_options}
+        return _transcription((self.node_count,), self.constraints, self.params, options)
+
+    def solve(self, initial_state, *, target=model.TARGET_POSITION, initial_time: float = 0.0,
+              guess: RendezvousSolution | None = None, final_time_guess: float = 35.0) -> RendezvousSolution:
+        """The optimum from ``initial_state`` at ``initial_time`` (s) to ``target``.
+
+        From ``guess`` (a previous solution, e.g. the last plan: shifted onto this mesh,
+        warm-start options) or, without one, from zero control for ``final_time_guess``
+        s to go. One attempt, no fallback: a failure raises :class:`SolverError` (its
+        ``status`` says why) and the caller decides. ``solution.stages[0]`` reports
+        ``iterations``, ``solve_time`` (s, wall) and ``build_time`` (s, this NLP's).
+        """
+        _, target, initial_state, _, _ = _validated_common(
+            self.constraints, target, initial_state, self.params, None, self.safety_margin, initial_time, guess)
+        if not _finite_number(final_time_guess) or not FINAL_TIME_RANGE[0] <= final_time_guess <= FINAL_TIME_RANGE[1]:
+            raise ValueError(f"final_time_guess must be seconds in {FINAL_TIME_RANGE}, got {final_time_guess!r}")
+        transcription, build_time = self._transcription(warm=guess is not None)
+        duration = _guess_duration(guess, float(initial_time), final_time_guess)
+        z0 = _guess_on(transcription, float(initial_time), initial_state, guess, duration, None)
+        bounds = transcription.bounds(initial_state, target, self.safety_margin)
+        result, stats, solve_time = _solve_stage(transcription, bounds, z0)
+        status = stats["return_status"]
+        record = {"node_count": self.node_count, "status": status, "iterations": int(stats["iter_count"]),
+                  "build_time": build_time, "solve_time": solve_time}
+        if status not in SUCCESS_STATUSES:
+            raise SolverError(f"IPOPT failed at N={self.node_count} from t = {float(initial_time):g} s: {status}",
+                              status=status, stage=self.node_count)
+        return _solution_from(transcription, result, initial_time=float(initial_time), initial_state=initial_state,
+                              target=target, stages=[record], starts=[], wind=None)
+
+    def __repr__(self) -> str:
+        return (f"RendezvousProblem(node_count={self.node_count}, constraints={self.constraints!r}, "
+                f"safety_margin={self.safety_margin:g})")

@@ -71,6 +71,7 @@ def test_compare_rejects_bad_model_path(tmp_path):
 def test_compare_cli_seeds_writes_episodes_and_paired(tmp_path, capsys):
     """End to end: `towcable compare --seeds 1000:1003 --reference LQR`, episodes.csv and paired.csv agree."""
     assert cli.main(["compare", "--seeds", "1000:1003", "--reference", "LQR", "--no-shipped", "--no-progress-bar",
+                     "--no-nmpc", "--no-regret", "--start-seeds", "0:0",
                      "--output-dir", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "McNemar p" in out and "random gusts (seeds 1000..1002)" in out

@@ -224,7 +224,7 @@ def test_zoo_run_with_normalization_is_not_loaded_as_plain(model, tmp_path):
 
 
 def test_atomic_writes_leave_the_old_file_and_no_temporary_when_writing_fails(tmp_path):
-    from agents.files import write_atomically, write_text_atomically
+    from towcable_env.files import write_atomically, write_text_atomically
 
     target = tmp_path / "evaluations.csv"
     write_text_atomically(target, "old\n")

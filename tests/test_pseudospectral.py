@@ -12,9 +12,10 @@ from baselines.pseudospectral import (
     MIN_ALTITUDE,
     RendezvousSolution,
     SolverError,
-    _tip,
+
     solve_rendezvous,
 )
+from baselines.transcription import tip_nd
 from towcable_env import model
 
 # IPOPT stops at a scaled constraint violation of tol = 1e-8 and relaxes bounds by
@@ -109,7 +110,7 @@ def test_interpolants_hit_the_nodes_and_clip_time(coarse):
 def test_symbolic_tip_matches_the_model():
     states = np.array([model.INITIAL_STATE, [10.0, -200.0, 0.3, -0.2, 700.0, 60.0, -5.0, 0.01, 0.0, 1.0]])
     symbol = casadi.SX.sym("s", 10, 2)
-    tip = casadi.Function("tip", [symbol], [_tip(symbol, model.DEFAULT_PARAMS.lower_link_length)])
+    tip = casadi.Function("tip", [symbol], [tip_nd(symbol, model.DEFAULT_PARAMS.lower_link_length)])
     np.testing.assert_allclose(np.array(tip(states.T)).T, model.tip_position(states), rtol=1e-15, atol=1e-12)
 
 
@@ -167,7 +168,7 @@ def test_multi_start_in_worker_processes_keeps_the_best():
         ({"initial_state": np.zeros(9)}, "initial_state"),
         ({"final_time_guesses": (30.0, -1.0)}, "final_time_guesses"),
         ({"final_time_guesses": ()}, "final_time_guesses"),
-        ({"final_time_guesses": (500.0,)}, r"final_time_guesses must be .* in \[1, 300\]"),
+        ({"final_time_guesses": (500.0,)}, r"final_time_guesses must be .* in \[0.1, 300\]"),
         ({"params": {"gravity": 9.81}}, "params"),
         ({"processes": 0}, "processes"),
         ({"progress": "yes"}, "progress"),

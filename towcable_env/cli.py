@@ -157,6 +157,17 @@ def nonnegative_int(text: str) -> int:
     return value
 
 
+def positive_int(text: str) -> int:
+    """An integer >= 1 (argparse type)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}: expected an integer >= 1")
+    return value
+
+
 def compare(args) -> int:
     if args.seeds is not None and (args.episodes is not None or args.seed is not None):
         args.parser_error(f"--seeds {args.seeds.start}:{args.seeds.stop} replaces --episodes/--seed; "
@@ -229,6 +240,14 @@ def build_parser() -> argparse.ArgumentParser:
                                 help="paired comparison of every policy against this one (its label or a unique part "
                                      "of it, e.g. LQR or margin); default: every pair")
     compare_parser.add_argument("--model", nargs="*", default=[], help="more SB3 model files (.zip) to compare")
+    compare_parser.add_argument("--start-seeds", type=seed_range, default=range(2000, 2050), metavar="START:STOP",
+                                help="seeds of the second set, random targets and starts with random gusts "
+                                     "(default: 2000:2050; 0:0 for none)")
+    compare_parser.add_argument("--no-regret", action="store_true",
+                                help="skip the clairvoyant optimum J* of every random episode (and regret J - J*)")
+    compare_parser.add_argument("--no-nmpc", action="store_true", help="leave out the NMPC baseline (about 3 s an episode)")
+    compare_parser.add_argument("--processes", type=positive_int, default=None,
+                                help="worker processes for the clairvoyant optima (default: the CPU count)")
     compare_parser.add_argument("--no-shipped", action="store_true", help="leave out agents/trained/ppo.zip, sac.zip")
     compare_parser.add_argument("--output-dir", default="outputs/compare", help="CSV, Markdown and PNG (default: %(default)s)")
     compare_parser.add_argument("--no-progress-bar", action="store_true")

@@ -120,7 +120,14 @@ class EnvConfig:
 
 @dataclasses.dataclass(frozen=True)
 class Scenario:
-    """One episode's start: SI initial state, target, gusts and parameters."""
+    """One episode, as it was drawn at reset: everything that makes it what it is.
+
+    ``initial_state`` (10, SI, docs/model.md's order) at time 0, ``target`` (x, y) in m
+    on the ground, ``gusts`` the episode's whole :class:`~towcable_env.gusts.GustSchedule`,
+    ``params`` its :class:`~towcable_env.model.CableParams` (randomized physics included).
+    Public as ``env.unwrapped.scenario`` and ``envs.scenarios[i]``: what a baseline that
+    knows the future (``baselines.clairvoyant``) needs, and what a learner never sees.
+    """
 
     initial_state: np.ndarray
     target: np.ndarray

@@ -67,6 +67,11 @@ class CableRendezvousVectorEnv(VectorEnv):
         """Each sub-environment's generator."""
         return self._generators
 
+    @property
+    def scenarios(self) -> list:
+        """Each sub-environment's current episode, a :class:`~towcable_env.scenario.Scenario` (None before reset)."""
+        return list(self._batch.scenarios)
+
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         """Reset every sub-environment; ``seed`` an int (``seed + i`` for sub-environment ``i``) or a list."""
         if seed is None:

@@ -1,4 +1,4 @@
-"""Atomic writes: every file the agents package writes appears whole or not at all.
+"""Atomic writes: every file the project writes appears whole or not at all.
 
 A temporary file beside the target (same folder, so ``os.replace`` is a rename on one
 filesystem, with the target's suffix or the one given: SB3's ``save`` appends ``.zip`` to a

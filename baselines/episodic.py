@@ -1,0 +1,103 @@
+"""Policies with one controller per running episode, behind SB3's ``predict``.
+
+A baseline that plans for the episode it flies (a tracker about that episode's own
+optimum, a receding-horizon controller) keeps state per episode. It is called as a
+recurrent Stable-Baselines3 policy is:
+
+    action, state = policy.predict(observation, state=state, episode_start=episode_start)
+
+``state`` is an integer array, one controller id per row (SB3 passes the previous
+call's back); ``episode_start`` (bool per row, SB3's convention) starts a new controller
+for that row. With ``state=None`` the policy keeps the ids itself by row position, so a
+plain loop over one env or a fixed vector env works too. A row also starts a new
+controller when its observed time is earlier than the last one its controller saw (a
+new episode the caller did not announce). :meth:`EpisodicPolicy.reset` forgets every
+controller.
+
+A subclass provides :meth:`EpisodicPolicy.start` (a controller for an episode's first
+observation) and :meth:`EpisodicPolicy.act` (its control for an observation).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from towcable_env import model
+from towcable_env.observation import OBSERVATION_DIM, state_from_observation
+
+__all__ = ["EpisodicPolicy"]
+
+
+class EpisodicPolicy:
+    """Base of the per-episode baselines; ``control_period`` is the environment's (s)."""
+
+    def __init__(self, control_period: float = 0.1):
+        if (isinstance(control_period, bool) or not isinstance(control_period, (int, float, np.floating))
+                or not math.isfinite(control_period) or control_period <= 0):
+            raise ValueError(f"control_period must be a positive number of seconds, got {control_period!r}")
+        self.control_period = float(control_period)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every episode's controller."""
+        self.controllers: dict[int, object] = {}
+        self._last_times: dict[int, float] = {}
+        self._row_ids: list[int] = []
+        self._next_id = 0
+
+    # -- what a subclass provides ---------------------------------------------
+
+    def start(self, state: np.ndarray, time: float, target: np.ndarray):
+        """A controller for an episode observed first in SI ``state`` at ``time`` (s), flying to ``target``."""
+        raise NotImplementedError
+
+    def act(self, controller, state: np.ndarray, time: float, target: np.ndarray) -> np.ndarray:
+        """The control (m/s^2, (3,)) ``controller`` holds from ``time`` on."""
+        raise NotImplementedError
+
+    # -- SB3's predict ---------------------------------------------------------
+
+    def _new_id(self, state, time, target) -> int:
+        identifier = self._next_id
+        self._next_id += 1
+        self.controllers[identifier] = self.start(state, time, target)
+        return identifier
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """Action(s) for observation(s) ``(17,)`` or ``(n, 17)``; returns ``(action, state)``, ``state`` the ids.
+
+        ``deterministic`` is accepted and ignored (the baselines are deterministic).
+        """
+        observation = np.asarray(observation)
+        if observation.ndim not in (1, 2) or observation.shape[-1] != OBSERVATION_DIM:
+            raise ValueError(f"observation must have shape ({OBSERVATION_DIM},) or (n, {OBSERVATION_DIM}), "
+                             f"got {observation.shape}")
+        if not np.issubdtype(observation.dtype, np.number) or not np.all(np.isfinite(observation)):
+            raise ValueError("observation must be finite numbers")
+        batch = np.atleast_2d(observation)
+        n = batch.shape[0]
+        if state is None:
+            self._row_ids += [-1] * (n - len(self._row_ids))
+            ids = np.array(self._row_ids[:n], dtype=np.int64)
+        else:
+            ids = np.array(state, dtype=np.int64).reshape(-1).copy()
+            if ids.size != n:
+                raise ValueError(f"state must hold one controller id per observation ({n}), got {ids.size}")
+        starts = np.zeros(n, dtype=bool) if episode_start is None else np.asarray(episode_start, dtype=bool).reshape(-1)
+        if starts.size != n:
+            raise ValueError(f"episode_start must have one flag per observation ({n}), got {starts.size}")
+        states, times, targets = state_from_observation(batch)
+        controls = np.empty((n, 3))
+        for i in range(n):
+            known = int(ids[i]) in self.controllers
+            if not known or starts[i] or times[i] < self._last_times.get(int(ids[i]), -np.inf) - 1e-9:
+                if known:
+                    del self.controllers[int(ids[i])]
+                ids[i] = self._new_id(states[i], float(times[i]), targets[i])
+            self._last_times[int(ids[i])] = float(times[i])
+            controls[i] = self.act(self.controllers[int(ids[i])], states[i], float(times[i]), targets[i])
+        if state is None:
+            self._row_ids[:n] = ids.tolist()
+        action = np.clip(controls / model.CONTROL_BOUNDS, -1.0, 1.0).astype(np.float32)
+        return (action if observation.ndim == 2 else action[0]), ids

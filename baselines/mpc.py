@@ -1,0 +1,152 @@
+"""Shrinking-horizon nonlinear MPC: the optimum re-solved from the observed state as the flight goes.
+
+The paper closes: "The use of receding horizon control with a final state penalty term
+in the cost function should reduce this error even further." :class:`NMPCPolicy`
+re-solves the remaining rendezvous problem (the same LGL transcription as the optimum,
+:class:`baselines.pseudospectral.RendezvousProblem`, at ``node_count`` nodes) every
+``resolve_period`` seconds from the observed state, warm from the shifted previous plan,
+and holds the plan's mean control over each control period
+(:func:`baselines.policies.held_control`). The horizon shrinks: every plan ends at
+touchdown. It knows nothing of the gusts ahead; it corrects for them as they show in
+the state.
+
+* **The first plan** is solved for the episode's own start and target: warm from the
+  cached calm-air optimum where the start is the default one, else cold from zero
+  control (final-time guesses 35, 25, 45 s), else from that start's own optimum
+  (:func:`baselines.optimum_cache.nominal_optimum`).
+* **A re-solve that fails** (IPOPT's status) **or runs past** ``deadline`` (IPOPT's
+  ``max_wall_time``) keeps the previous plan; both are counted
+  (:meth:`NMPCPolicy.solve_statistics`). Within ``min_horizon`` of the plan's touchdown
+  it stops re-solving (a plan needs at least 1 s to go) and flies the last plan out.
+
+Acts on observations alone, one controller per running episode
+(:class:`baselines.episodic.EpisodicPolicy`: SB3's recurrent ``predict`` convention).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from baselines.episodic import EpisodicPolicy
+from baselines.optimum_cache import nominal_optimum
+from baselines.policies import held_control
+from baselines.pseudospectral import DEFAULT_SAFETY_MARGIN, RendezvousProblem, RendezvousSolution, SolverError
+from baselines.scenario_policies import snap_to_default_start
+from towcable_env import model
+
+__all__ = ["NMPCPolicy", "NMPCController", "COLD_FINAL_TIME_GUESSES"]
+
+#: Final-time guesses (s to go) of a first plan solved cold, tried in turn.
+COLD_FINAL_TIME_GUESSES = (35.0, 25.0, 45.0)
+TIMEOUT_STATUS = "Maximum_WallTime_Exceeded"
+
+
+@dataclasses.dataclass
+class NMPCController:
+    """One episode's controller: its current plan, its target and when it last solved (s)."""
+
+    plan: RendezvousSolution
+    target: np.ndarray
+    last_solve_time: float
+    failures: int = 0
+
+
+def _positive(value, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be a positive number of seconds, got {value!r}")
+    return float(value)
+
+
+class NMPCPolicy(EpisodicPolicy):
+    """Shrinking-horizon NMPC on the rendezvous optimum.
+
+    ``node_count`` (default 30) of each plan; ``resolve_period`` (s, default 1) between
+    re-solves; ``deadline`` (s, default ``resolve_period``) of a re-solve;
+    ``safety_margin`` (m) of the plans' altitude and pull-out floors (as
+    :func:`~baselines.pseudospectral.solve_rendezvous`'s); ``min_horizon`` (s, default
+    2): no re-solve closer than this to the plan's touchdown; ``control_period``: the
+    environment's (s).
+    """
+
+    def __init__(self, node_count: int = 30, *, resolve_period: float = 1.0, deadline: float | None = None,
+                 safety_margin: float = DEFAULT_SAFETY_MARGIN, min_horizon: float = 0.5,
+                 control_period: float = 0.1):
+        self.resolve_period = _positive(resolve_period, "resolve_period")
+        self.deadline = self.resolve_period if deadline is None else _positive(deadline, "deadline")
+        self.min_horizon = _positive(min_horizon, "min_horizon")
+        self.safety_margin = float(safety_margin)
+        self.problem = RendezvousProblem(node_count, safety_margin=safety_margin,
+                                         ipopt_options={"max_wall_time": self.deadline})
+        self._default_nominal = None
+        super().__init__(control_period)
+
+    def reset(self) -> None:
+        """Forget every episode's controller and the solve statistics."""
+        super().reset()
+        self.solve_times: list[float] = []
+        self.iterations: list[int] = []
+        self.failed: list[str] = []  # IPOPT statuses of the re-solves that failed
+
+    # -- the plans --------------------------------------------------------------
+
+    def _first_plan(self, state, time, target) -> RendezvousSolution:
+        start, goal = snap_to_default_start(state, target)
+        guesses = []
+        if time == 0.0 and np.array_equal(start, model.INITIAL_STATE) and np.array_equal(goal, model.TARGET_POSITION):
+            if self._default_nominal is None:
+                self._default_nominal = nominal_optimum(safety_margin=self.safety_margin)
+            guesses.append(self._default_nominal)
+        attempts = [(guess, None) for guess in guesses] + [(None, g) for g in COLD_FINAL_TIME_GUESSES]
+        statuses = []
+        for guess, final_time_guess in attempts:
+            try:
+                return self._solve(state, time, target, guess, final_time_guess or 35.0)
+            except SolverError as error:
+                statuses.append(error.status)
+        if time == 0.0:  # the start's own optimum, solved from scratch, as the guess
+            own = nominal_optimum(start, goal, safety_margin=self.safety_margin)
+            return self._solve(state, time, target, own, 35.0)
+        raise SolverError(f"no first plan from t = {time:g} s (statuses {statuses})", status=statuses[-1])
+
+    def _solve(self, state, time, target, guess, final_time_guess) -> RendezvousSolution:
+        plan = self.problem.solve(state, target=target, initial_time=time, guess=guess,
+                                  final_time_guess=final_time_guess)
+        self.solve_times.append(plan.stages[0]["solve_time"])
+        self.iterations.append(plan.stages[0]["iterations"])
+        return plan
+
+    def start(self, state, time, target) -> NMPCController:
+        return NMPCController(self._first_plan(state, time, target), np.array(target, dtype=float), time)
+
+    def act(self, controller: NMPCController, state, time, target) -> np.ndarray:
+        due = time >= controller.last_solve_time + self.resolve_period - 1e-9
+        if due and controller.plan.final_time - time > self.min_horizon:
+            controller.last_solve_time = time
+            try:
+                controller.plan = self._solve(state, time, controller.target, controller.plan, 35.0)
+            except SolverError as error:  # keep flying the previous plan, and count it
+                controller.failures += 1
+                self.failed.append(error.status)
+        return held_control(controller.plan, time, self.control_period)
+
+    # -- reporting ----------------------------------------------------------------
+
+    def solve_statistics(self) -> dict:
+        """Solves since the last reset: count, failures, timeouts, wall time per solve (median, p95, max; s)."""
+        times = np.array(self.solve_times) if self.solve_times else np.array([np.nan])
+        return {
+            "solves": len(self.solve_times),
+            "failures": len(self.failed),
+            "timeouts": sum(status == TIMEOUT_STATUS for status in self.failed),
+            "median_solve_s": float(np.median(times)),
+            "p95_solve_s": float(np.percentile(times, 95)),
+            "max_solve_s": float(np.max(times)),
+            "median_iterations": float(np.median(self.iterations)) if self.iterations else float("nan"),
+        }
+
+    def __repr__(self) -> str:
+        return (f"NMPCPolicy(node_count={self.problem.node_count}, resolve_period={self.resolve_period:g}, "
+                f"deadline={self.deadline:g}, safety_margin={self.safety_margin:g})")

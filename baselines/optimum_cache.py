@@ -1,0 +1,117 @@
+"""Optima solved once per scenario and kept: in memory per process, and on disk as ``.npz``.
+
+The nominal optimum (calm air) of an episode's own start and target is what the
+trackers follow and what the receding-horizon controller and the clairvoyant optimum
+start from; solving it takes 1-8 s, so every process keeps the ones it solved, and a
+directory keeps them across processes (``TOWCABLE_CACHE_DIR``, else
+``$XDG_CACHE_HOME/towcable`` or ``~/.cache/towcable``; ``optima/`` inside). A file is
+named by the SHA-256 of everything that determines the solution, written atomically
+(:func:`towcable_env.files.write_atomically`), and read with ``allow_pickle=False``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from baselines.pseudospectral import DEFAULT_SAFETY_MARGIN, RendezvousSolution, SolverError, solve_rendezvous
+from towcable_env import model
+from towcable_env.files import write_atomically
+
+__all__ = ["cache_directory", "solution_key", "cached_solution", "store_solution", "nominal_optimum"]
+
+#: Final-time guesses (s) of a nominal solve: the first alone usually suffices, the rest if it fails.
+NOMINAL_GUESSES = ((35.0,), (25.0, 30.0, 40.0, 45.0))
+NOMINAL_NODE_COUNTS = (30, 50, 70, 90)
+
+_MEMORY: dict[str, RendezvousSolution] = {}
+
+
+def cache_directory() -> Path:
+    """Where optima are kept on disk (created on first write)."""
+    base = os.environ.get("TOWCABLE_CACHE_DIR")
+    if not base:
+        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "towcable"
+    return Path(base) / "optima"
+
+
+def solution_key(kind: str, **fields) -> str:
+    """A stable name for a solution: the SHA-256 of ``kind`` and the JSON of ``fields``.
+
+    Arrays and floats enter with all their digits (``repr`` of each float), parameter
+    sets and gust schedules as their dataclass fields.
+    """
+
+    def plain(value):
+        if dataclasses.is_dataclass(value):
+            return plain(dataclasses.asdict(value))
+        if isinstance(value, dict):
+            return {str(k): plain(v) for k, v in sorted(value.items())}
+        if isinstance(value, (list, tuple, np.ndarray)):
+            return [plain(v) for v in (value.tolist() if isinstance(value, np.ndarray) else value)]
+        if isinstance(value, (float, np.floating)):
+            return repr(float(value))
+        if isinstance(value, (np.integer,)):
+            return int(value)
+        return value
+
+    text = json.dumps({"kind": kind, **plain(fields)}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def cached_solution(key: str) -> RendezvousSolution | None:
+    """The solution stored under ``key`` (this process's, else the disk's), or None."""
+    if key in _MEMORY:
+        return _MEMORY[key]
+    path = cache_directory() / f"{key}.npz"
+    if path.exists():
+        solution = RendezvousSolution.load(path)
+        _MEMORY[key] = solution
+        return solution
+    return None
+
+
+def store_solution(key: str, solution: RendezvousSolution) -> None:
+    """Keep ``solution`` under ``key``, in memory and on disk (atomically; an unwritable disk is skipped)."""
+    _MEMORY[key] = solution
+    try:
+        write_atomically(cache_directory() / f"{key}.npz", solution.save)
+    except OSError as error:  # a read-only cache only costs a re-solve in the next process: say so, go on
+        warnings.warn(f"cannot keep an optimum in {cache_directory()} ({error}); set TOWCABLE_CACHE_DIR to a "
+                      "writable directory", RuntimeWarning, stacklevel=2)
+
+
+def nominal_optimum(initial_state=model.INITIAL_STATE, target=model.TARGET_POSITION,
+                    params: model.CableParams | None = None,
+                    safety_margin: float = DEFAULT_SAFETY_MARGIN) -> RendezvousSolution:
+    """The calm-air optimum from ``initial_state`` (at 0 s) to ``target``, solved once and kept.
+
+    Continuation N = 30 -> 90 from a 35 s guess, and from 25, 30, 40, 45 s if that fails;
+    raises :class:`~baselines.pseudospectral.SolverError` if every start fails.
+    """
+    params = model.DEFAULT_PARAMS if params is None else params
+    initial_state = np.asarray(initial_state, dtype=float)
+    target = np.asarray(target, dtype=float)
+    key = solution_key("nominal", initial_state=initial_state, target=target, params=params,
+                       safety_margin=float(safety_margin), node_counts=NOMINAL_NODE_COUNTS)
+    solution = cached_solution(key)
+    if solution is not None:
+        return solution
+    error = None
+    for guesses in NOMINAL_GUESSES:
+        try:
+            solution = solve_rendezvous(node_counts=NOMINAL_NODE_COUNTS, initial_state=initial_state, target=target,
+                                        params=params, final_time_guesses=guesses, progress=False,
+                                        safety_margin=float(safety_margin))
+            break
+        except SolverError as failure:
+            error = failure
+    else:
+        raise error
+    store_solution(key, solution)
+    return solution

@@ -1,0 +1,317 @@
+"""The rendezvous NLP: LGL collocation on one or several mesh segments, as it reads on paper.
+
+States and controls at the LGL nodes of each segment, the dynamics collocated with
+each segment's differentiation matrix, the states continuous across segment edges,
+the cost by LGL quadrature, a free final time. Everything is non-dimensional
+(docs/model.md's scales: length 1000 m, speed 65 m/s, time L/V0, acceleration
+V0^2/L), so that every unknown is of order one.
+
+One segment without wind is the paper's transcription. A known wind (a
+:class:`towcable_env.gusts.GustSchedule`) is not smooth at a gust's onset and end:
+one global polynomial cannot follow it, so the mesh is split at those edges and the
+wind enters each segment as the smooth sum of the gusts active there
+(:func:`towcable_env.gusts.gust_shape`, the environment's own formula, here on CasADi
+symbols). The last segment ends at the free final time; the wind at its nodes
+depends on it.
+
+The equations of motion are :func:`towcable_env.model.state_derivative`, called
+once on CasADi symbols; nothing here restates them.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+
+import casadi
+import numpy as np
+
+from baselines import lgl
+from towcable_env import model
+from towcable_env.gusts import GUST_SHAPES, GustSchedule, gust_shape
+from towcable_env.jit import with_callees
+
+__all__ = ["nondimensional_dynamics", "WindLayout", "Transcription", "transcribe", "CONSTRAINT_SETS"]
+
+CONSTRAINT_SETS = ("operational", "paper")
+
+# docs/model.md's operational constraints (SI), defined with the model.
+MIN_ALTITUDE = model.MIN_ALTITUDE
+PULL_OUT_ACCELERATION = model.MAX_CLIMB_ACCELERATION
+CABLE_LENGTH_RANGE = model.CABLE_LENGTH_RANGE
+SPEED_RANGE = model.SPEED_RANGE
+# Not constraints of the problem but the box the search happens in: the time to go,
+# and (paper problem) an upper link of at least 1 m, where the model is defined at all.
+FINAL_TIME_RANGE = (0.1, 300.0)  # s (a receding-horizon plan may have little time to go)
+MIN_CABLE_LENGTH_PAPER = 1.0  # m
+# The last segment of a segmented mesh lasts at least this long (s): it holds nodes.
+MIN_LAST_SEGMENT = 0.05
+# A wind-split mesh starts with a segment this long (s), see WindLayout.of.
+INITIAL_LAYER = 2.5
+
+# The gust pulse of towcable_env.gusts, on CasADi symbols (its `math.` calls redirected).
+_casadi_math = types.SimpleNamespace(sin=casadi.sin, cos=casadi.cos, pi=math.pi)
+_gust_shape_casadi = with_callees(gust_shape, math=_casadi_math)
+
+
+def nondimensional_dynamics(params: model.CableParams, wind: bool = False) -> casadi.Function:
+    """``f_nd(x_nd, u_nd[, w_nd, wd_nd]) = f(x_nd S, u_nd a[, w_nd V, wd_nd a]) T / S``: docs/model.md's dynamics in its units.
+
+    Without ``wind`` the function takes ``(x, u)``; with it also the wind (in units of
+    65 m/s) and its rate (in units of V0^2/L).
+    """
+    x = casadi.SX.sym("x", model.STATE_DIM)
+    u = casadi.SX.sym("u", model.CONTROL_DIM)
+    scale = model.STATE_SCALE
+    if not wind:
+        f = model.state_derivative(x * scale, u * model.ACCELERATION_SCALE, params=params)
+        return casadi.Function("f_nd", [x, u], [f * model.TIME_SCALE / scale], ["x", "u"], ["f"])
+    w = casadi.SX.sym("w", 2)
+    wd = casadi.SX.sym("wd", 2)
+    f = model.state_derivative(x * scale, u * model.ACCELERATION_SCALE, w * model.SPEED_SCALE,
+                               wd * model.ACCELERATION_SCALE, params=params)
+    return casadi.Function("f_nd_wind", [x, u, w, wd], [f * model.TIME_SCALE / scale], ["x", "u", "w", "wd"], ["f"])
+
+
+def tip_nd(state, lower_link):
+    """Tip position (2 x k) of non-dimensional states (10 x k), from the model's kinematics."""
+    return casadi.vertcat(*model.tip_kinematics_casadi(state, lower_link)[:2])
+
+
+@dataclasses.dataclass(frozen=True)
+class WindLayout:
+    """Where a known wind splits the mesh, from ``initial_time`` (s, absolute).
+
+    ``edges``: the gust onsets and ends strictly after ``initial_time`` and before the
+    expected final time, and ``initial_time + INITIAL_LAYER`` (absolute, ascending); segment ``k`` runs from edge ``k-1``
+    (or ``initial_time``) to edge ``k`` (or the free final time). ``active[k]``: the
+    gust rows ``(Wx, Wy, onset, duration, shape code)`` blowing throughout segment ``k``.
+    """
+
+    initial_time: float
+    edges: tuple
+    active: tuple
+
+    @classmethod
+    def of(cls, wind: GustSchedule, initial_time: float, final_time: float) -> "WindLayout":
+        """The layout of ``wind`` over ``(initial_time, final_time)``."""
+        margin = 1e-6
+        candidates = {edge for gust in wind.gusts for edge in (gust.onset, gust.onset + gust.duration)}
+        # The hanging cable's fast start needs nodes of its own (one global mesh clusters
+        # them there by itself): an edge INITIAL_LAYER after the start, unless a gust's is near.
+        if not any(abs(edge - initial_time - INITIAL_LAYER) < 1.0 for edge in candidates):
+            candidates.add(initial_time + INITIAL_LAYER)
+        edges = sorted(edge for edge in candidates if initial_time + margin < edge < final_time - MIN_LAST_SEGMENT)
+        bounds = [initial_time, *edges, max(final_time, (edges[-1] if edges else initial_time) + 1.0)]
+        active = []
+        for start, end in zip(bounds[:-1], bounds[1:]):
+            middle = 0.5 * (start + end)
+            active.append(tuple(
+                (*gust.amplitude, gust.onset, gust.duration, GUST_SHAPES.index(gust.shape))
+                for gust in wind.gusts if gust.onset <= middle <= gust.onset + gust.duration))
+        return cls(float(initial_time), tuple(float(e) for e in edges), tuple(active))
+
+    def matches(self, wind: GustSchedule, final_time: float) -> bool:
+        """Whether ``final_time`` leaves the same edges inside the horizon (else re-split and re-solve)."""
+        return self == WindLayout.of(wind, self.initial_time, final_time)
+
+
+def _segment_wind(times, rows):
+    """Wind (2 x k, units of 65 m/s) and its rate (2 x k, units of V0^2/L) at SI ``times`` (1 x k)."""
+    wind = [casadi.DM.zeros(1, times.shape[1]) for _ in range(2)]
+    rate = [casadi.DM.zeros(1, times.shape[1]) for _ in range(2)]
+    for wx, wy, onset, duration, code in rows:
+        value, slope = _gust_shape_casadi(int(code), (times - onset) / duration)
+        wind = [wind[0] + wx * value, wind[1] + wy * value]
+        rate = [rate[0] + wx * slope / duration, rate[1] + wy * slope / duration]
+    return (casadi.vertcat(*wind) / model.SPEED_SCALE, casadi.vertcat(*rate) / model.ACCELERATION_SCALE)
+
+
+@dataclasses.dataclass
+class Transcription:
+    """One NLP: its mesh, its solver; initial state and target enter only as bounds.
+
+    ``segment_node_counts`` (N_k, each segment N_k + 1 LGL nodes, the edges' nodes
+    duplicated), ``nodes`` and ``weights`` (every segment's LGL points on [-1, 1] and
+    quadrature weights, concatenated), ``fixed_durations`` (s, every segment but the
+    last), ``wind`` (a :class:`WindLayout` or None). The unknowns ``z`` are the
+    non-dimensional states (10 per node), controls (3 per node) and the time to go.
+    """
+
+    segment_node_counts: tuple
+    nodes: np.ndarray
+    weights: np.ndarray
+    fixed_durations: tuple
+    solver: casadi.Function
+    constraints: str
+    params: model.CableParams
+    wind: WindLayout | None = None
+
+    @property
+    def node_count(self) -> int:
+        """N of a one-segment mesh (the total node count minus one)."""
+        return self.n - 1
+
+    @property
+    def n(self) -> int:
+        return int(sum(self.segment_node_counts) + len(self.segment_node_counts))
+
+    @property
+    def segment_starts(self) -> np.ndarray:
+        return np.cumsum([0, *(count + 1 for count in self.segment_node_counts[:-1])])
+
+    def pack(self, states_nd, controls_nd, duration_nd) -> np.ndarray:
+        return np.concatenate([np.ravel(states_nd), np.ravel(controls_nd), [duration_nd]])
+
+    def unpack(self, z):
+        z = np.asarray(z, dtype=float).ravel()
+        n = self.n
+        return z[: 10 * n].reshape(n, 10), z[10 * n : 13 * n].reshape(n, 3), float(z[-1])
+
+    def segment_durations(self, duration: float) -> np.ndarray:
+        """Every segment's duration (s) for a time to go of ``duration`` (s)."""
+        return np.array([*self.fixed_durations, duration - sum(self.fixed_durations)])
+
+    def local_times(self, duration: float) -> np.ndarray:
+        """Every node's time (s) after the initial time, for a time to go of ``duration`` (s)."""
+        times, start = [], 0.0
+        for k, length in enumerate(self.segment_durations(duration)):
+            nodes = self.nodes[self.segment_starts[k]: self.segment_starts[k] + self.segment_node_counts[k] + 1]
+            times.append(start + (nodes + 1.0) * length / 2.0)
+            start += length
+        return np.concatenate(times)
+
+    def bounds(self, initial_state, target, safety_margin: float = 0.0) -> dict:
+        """``lbx, ubx, lbg, ubg`` (non-dimensional) for this initial state and target.
+
+        ``safety_margin`` (m) raises the aircraft's altitude and pull-out floors.
+        """
+        floor = model.GROUND_HEIGHT + MIN_ALTITUDE + safety_margin
+        n, L = self.n, model.LENGTH_SCALE
+        state_lower = np.full((n, 10), -np.inf)
+        state_upper = np.full((n, 10), np.inf)
+        state_lower[0] = state_upper[0] = np.asarray(initial_state, dtype=float) / model.STATE_SCALE
+        state_lower[-1, 7:] = state_upper[-1, 7:] = 0.0  # theta1d = theta2d = ld = 0 at t_f
+        if self.constraints == "operational":
+            state_lower[1:, 1] = floor / L
+            state_lower[1:, 4], state_upper[1:, 4] = np.array(CABLE_LENGTH_RANGE) / L
+        else:
+            state_lower[1:, 4] = MIN_CABLE_LENGTH_PAPER / L
+        control_bound = np.tile(model.CONTROL_BOUNDS / model.ACCELERATION_SCALE, (n, 1))
+        shortest = max(FINAL_TIME_RANGE[0], sum(self.fixed_durations) + MIN_LAST_SEGMENT)
+        time_range = np.array([shortest, FINAL_TIME_RANGE[1]]) / model.TIME_SCALE
+        lbx = self.pack(state_lower, -control_bound, time_range[0])
+        ubx = self.pack(state_upper, control_bound, time_range[1])
+
+        tip_target = np.asarray(target, dtype=float) / L
+        continuity = np.zeros(10 * (len(self.segment_node_counts) - 1))
+        lbg = [np.zeros(10 * n), continuity, tip_target]
+        ubg = [np.zeros(10 * n), continuity, tip_target]
+        if self.constraints == "operational":
+            ground = model.GROUND_HEIGHT / L
+            lbg += [np.full(n - 2, ground), np.full(n - 1, (SPEED_RANGE[0] / model.SPEED_SCALE) ** 2),
+                    np.full(n - 1, floor / L)]
+            ubg += [np.full(n - 2, np.inf), np.full(n - 1, (SPEED_RANGE[1] / model.SPEED_SCALE) ** 2),
+                    np.full(n - 1, np.inf)]
+        return {"lbx": lbx, "ubx": ubx, "lbg": np.concatenate(lbg), "ubg": np.concatenate(ubg)}
+
+    def costs(self, controls_nd, duration_nd) -> tuple[float, float]:
+        """Time term ``(t_f - t_0) / (L/V0)`` and effort term ``1/2 int |u_nd|^2 dt_nd`` by LGL quadrature."""
+        lengths = self.segment_durations(duration_nd * model.TIME_SCALE) / model.TIME_SCALE
+        effort = 0.0
+        for k, length in enumerate(lengths):
+            columns = slice(self.segment_starts[k], self.segment_starts[k] + self.segment_node_counts[k] + 1)
+            effort += 0.5 * (length / 2.0) * float(self.weights[columns] @ np.sum(np.square(controls_nd[columns]), axis=1))
+        return duration_nd, effort
+
+
+def transcribe(segment_node_counts, constraints: str, params: model.CableParams, ipopt_options: dict,
+               wind: WindLayout | None = None) -> Transcription:
+    """Write the rendezvous NLP on LGL segments of ``segment_node_counts`` (one count per segment).
+
+    ``wind``: the layout of a known wind (its edges fix every segment but the last);
+    None: no wind (then only one segment).
+    """
+    counts = tuple(int(c) for c in segment_node_counts)
+    if wind is None and len(counts) != 1:
+        raise ValueError(f"a mesh without wind has one segment, got node counts {counts}")
+    if wind is not None and len(counts) != len(wind.edges) + 1:
+        raise ValueError(f"{len(wind.edges)} wind edges need {len(wind.edges) + 1} segments, got node counts {counts}")
+    L, V, T = model.LENGTH_SCALE, model.SPEED_SCALE, model.TIME_SCALE
+    lower_link = params.lower_link_length / L
+    sizes = [c + 1 for c in counts]
+    n = sum(sizes)
+    meshes = [lgl.nodes_and_weights(c) for c in counts]
+    start_time = 0.0 if wind is None else wind.initial_time
+    bounds = [start_time, *([] if wind is None else wind.edges)]
+    fixed_durations = tuple(b - a for a, b in zip(bounds[:-1], bounds[1:]))  # s
+
+    # Variables: non-dimensional states (10 x n) and controls (3 x n) at the nodes, the time to go.
+    z = casadi.MX.sym("z", 13 * n + 1)
+    X = casadi.reshape(z[: 10 * n], 10, n)
+    U = casadi.reshape(z[10 * n : 13 * n], 3, n)
+    t_f = z[-1]
+
+    # Dynamics, collocated at every node of every segment: D X = (h / 2) f(X, U, wind),
+    # i.e. X D^T in CasADi's column-per-node layout; f is mapped over the nodes.
+    derivatives, dynamics, continuity, efforts = [], [], [], []
+    column = 0
+    f_plain = nondimensional_dynamics(params)
+    f_wind = nondimensional_dynamics(params, wind=True) if wind is not None else None
+    for k, ((nodes, weights), size) in enumerate(zip(meshes, sizes)):
+        Xk, Uk = X[:, column: column + size], U[:, column: column + size]
+        last = k == len(sizes) - 1
+        h = (t_f - sum(fixed_durations) / T) if last else fixed_durations[k] / T  # non-dimensional
+        derivatives.append(casadi.vec(casadi.mtimes(Xk, lgl.differentiation_matrix(nodes).T)))
+        if wind is None:
+            dynamics.append(casadi.vec(h / 2 * f_plain.map(size)(Xk, Uk)))
+        else:
+            times = bounds[k] + (casadi.DM(nodes).T + 1.0) * (h * T) / 2.0  # SI, 1 x size
+            w, wd = _segment_wind(times, wind.active[k])
+            dynamics.append(casadi.vec(h / 2 * f_wind.map(size)(Xk, Uk, w, wd)))
+        if not last:
+            continuity.append(Xk[:, -1] - X[:, column + size])
+        efforts.append(0.5 * (h / 2) * casadi.dot(casadi.sum1(Uk**2).T, casadi.DM(weights)))
+        column += size
+    derivative_at_nodes = casadi.vertcat(*derivatives)
+    dynamics_at_nodes = casadi.vertcat(*dynamics)
+
+    # Boundary conditions: X[:, 0] and the final rates are fixed by bounds; the tip
+    # at t_f is on the target.
+    groups = [derivative_at_nodes - dynamics_at_nodes, *continuity, tip_nd(X[:, -1], lower_link)]
+
+    if constraints == "operational":
+        # Path constraints at nodes 1..n-1 (node 0 is the given initial state); the tip
+        # at the last node is already pinned to the target, so "not below ground" stops before it.
+        after = X[:, 1:]
+        tip_height = tip_nd(after[:, :-1], lower_link)[1, :]
+        speed_squared = after[5, :] ** 2 + after[6, :] ** 2
+        # Altitude minus the stopping distance yd^2/(2 a) when descending. min(yd, 0)^2
+        # is continuously differentiable, which is all IPOPT needs. The continuous
+        # problem only needs it at t_f (earlier it follows from the altitude bound at
+        # later times), so asking it at every node changes nothing but robustness.
+        descent = casadi.fmin(after[6, :] * V, 0.0)
+        pull_out = (after[1, :] * L - descent**2 / (2 * PULL_OUT_ACCELERATION)) / L
+        groups += [tip_height.T, speed_squared.T, pull_out.T]
+    constraint_vector = casadi.vertcat(*groups)
+
+    # Objective (paper eq. 10, docs/model.md's units): t_f + 1/2 int |u|^2 dt, LGL quadrature.
+    objective = t_f + sum(efforts[1:], efforts[0])
+
+    # The Jacobian, assembled per group: CasADi colours a Jacobian as a whole, and
+    # the dense D X term would force ~N directional derivatives through the mapped
+    # dynamics (80 ms per evaluation at N = 90); differentiated apart, the linear
+    # term costs one product and the dynamics ~14 directions (5 ms).
+    jacobian = casadi.vertcat(
+        casadi.jacobian(derivative_at_nodes, z) - casadi.jacobian(dynamics_at_nodes, z),
+        *[casadi.jacobian(group, z) for group in groups[1:]],
+    )
+    p = casadi.MX.sym("p", 0)
+    jac_g = casadi.Function("nlp_jac_g", [z, p], [constraint_vector, jacobian], ["x", "p"], ["g", "jac_g_x"])
+
+    options = {"print_time": False, "jac_g": jac_g}
+    options.update({f"ipopt.{key}": value for key, value in ipopt_options.items()})
+    name = "rendezvous_" + "_".join(str(c) for c in counts)
+    solver = casadi.nlpsol(name, "ipopt", {"x": z, "f": objective, "g": constraint_vector}, options)
+    return Transcription(counts, np.concatenate([m[0] for m in meshes]), np.concatenate([m[1] for m in meshes]),
+                         fixed_durations, solver, constraints, params, wind)
