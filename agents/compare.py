@@ -89,12 +89,15 @@ class EpisodeResults:
 
     @property
     def regret(self) -> np.ndarray:
-        """``J - J*`` per episode: J to the touchdown instant against the clairvoyant optimum (NaN where
-        either is missing: an episode without touchdown has no comparable J)."""
+        """``J - J*`` per successful episode: J to the touchdown instant against the clairvoyant optimum.
+
+        NaN where the episode failed (a touchdown off the target, or none, flies another problem:
+        missing by 50 m can cost less than the optimum) or J* is missing.
+        """
         n = self.success.size
         if self.cost_J_touchdown is None or self.cost_J_star is None:
             return np.full(n, np.nan)
-        return self.cost_J_touchdown - self.cost_J_star
+        return np.where(self.success, self.cost_J_touchdown - self.cost_J_star, np.nan)
 
     def summary(self) -> dict:
         miss = self.miss[np.isfinite(self.miss)]
@@ -527,7 +530,7 @@ def plot_miss_distribution(results, path) -> None:
 
 
 def plot_regret_distribution(results, path) -> None:
-    """One panel per random scenario set: the distribution of ``J - J*`` per policy (touchdowns only)."""
+    """One panel per random scenario set: the distribution of ``J - J*`` per policy (successful episodes)."""
     plt = _pyplot()
     names = list(dict.fromkeys(r.scenario for r in results))
     if not names:

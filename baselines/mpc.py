@@ -10,10 +10,13 @@ and holds the plan's mean control over each control period
 touchdown. It knows nothing of the gusts ahead; it corrects for them as they show in
 the state.
 
-* **The first plan** is solved for the episode's own start and target: warm from the
-  cached calm-air optimum where the start is the default one, else cold from zero
-  control (final-time guesses 35, 25, 45 s), else from that start's own optimum
-  (:func:`baselines.optimum_cache.nominal_optimum`).
+* **The first plan** is the calm-air optimum of the episode's own start and target
+  (:func:`baselines.optimum_cache.nominal_optimum`: continuation N = 30 -> 90, solved
+  once per start and kept on disk). Not a re-solve at ``node_count``: over the whole
+  41-s flight N = 30 warm from that optimum ends in a worse local optimum (J 3.120
+  against 2.981, touching down 1.1 s early and 5 m short); over the shrinking horizon
+  later it does not. A controller first called mid-flight solves cold (final-time
+  guesses 35, 25, 45 s to go).
 * **A re-solve that fails** (IPOPT's status) **or runs past** ``deadline`` (IPOPT's
   ``max_wall_time``) keeps the previous plan; both are counted
   (:meth:`NMPCPolicy.solve_statistics`). Within ``min_horizon`` of the plan's touchdown
@@ -80,7 +83,6 @@ class NMPCPolicy(EpisodicPolicy):
         self.safety_margin = float(safety_margin)
         self.problem = RendezvousProblem(node_count, safety_margin=safety_margin,
                                          ipopt_options={"max_wall_time": self.deadline})
-        self._default_nominal = None
         super().__init__(control_period)
 
     def reset(self) -> None:
@@ -93,22 +95,17 @@ class NMPCPolicy(EpisodicPolicy):
     # -- the plans --------------------------------------------------------------
 
     def _first_plan(self, state, time, target) -> RendezvousSolution:
-        start, goal = snap_to_default_start(state, target)
-        guesses = []
-        if time == 0.0 and np.array_equal(start, model.INITIAL_STATE) and np.array_equal(goal, model.TARGET_POSITION):
-            if self._default_nominal is None:
-                self._default_nominal = nominal_optimum(safety_margin=self.safety_margin)
-            guesses.append(self._default_nominal)
-        attempts = [(guess, None) for guess in guesses] + [(None, g) for g in COLD_FINAL_TIME_GUESSES]
+        """At an episode's start: the calm-air optimum of that start and target (continuation to
+        N = 90, solved once and kept); later (a controller started mid-flight): one cold solve."""
+        if time == 0.0:
+            start, goal = snap_to_default_start(state, target)
+            return nominal_optimum(start, goal, safety_margin=self.safety_margin)
         statuses = []
-        for guess, final_time_guess in attempts:
+        for final_time_guess in COLD_FINAL_TIME_GUESSES:
             try:
-                return self._solve(state, time, target, guess, final_time_guess or 35.0)
+                return self._solve(state, time, target, None, final_time_guess)
             except SolverError as error:
                 statuses.append(error.status)
-        if time == 0.0:  # the start's own optimum, solved from scratch, as the guess
-            own = nominal_optimum(start, goal, safety_margin=self.safety_margin)
-            return self._solve(state, time, target, own, 35.0)
         raise SolverError(f"no first plan from t = {time:g} s (statuses {statuses})", status=statuses[-1])
 
     def _solve(self, state, time, target, guess, final_time_guess) -> RendezvousSolution:

@@ -14,3 +14,17 @@ def solution():
 @pytest.fixture(scope="session")
 def tracker(solution):
     return LQRTracker(solution)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def optimum_cache(tmp_path_factory):
+    """Optima solved by the tests are kept in a fresh directory, not in the user's cache."""
+    import os
+
+    previous = os.environ.get("TOWCABLE_CACHE_DIR")
+    os.environ["TOWCABLE_CACHE_DIR"] = str(tmp_path_factory.mktemp("towcable-cache"))
+    yield
+    if previous is None:
+        os.environ.pop("TOWCABLE_CACHE_DIR", None)
+    else:
+        os.environ["TOWCABLE_CACHE_DIR"] = previous
