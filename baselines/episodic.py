@@ -24,7 +24,7 @@ import math
 import numpy as np
 
 from towcable_env import model
-from towcable_env.observation import OBSERVATION_DIM, state_from_observation
+from towcable_env.observation import checked_observations, state_from_observation
 
 __all__ = ["EpisodicPolicy"]
 
@@ -69,12 +69,7 @@ class EpisodicPolicy:
 
         ``deterministic`` is accepted and ignored (the baselines are deterministic).
         """
-        observation = np.asarray(observation)
-        if observation.ndim not in (1, 2) or observation.shape[-1] != OBSERVATION_DIM:
-            raise ValueError(f"observation must have shape ({OBSERVATION_DIM},) or (n, {OBSERVATION_DIM}), "
-                             f"got {observation.shape}")
-        if not np.issubdtype(observation.dtype, np.number) or not np.all(np.isfinite(observation)):
-            raise ValueError("observation must be finite numbers")
+        observation = checked_observations(observation)
         batch = np.atleast_2d(observation)
         n = batch.shape[0]
         if state is None:

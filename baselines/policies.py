@@ -29,7 +29,7 @@ import math
 import numpy as np
 
 from towcable_env import model
-from towcable_env.observation import OBSERVATION_DIM, state_from_observation
+from towcable_env.observation import checked_observations, state_from_observation
 
 __all__ = ["BaselinePolicy", "OpenLoopPolicy", "LQRPolicy", "NOMINAL_SAMPLINGS", "held_control"]
 
@@ -93,12 +93,7 @@ class BaselinePolicy:
         returned unchanged; ``episode_start`` and ``deterministic`` are accepted and
         ignored (the policies are deterministic and memoryless).
         """
-        observation = np.asarray(observation)
-        if observation.ndim not in (1, 2) or observation.shape[-1] != OBSERVATION_DIM:
-            raise ValueError(f"observation must have shape ({OBSERVATION_DIM},) or (n, {OBSERVATION_DIM}), "
-                             f"got {observation.shape}")
-        if not np.issubdtype(observation.dtype, np.number) or not np.all(np.isfinite(observation)):
-            raise ValueError("observation must be finite numbers")
+        observation = checked_observations(observation)
         batch = np.atleast_2d(observation)
         states, times, _ = state_from_observation(batch, self.solution.params)
         control = self.control(states, times)

@@ -168,3 +168,26 @@ def test_cli_seeds_range_and_conflict(capsys):
     with pytest.raises(SystemExit):
         cli.build_parser().parse_args(["compare", "--episodes", "-2"])
     assert "invalid value '-2': expected an integer >= 0" in capsys.readouterr().err
+
+
+def test_compare_with_regret_solves_each_episodes_clairvoyant_optimum(tmp_path):
+    """J* per random episode (kept on disk), J to the touchdown instant, regret J - J* >= 0 on successes."""
+    from baselines.scenario_policies import ScenarioPolicy
+
+    rows = compare([("LQR", ScenarioPolicy("lqr"))], seeds=range(1003, 1005), output_dir=tmp_path, progress=False,
+                   regret=True, processes=1, plots=True)
+    columns, solved = _read_csv(tmp_path / "clairvoyant.csv")
+    assert len(solved) == 2 and all(entry["status"] == "Solve_Succeeded" for entry in solved)
+    _, episodes = _read_csv(tmp_path / "episodes.csv")
+    random = [e for e in episodes if e["scenario"].startswith("random")]
+    for episode, entry in zip(sorted(random, key=lambda e: e["seed"]), sorted(solved, key=lambda e: e["seed"])):
+        assert float(episode["cost_J_star"]) == float(entry["cost_J_star"])
+        # The env's J charges the whole touchdown step (0.1 s, 0.0065 of J at most); J to the instant less.
+        assert 0.0 < float(episode["cost_J"]) - float(episode["cost_J_touchdown"]) < 0.0066
+        if episode["success"] == "True":
+            assert float(episode["regret"]) == pytest.approx(
+                float(episode["cost_J_touchdown"]) - float(episode["cost_J_star"]))
+            assert float(episode["regret"]) > -1e-3  # J* is a lower bound
+    summary = next(r for r in rows if r["scenario"].startswith("random"))
+    assert summary["regret_episodes"] == sum(e["success"] == "True" for e in random) > 0
+    assert (tmp_path / "regret_distribution.png").exists()

@@ -97,6 +97,17 @@ def observation_from_state(state, time, target, params: CableParams | None = Non
     return rows.reshape(*batch, OBSERVATION_DIM).astype(np.float32)
 
 
+def checked_observations(observation) -> np.ndarray:
+    """``observation`` (17,) or (n, 17) as an array, or ``ValueError`` naming what is wrong (a policy's input check)."""
+    observation = np.asarray(observation)
+    if observation.ndim not in (1, 2) or observation.shape[-1] != OBSERVATION_DIM:
+        raise ValueError(f"observation must have shape ({OBSERVATION_DIM},) or (n, {OBSERVATION_DIM}), "
+                         f"got {observation.shape}")
+    if not np.issubdtype(observation.dtype, np.number) or not np.all(np.isfinite(observation)):
+        raise ValueError("observation must be finite numbers")
+    return observation
+
+
 def state_from_observation(observation, params: CableParams | None = None):
     """Inverse of :func:`observation_from_state`: ``(state, time, target)`` in SI units.
 

@@ -1,0 +1,100 @@
+"""Time the receding-horizon baseline and the clairvoyant optimum beside the LQR tracker.
+
+Run by hand:  python benchmarks/bench_mpc.py  [--episodes 3] [--resolves 40]
+
+In one process, BLAS pinned to one thread (the machine is shared): one warm re-solve
+of the remaining problem at N = 20, 30, 50 from states along a flown episode, warm
+from the shifted previous plan (median and p95 of ``--resolves`` each); whole NMPC
+episodes (N = 30, every 1 s); the clairvoyant optimum of those episodes (kept optima
+not reused: a fresh cache directory); and the LQR tracker's episodes on the same seeds,
+the peer every figure is set against.
+"""
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import platform  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+
+import towcable_env  # noqa: E402,F401
+
+
+def fly(policy, seed: int):
+    """One random-gust episode; returns (wall s, info, states and times along it)."""
+    env = gym.make("CableRendezvous-v0")
+    observation, info = env.reset(seed=seed)
+    states, times = [env.unwrapped.state], [0.0]
+    started = time.perf_counter()
+    while True:
+        action, _ = policy.predict(observation)
+        observation, _, terminated, truncated, info = env.step(action)
+        states.append(env.unwrapped.state)
+        times.append(info["time"])
+        if terminated or truncated:
+            return time.perf_counter() - started, info, np.array(states), np.array(times), env.unwrapped.scenario
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--episodes", type=int, default=3, help="random-gust episodes, seeds 1000.. (default 3)")
+    parser.add_argument("--resolves", type=int, default=40, help="re-solves timed per node count (default 40)")
+    args = parser.parse_args()
+    os.environ["TOWCABLE_CACHE_DIR"] = tempfile.mkdtemp(prefix="bench-mpc-")  # every optimum solved here
+    from baselines.clairvoyant import clairvoyant_optimum
+    from baselines.mpc import NMPCPolicy
+    from baselines.optimum_cache import nominal_optimum
+    from baselines.pseudospectral import RendezvousProblem
+    from baselines.scenario_policies import ScenarioPolicy
+
+    print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, one BLAS thread")
+    started = time.perf_counter()
+    nominal = nominal_optimum()
+    print(f"nominal optimum (N = 30 -> 90, one start): {time.perf_counter() - started:.2f} s")
+
+    seeds = range(1000, 1000 + args.episodes)
+    lqr = ScenarioPolicy("lqr", safety_margin=30.0, terminal_tip_weight=1e6)
+    fly(lqr, seeds[0])  # builds its tracker once
+    lqr_times = [fly(lqr, seed)[0] for seed in seeds]
+    lqr_episode = float(np.mean(lqr_times))
+    print(f"tuned LQR tracker: {lqr_episode:.3f} s per episode (the peer)")
+
+    _, _, states, times, _ = fly(lqr, seeds[0])
+    picks = np.linspace(0, np.searchsorted(times, times[-1] - 2.0), args.resolves).astype(int)
+    print("warm re-solve of the remaining problem (from states along a flown episode, guess: the optimum shifted):")
+    for node_count in (20, 30, 50):
+        problem = RendezvousProblem(node_count, ipopt_options={"max_wall_time": 5.0})
+        problem.solve(states[picks[0]], initial_time=times[picks[0]], guess=nominal)  # builds the warm solver
+        durations, iterations = [], []
+        for i in picks:
+            plan = problem.solve(states[i], initial_time=float(times[i]), guess=nominal)
+            durations.append(plan.stages[0]["solve_time"])
+            iterations.append(plan.stages[0]["iterations"])
+        print(f"  N = {node_count}: median {np.median(durations):.3f} s, p95 {np.percentile(durations, 95):.3f} s, "
+              f"median {np.median(iterations):.0f} iterations (build {problem.build_time:.2f} s)")
+
+    nmpc = NMPCPolicy()
+    episodes = [fly(nmpc, seed) for seed in seeds]
+    nmpc_episode = float(np.mean([e[0] for e in episodes]))
+    statistics = nmpc.solve_statistics()
+    print(f"NMPC (N = 30, every 1 s): {nmpc_episode:.2f} s per episode, {nmpc_episode / lqr_episode:.0f}x the "
+          f"tracker's; re-solves median {statistics['median_solve_s']:.3f} s, p95 {statistics['p95_solve_s']:.3f} s, "
+          f"{statistics['failures']} failed; misses {[round(e[1]['miss_distance'], 4) for e in episodes]} m")
+
+    durations = []
+    for episode in episodes:
+        started = time.perf_counter()
+        clairvoyant_optimum(episode[4])
+        durations.append(time.perf_counter() - started)
+    mean = float(np.mean(durations))
+    print(f"clairvoyant optimum (N = 90, from the episode's nominal, kept): {mean:.2f} s per episode "
+          f"(min {min(durations):.2f}, max {max(durations):.2f}), {mean / lqr_episode:.0f}x the tracker's episode")
+
+
+if __name__ == "__main__":
+    main()
