@@ -101,6 +101,11 @@ class CableRendezvousEnv(gym.Env):
     `initial_state` (10 SI values), `target` (2) and `gusts` (a `GustSchedule`,
     `"paper"`, `"none"` or a list of `Gust`) exactly.
 
+    The episode drawn at reset is public as `env.unwrapped.scenario` (the vector
+    env: `envs.scenarios[i]`), a `towcable_env.scenario.Scenario`: the initial state,
+    the target, the whole gust schedule and the physical parameters. A learner never
+    sees it; a baseline that knows the future does (`baselines.clairvoyant`).
+
     ## Episode End
 
     Terminated when the tip reaches the ground (`info["is_success"]` if within
