@@ -21,7 +21,7 @@ import numpy as np
 
 from baselines.pseudospectral import DEFAULT_SAFETY_MARGIN, RendezvousSolution, SolverError, solve_rendezvous
 from towcable_env import model
-from towcable_env.files import write_atomically
+from towcable_env.files import cache_root, write_atomically
 
 __all__ = ["cache_directory", "solution_key", "cached_solution", "store_solution", "nominal_optimum"]
 
@@ -33,11 +33,8 @@ _MEMORY: dict[str, RendezvousSolution] = {}
 
 
 def cache_directory() -> Path:
-    """Where optima are kept on disk (created on first write)."""
-    base = os.environ.get("TOWCABLE_CACHE_DIR")
-    if not base:
-        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "towcable"
-    return Path(base) / "optima"
+    """Where optima are kept on disk (created on first write): ``optima/`` in :func:`towcable_env.files.cache_root`."""
+    return cache_root() / "optima"
 
 
 def solution_key(kind: str, **fields) -> str:

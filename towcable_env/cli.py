@@ -5,6 +5,7 @@
     towcable track                the optimum through the paper's two gusts, open loop and LQR
     towcable train                PPO or SAC (stable-baselines3) from a zoo-style hyperparameter file
     towcable compare              every policy on one seeded scenario set: tables, CSV, paired statistics, plots
+    towcable warmup               compile the environment's kernels into the cache now (container images, workers)
 """
 from __future__ import annotations
 
@@ -157,6 +158,16 @@ def nonnegative_int(text: str) -> int:
     return value
 
 
+def warmup(args) -> int:
+    from towcable_env import jit
+
+    usable = jit.cache_is_usable()
+    seconds = jit.warmup()
+    where = f"cached in {jit.CACHE_DIRECTORY}" if usable else f"not cached: {jit.CACHE_DIRECTORY} cannot be written"
+    print(f"kernels ready in {seconds:.1f} s, {where}")
+    return 0
+
+
 def positive_int(text: str) -> int:
     """An integer >= 1 (argparse type)."""
     try:
@@ -252,6 +263,10 @@ def build_parser() -> argparse.ArgumentParser:
     compare_parser.add_argument("--output-dir", default="outputs/compare", help="CSV, Markdown and PNG (default: %(default)s)")
     compare_parser.add_argument("--no-progress-bar", action="store_true")
     compare_parser.set_defaults(run=compare, parser_error=compare_parser.error)
+
+    warmup_parser = commands.add_parser("warmup", help="compile the environment's kernels into the cache now "
+                                                       "(TOWCABLE_CACHE_DIR chooses where)")
+    warmup_parser.set_defaults(run=warmup)
     return parser
 
 

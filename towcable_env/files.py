@@ -12,7 +12,19 @@ import shutil
 import uuid
 from pathlib import Path
 
-__all__ = ["write_atomically", "write_text_atomically", "copy_atomically"]
+__all__ = ["write_atomically", "write_text_atomically", "copy_atomically", "cache_root"]
+
+
+def cache_root() -> Path:
+    """Where the project keeps what it can recompute (compiled kernels, solved optima).
+
+    ``TOWCABLE_CACHE_DIR`` if set (a shared filesystem on a cluster, a container image's
+    layer), else ``$XDG_CACHE_HOME/towcable``, else ``~/.cache/towcable``.
+    """
+    configured = os.environ.get("TOWCABLE_CACHE_DIR")
+    if configured:
+        return Path(configured)
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "towcable"
 
 
 def write_atomically(path, write, suffix: str | None = None) -> None:
