@@ -5,8 +5,8 @@ from scipy.integrate import solve_ivp
 
 from towcable_env.env import CableRendezvousEnv
 from towcable_env.gusts import Gust, GustSchedule, wind_and_rate
-from towcable_env.integrator import rk4_step_batch
-from towcable_env.model import CONTROL_BOUNDS, DEFAULT_PARAMS, INITIAL_STATE, state_derivative, tip_position
+from towcable_env.integrator import MAX_RK4_STEP, rk4_step_batch, rk4_substeps
+from towcable_env.model import CONTROL_BOUNDS, DEFAULT_PARAMS, INITIAL_STATE, STATE_SCALE, state_derivative, tip_position
 
 
 def reference_trajectory(initial_state, controls, schedule, period):
@@ -29,13 +29,15 @@ def reference_trajectory(initial_state, controls, schedule, period):
     return np.array(states)
 
 
-def test_env_episode_agrees_with_solve_ivp():
+@pytest.mark.parametrize("period", [0.05, 0.1, 0.5, 1.0])
+def test_env_episode_agrees_with_solve_ivp(period):
+    """30 s of random actions held ``period`` each, through gusts, within 1e-3 m of the tip at every step."""
     rng = np.random.default_rng(3)
-    steps = 300  # 30 s
+    steps = round(30.0 / period)
     actions = np.clip(rng.normal(0.0, 0.3, (steps, 3)), -1, 1)
     # The paper's gusts and one whose edges fall inside a step.
     schedule = GustSchedule((*GustSchedule.paper().gusts, Gust((1.0, 2.0), 20.537, 4.21)))
-    env = CableRendezvousEnv(gusts="none")
+    env = CableRendezvousEnv(gusts="none", control_period=period)
     env.reset(seed=0, options={"gusts": schedule})
     tips = []
     for action in actions:
@@ -43,7 +45,7 @@ def test_env_episode_agrees_with_solve_ivp():
         assert not terminated
         tips.append(info["tip_position"])
     controls = actions.astype(np.float32).astype(float) * CONTROL_BOUNDS
-    reference = reference_trajectory(INITIAL_STATE, controls, schedule, 0.1)
+    reference = reference_trajectory(INITIAL_STATE, controls, schedule, period)
     error = np.linalg.norm(np.array(tips) - tip_position(reference[1:]), axis=1)
     assert error.max() < 1e-3
     assert np.linalg.norm(reference[-1, :2] - reference[0, :2]) > 1000  # it went somewhere
@@ -61,3 +63,23 @@ def test_stable_and_accurate_where_the_cable_is_shortest_and_longest(length, spe
     reference = solve_ivp(lambda t, s: state_derivative(s, np.zeros(3)), (0, 60), start,
                           method="DOP853", rtol=1e-11, atol=1e-11).y[:, -1]
     assert np.linalg.norm(tip_position(state[0]) - tip_position(reference)) < 0.05
+
+
+def test_substeps_keep_every_rk4_step_within_the_checked_size():
+    assert [rk4_substeps(p) for p in (0.005, 0.05, 0.1, 0.15, 0.5, 1.0)] == [2, 2, 2, 3, 10, 20]
+    assert all(p / rk4_substeps(p) <= MAX_RK4_STEP + 1e-12 for p in np.linspace(0.005, 1.0, 200))
+
+
+def test_a_held_action_at_one_second_flies_as_at_a_twentieth():
+    """The constant action that ran the link rate to 5 rad/s at 2 RK4 steps per second: now the same flight."""
+    action = np.array([0.5, -0.3, 0.8], dtype=np.float32)
+    ends = []
+    for period in (0.05, 1.0):
+        env = CableRendezvousEnv(gusts="none", control_period=period)
+        env.reset(seed=0)
+        for _ in range(round(10.0 / period)):
+            _, _, terminated, _, info = env.step(action)
+            assert not terminated
+        ends.append(env.unwrapped.state)
+    # RK4 steps of 0.05 s against 0.025 s: 1.6e-6 of a scale reached (two steps of 0.5 s: 0.043)
+    assert np.max(np.abs(ends[0] - ends[1]) / STATE_SCALE) < 1e-5

@@ -10,12 +10,12 @@ from __future__ import annotations
 import numpy as np
 
 from . import kernel
+from .integrator import rk4_substeps
 from .model import CABLE_LENGTH_RANGE, GROUND_HEIGHT, MAX_CLIMB_ACCELERATION, MIN_ALTITUDE
 from .observation import OBSERVATION_DIM
 from .scenario import EnvConfig, Scenario
 
 _REASON_NAMES = np.array(kernel.TERMINATION_REASONS, dtype=object)
-SUBSTEPS = 2  # RK4 steps per control period (see towcable_env.integrator)
 
 
 class EpisodeBatch:
@@ -23,6 +23,7 @@ class EpisodeBatch:
 
     def __init__(self, n: int, config: EnvConfig):
         self.config = config
+        self.substeps = rk4_substeps(config.control_period)  # RK4 steps of at most 0.05 s
         slots = config.gust_slots
         self.states = np.zeros((n, 10))
         self.tips = np.zeros((n, 4))
@@ -79,7 +80,7 @@ class EpisodeBatch:
         start_times = self.steps * period  # from the step count, so that time does not drift
         kernel.step_batch(
             self.states, self.tips, actions, start_times, self.targets, self.gust_rows, self.gust_codes,
-            self.params, period, SUBSTEPS, self.limits, self.weights, self.observations, self.rewards,
+            self.params, period, self.substeps, self.limits, self.weights, self.observations, self.rewards,
             self.reasons, self.successes, self.miss_distances, self.cost_increments, self.distances, self.winds,
         )
         self.steps += 1

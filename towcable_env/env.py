@@ -139,7 +139,8 @@ class CableRendezvousEnv(gym.Env):
       payload mass (0.8-1.2), both drag coefficients (0.8-1.2) and the air density
       (0.9-1.1).
     - `params`: a `CableParams` or a dict of its fields (paper Table 1 by default).
-    - `control_period`: 0.1 s, each action held that long (two RK4 steps).
+    - `control_period`: 0.1 s (0.005-1 s), each action held that long, integrated in RK4
+      steps of at most 0.05 s (two at 0.1 s).
     - `time_limit`: 60 s.
     - Reward weights (`towcable_env.reward.RewardWeights`): `cost_weight=1`,
       `shaping_weight=10`, `shaping_vertical_weight=2.5`, `gamma=0.999` (set it to

@@ -70,6 +70,16 @@ def _rk4_row(state, control, t, h, gust_rows, gust_codes, params, k1, k2, k3, k4
         state[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
 
 
+#: The longest RK4 step (s): stable and accurate to 1e-3 m over 30 s at the cable's shortest
+#: and longest (tests/test_integrator.py); longer control periods take more steps.
+MAX_RK4_STEP = 0.05
+
+
+def rk4_substeps(control_period: float) -> int:
+    """Equal RK4 steps per control period: at least two, none longer than :data:`MAX_RK4_STEP`."""
+    return max(2, math.ceil(control_period / MAX_RK4_STEP - 1e-9))
+
+
 @_jit
 def _integrate_row(state, control, start, period, substeps, gust_rows, gust_codes, params):
     """One row, each substep split at the gust edges inside it."""
