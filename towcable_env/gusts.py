@@ -21,6 +21,8 @@ import math
 
 import numpy as np
 
+from .validation import integer, real_number, real_pair
+
 GUST_SHAPES = ("half-sine", "full-sine", "one-minus-cosine")
 
 
@@ -80,14 +82,9 @@ class Gust:
     def __post_init__(self) -> None:
         if self.shape not in GUST_SHAPES:
             raise ValueError(f"gust shape must be one of {GUST_SHAPES}, got {self.shape!r}")
-        amplitude = tuple(float(a) for a in self.amplitude)
-        if len(amplitude) != 2 or not all(math.isfinite(a) for a in amplitude):
-            raise ValueError(f"gust amplitude must be two finite numbers (m/s), got {self.amplitude!r}")
-        object.__setattr__(self, "amplitude", amplitude)
-        if not (math.isfinite(self.onset) and self.onset >= 0):
-            raise ValueError(f"gust onset must be a finite time >= 0 s, got {self.onset!r}")
-        if not (math.isfinite(self.duration) and self.duration > 0):
-            raise ValueError(f"gust duration must be a finite time > 0 s, got {self.duration!r}")
+        object.__setattr__(self, "amplitude", real_pair(self.amplitude, "gust amplitude (m/s)", ordered=False))
+        object.__setattr__(self, "onset", real_number(self.onset, "gust onset (s)", minimum=0.0))
+        object.__setattr__(self, "duration", real_number(self.duration, "gust duration (s)", above=0.0))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -147,17 +144,22 @@ class GustSampler:
     shape: str = "half-sine"
 
     def __post_init__(self) -> None:
-        low, high = self.count_range
-        if not (0 <= low <= high):
-            raise ValueError(f"count_range must satisfy 0 <= low <= high, got {self.count_range!r}")
-        if any(not (math.isfinite(a) and a >= 0) for a in self.amplitude_max):
-            raise ValueError(f"amplitude_max must be finite and >= 0, got {self.amplitude_max!r}")
-        for name in ("onset_range", "duration_range"):
-            low_t, high_t = getattr(self, name)
-            if not (math.isfinite(low_t) and math.isfinite(high_t) and 0 <= low_t <= high_t):
-                raise ValueError(f"{name} must satisfy 0 <= low <= high (s), got {getattr(self, name)!r}")
-        if self.duration_range[0] <= 0:
+        try:
+            low, high = self.count_range
+        except (TypeError, ValueError):
+            raise ValueError(f"count_range must be a pair (low, high) of integers, got {self.count_range!r}") from None
+        low, high = integer(low, "count_range[0]", minimum=0), integer(high, "count_range[1]", minimum=0)
+        if low > high:
+            raise ValueError(f"count_range must have low <= high, got {self.count_range!r}")
+        object.__setattr__(self, "count_range", (low, high))
+        object.__setattr__(self, "amplitude_max",
+                           real_pair(self.amplitude_max, "amplitude_max (m/s, per component)", minimum=0.0,
+                                     ordered=False))
+        object.__setattr__(self, "onset_range", real_pair(self.onset_range, "onset_range (s)", minimum=0.0))
+        durations = real_pair(self.duration_range, "duration_range (s)", minimum=0.0)
+        if durations[0] <= 0:
             raise ValueError(f"duration_range must be > 0 s, got {self.duration_range!r}")
+        object.__setattr__(self, "duration_range", durations)
         if self.shape not in GUST_SHAPES:
             raise ValueError(f"gust shape must be one of {GUST_SHAPES}, got {self.shape!r}")
 

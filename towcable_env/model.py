@@ -28,6 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from .validation import real_number
+
 STATE_NAMES = ("x", "y", "theta1", "theta2", "l", "xd", "yd", "theta1d", "theta2d", "ld")
 CONTROL_NAMES = ("u1", "u2", "u3")
 STATE_DIM = 10
@@ -82,13 +84,11 @@ class CableParams:
         non_negative = {"air_density", "cable_drag_coefficient", "payload_drag_coefficient"}
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-                raise ValueError(f"CableParams.{field.name} must be a finite number, got {value!r}")
             if field.name in non_negative:
-                if value < 0:
-                    raise ValueError(f"CableParams.{field.name} must be >= 0, got {value!r}")
-            elif value <= 0:
-                raise ValueError(f"CableParams.{field.name} must be > 0, got {value!r}")
+                value = real_number(value, f"CableParams.{field.name}", minimum=0.0)
+            else:
+                value = real_number(value, f"CableParams.{field.name}", above=0.0)
+            object.__setattr__(self, field.name, value)
 
     @property
     def cable_mass_per_length(self) -> float:

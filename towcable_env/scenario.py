@@ -15,8 +15,12 @@ from typing import Any, Mapping
 import numpy as np
 
 from .gusts import Gust, GustSampler, GustSchedule
-from .model import DEFAULT_PARAMS, GROUND_HEIGHT, INITIAL_STATE, TARGET_POSITION, CableParams
+from .model import (CABLE_LENGTH_RANGE, DEFAULT_PARAMS, GROUND_HEIGHT, INITIAL_STATE, MIN_ALTITUDE, SPEED_RANGE,
+                    TARGET_POSITION, CableParams, tip_position)
+from .observation import (FEATURE_START, OBSERVATION_HIGH, OBSERVATION_LOW, OBSERVATION_NAMES,
+                          observation_from_state)
 from .reward import RewardWeights
+from .validation import real_number, real_pair
 
 GUST_MODES = ("random", "paper", "none")
 
@@ -28,8 +32,16 @@ PHYSICS_RANGES = {"payload_mass_scale": (0.8, 1.2), "drag_scale": (0.8, 1.2), "a
 RESET_OPTIONS = ("initial_state", "target", "gusts")
 
 
+#: Where each randomized quantity may lie at all (the model's operational limits).
+RANGE_LIMITS = {
+    "randomize_target": {"x": (-20000.0, 20000.0)},
+    "randomize_initial_state": {"speed": SPEED_RANGE, "length": CABLE_LENGTH_RANGE, "theta": (-1.5, 1.5)},
+    "randomize_physics": {key: (1e-3, 1e3) for key in PHYSICS_RANGES},
+}
+
+
 def _ranges(name: str, value: Any, defaults: Mapping[str, tuple[float, float]]) -> dict | None:
-    """``False``/``None`` -> off, ``True`` -> the defaults, a dict -> the defaults updated."""
+    """``False``/``None`` -> off, ``True`` -> the defaults, a dict -> the defaults updated (each range checked)."""
     if value is None or value is False:
         return None
     if value is True:
@@ -41,11 +53,61 @@ def _ranges(name: str, value: Any, defaults: Mapping[str, tuple[float, float]]) 
         raise ValueError(f"{name} has unknown keys {sorted(unknown)}; allowed: {sorted(defaults)}")
     ranges = dict(defaults)
     for key, pair in value.items():
-        low, high = (float(v) for v in pair)
-        if not (math.isfinite(low) and math.isfinite(high) and low <= high):
-            raise ValueError(f"{name}[{key!r}] must be a finite (low, high) with low <= high, got {pair!r}")
-        ranges[key] = (low, high)
+        low, high = RANGE_LIMITS[name][key]
+        ranges[key] = real_pair(pair, f"{name}[{key!r}]", minimum=low, maximum=high)
     return ranges
+
+
+def _known_fields(name: str, values: Mapping, cls) -> dict:
+    """``values`` if every key is a field of the dataclass ``cls``, else ``ValueError`` listing the allowed ones."""
+    allowed = [field.name for field in dataclasses.fields(cls)]
+    unknown = sorted(set(values) - set(allowed))
+    if unknown:
+        raise ValueError(f"{name} has unknown keys {unknown}; allowed: {allowed}")
+    return dict(values)
+
+
+def check_initial_state(state, target, params: CableParams) -> np.ndarray:
+    """A reset's initial state (10 SI values), or ``ValueError`` naming what is outside the model's envelope.
+
+    The upper link within ``CABLE_LENGTH_RANGE``, the aircraft at least ``MIN_ALTITUDE`` above
+    the ground and its speed within ``SPEED_RANGE``, the tip above the ground, and the
+    observation of it (with ``target``) inside the observation space.
+    """
+    state = np.asarray(state, dtype=float)
+    if state.shape != (10,) or not np.all(np.isfinite(state)):
+        raise ValueError(f"options['initial_state'] must be 10 finite numbers (docs/model.md's state), got {state!r}")
+    low, high = CABLE_LENGTH_RANGE
+    if not low <= state[4] <= high:
+        raise ValueError(f"options['initial_state']: the upper link (entry 4) must be within [{low:g}, {high:g}] m, "
+                         f"got {state[4]!r}")
+    if state[1] - GROUND_HEIGHT < MIN_ALTITUDE:
+        raise ValueError(f"options['initial_state']: the aircraft (entry 1, y = {state[1]:g} m) must fly at least "
+                         f"{MIN_ALTITUDE:g} m above the ground at y = {GROUND_HEIGHT:g} m")
+    speed = math.hypot(state[5], state[6])
+    if not SPEED_RANGE[0] <= speed <= SPEED_RANGE[1]:
+        raise ValueError(f"options['initial_state']: the aircraft's speed (entries 5-6) must be within "
+                         f"[{SPEED_RANGE[0]:g}, {SPEED_RANGE[1]:g}] m/s, got {speed:g}")
+    if tip_position(state, params)[1] <= GROUND_HEIGHT:
+        raise ValueError("options['initial_state']: the tip must start above the ground")
+    observation = observation_from_state(state, 0.0, target, params)[:FEATURE_START]
+    outside = np.flatnonzero((observation < OBSERVATION_LOW[:FEATURE_START]) | (observation > OBSERVATION_HIGH[:FEATURE_START]))
+    if outside.size:
+        names = [OBSERVATION_NAMES[i] for i in outside]
+        raise ValueError(f"options['initial_state'] (with the target) is outside the observation space in {names}: "
+                         f"bounds {OBSERVATION_LOW[outside].tolist()} to {OBSERVATION_HIGH[outside].tolist()}, "
+                         f"got {observation[outside].tolist()}")
+    return state
+
+
+def check_target(target) -> np.ndarray:
+    """A reset's target ``(x, y)``: finite and on the ground (``y = GROUND_HEIGHT``)."""
+    target = np.asarray(target, dtype=float)
+    if target.shape != (2,) or not np.all(np.isfinite(target)):
+        raise ValueError(f"options['target'] must be 2 finite numbers (x, y) in m, got {target!r}")
+    if abs(target[1] - GROUND_HEIGHT) > 1e-6:
+        raise ValueError(f"options['target'] must lie on the ground, y = {GROUND_HEIGHT:g} m, got y = {target[1]:g}")
+    return target
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,23 +140,19 @@ class EnvConfig:
         if sampler is None:
             sampler = GustSampler()
         elif isinstance(sampler, Mapping):
-            sampler = GustSampler(**sampler)
+            sampler = GustSampler(**_known_fields("gust_sampler", sampler, GustSampler))
         elif not isinstance(sampler, GustSampler):
             raise ValueError(f"gust_sampler must be a GustSampler or a dict of its fields, got {sampler!r}")
         if "gust_shape" in kwargs:
             sampler = dataclasses.replace(sampler, shape=kwargs["gust_shape"])
-        capture_radius = float(kwargs.get("capture_radius", 5.0))
-        if not (math.isfinite(capture_radius) and capture_radius > 0):
-            raise ValueError(f"capture_radius must be a finite distance > 0 m, got {capture_radius!r}")
-        control_period = float(kwargs.get("control_period", 0.1))
-        if not (math.isfinite(control_period) and 0.005 <= control_period <= 1.0):
-            raise ValueError(f"control_period must be within [0.005, 1.0] s, got {control_period!r}")
-        time_limit = float(kwargs.get("time_limit", 60.0))
-        if not (math.isfinite(time_limit) and control_period <= time_limit <= 600.0):
-            raise ValueError(f"time_limit must be within [control_period, 600] s, got {time_limit!r}")
+        capture_radius = real_number(kwargs.get("capture_radius", 5.0), "capture_radius (m)", above=0.0)
+        control_period = real_number(kwargs.get("control_period", 0.1), "control_period (s)", minimum=0.005,
+                                     maximum=1.0)
+        time_limit = real_number(kwargs.get("time_limit", 60.0), "time_limit (s, at least control_period)",
+                                 minimum=control_period, maximum=600.0)
         params = kwargs.get("params", DEFAULT_PARAMS)
         if isinstance(params, Mapping):
-            params = CableParams(**params)
+            params = CableParams(**_known_fields("params", params, CableParams))
         elif not isinstance(params, CableParams):
             raise ValueError(f"params must be a CableParams or a dict of its fields, got {params!r}")
         weights = RewardWeights(**{k: kwargs[k] for k in RewardWeights.__dataclass_fields__ if k in kwargs})
@@ -147,13 +205,6 @@ def _gust_schedule(value: Any, shape: str) -> GustSchedule:
     raise ValueError(f"options['gusts'] must be a GustSchedule, 'paper', 'none' or a list of gusts, got {value!r}")
 
 
-def _vector_option(options: Mapping, name: str, size: int) -> np.ndarray:
-    value = np.asarray(options[name], dtype=float)
-    if value.shape != (size,) or not np.all(np.isfinite(value)):
-        raise ValueError(f"options[{name!r}] must be {size} finite numbers, got {options[name]!r}")
-    return value.copy()
-
-
 def sample_scenario(rng: np.random.Generator, config: EnvConfig, options: Mapping | None = None) -> Scenario:
     """Draw one episode's scenario; ``options`` (reset's) fix any of its parts exactly.
 
@@ -174,14 +225,14 @@ def sample_scenario(rng: np.random.Generator, config: EnvConfig, options: Mappin
         gusts = _gust_schedule(config.gusts, config.gust_sampler.shape)
 
     if "target" in options:
-        target = _vector_option(options, "target", 2)
+        target = check_target(options["target"])
     elif config.randomize_target:
         target = np.array([rng.uniform(*config.randomize_target["x"]), GROUND_HEIGHT])
     else:
         target = TARGET_POSITION.copy()
 
     if "initial_state" in options:
-        initial_state = _vector_option(options, "initial_state", 10)
+        initial_state = check_initial_state(options["initial_state"], target, config.params)
     else:
         initial_state = INITIAL_STATE.copy()
         if config.randomize_initial_state:
