@@ -2,8 +2,8 @@
 
 The agent's action ``a`` in [-1, 1]^3 is a correction to the LQR tracker's:
 the environment receives ``clip(lqr(obs) + scale * a, -1, 1)``. The tracker is
-built from the pseudospectral optimum, solved once and cached as ``.npz``
-(:meth:`RendezvousSolution.save`, no pickles) at :data:`SOLUTION_PATH`.
+built from the pseudospectral optimum, shipped as ``.npz`` (:meth:`RendezvousSolution.save`,
+no pickles) at :data:`SOLUTION_PATH`, or solved once and kept in the user cache.
 
 * :class:`ResidualActionWrapper`: the ``gymnasium.ActionWrapper`` for a single env
   (the zoo-style ``env_wrapper: agents.residual.ResidualActionWrapper``);
@@ -40,18 +40,18 @@ def solution_path(safety_margin: float = DEFAULT_MARGIN) -> Path:
 
 
 def load_solution(safety_margin: float = DEFAULT_MARGIN, solve_if_missing: bool = True):
-    """The optimum solved with ``safety_margin`` (m), from its cache file, solved (3-20 s) and cached if absent."""
-    from baselines.pseudospectral import RendezvousSolution, solve_rendezvous
+    """The optimum solved with ``safety_margin`` (m): the shipped file where there is one, else the user
+    cache's (:func:`baselines.optimum_cache.nominal_optimum`: solved in 2-20 s and kept there, atomically;
+    never written into the package)."""
+    from baselines.optimum_cache import nominal_optimum
+    from baselines.pseudospectral import RendezvousSolution
 
     path = solution_path(safety_margin)
     if path.exists():
         return RendezvousSolution.load(path)
     if not solve_if_missing:
         raise FileNotFoundError(f"no pseudospectral solution at {path}")
-    solution = solve_rendezvous(final_time_guesses=(35.0,), progress=False, safety_margin=float(safety_margin))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    solution.save(path)
-    return solution
+    return nominal_optimum(safety_margin=float(safety_margin))
 
 
 _LQR_CACHE: dict = {}

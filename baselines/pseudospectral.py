@@ -27,6 +27,7 @@ import math
 import multiprocessing
 import os
 import time
+import zipfile
 from collections.abc import Sequence
 from typing import Any
 
@@ -283,19 +284,46 @@ class RendezvousSolution:
 
     @classmethod
     def load(cls, path) -> "RendezvousSolution":
-        """Read a file :meth:`save` wrote (files from before segments and initial times: one segment from 0 s)."""
-        with np.load(path, allow_pickle=False) as data:
+        """Read a file :meth:`save` wrote (files from before segments and initial times: one segment from 0 s).
+
+        Anything else (not an ``.npz``, truncated, another program's arrays, wrong shapes,
+        non-finite values) raises ``ValueError`` naming the file.
+        """
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                contents = {name: data[name] for name in data.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
+            raise ValueError(f"{path} is not a rendezvous solution file (.npz): {error}") from None
+        required = (*cls._ARRAYS, *cls._FLOATS, "constraints", "stages", "starts", "params")
+        missing = [name for name in required if name not in contents]
+        if missing:
+            raise ValueError(f"{path} is not a rendezvous solution file: it lacks {missing}")
+        try:
+            n = contents["nodes"].shape[0]
+            shapes = {"nodes": (n,), "times": (n,), "states": (n, model.STATE_DIM),
+                      "controls": (n, model.CONTROL_DIM), "target": (2,), "initial_state": (model.STATE_DIM,)}
+            for name, shape in shapes.items():
+                if contents[name].shape != shape or not np.all(np.isfinite(contents[name])):
+                    raise ValueError(f"{name} must be {shape} finite numbers, got shape {contents[name].shape}")
+            floats = {name: float(contents[name]) for name in cls._FLOATS}
+            if not all(math.isfinite(value) for value in floats.values()):
+                raise ValueError(f"{list(cls._FLOATS)} must be finite, got {floats}")
+            segment_starts = contents.get("segment_starts", np.array([0]))
+            if segment_starts.ndim != 1 or segment_starts[0] != 0 or np.any(np.diff(segment_starts) < 2) \
+                    or segment_starts[-1] > n - 2:
+                raise ValueError(f"segment_starts must index each segment's first node, got {segment_starts}")
             return cls(
-                **{name: data[name] for name in cls._ARRAYS},
-                **{name: float(data[name]) for name in cls._FLOATS},
-                constraints=str(data["constraints"]),
-                stages=[json.loads(text) for text in data["stages"]],
-                starts=[json.loads(text) for text in data["starts"]],
-                params=model.CableParams(**json.loads(str(data["params"]))),
-                initial_time=float(data["initial_time"]) if "initial_time" in data else 0.0,
-                segment_starts=data["segment_starts"] if "segment_starts" in data else np.array([0]),
-                wind=_gusts_from_json(str(data["wind"])) if "wind" in data else None,
+                **{name: contents[name] for name in cls._ARRAYS}, **floats,
+                constraints=str(contents["constraints"]),
+                stages=[json.loads(text) for text in contents["stages"]],
+                starts=[json.loads(text) for text in contents["starts"]],
+                params=model.CableParams(**json.loads(str(contents["params"]))),
+                initial_time=float(contents["initial_time"]) if "initial_time" in contents else 0.0,
+                segment_starts=segment_starts,
+                wind=_gusts_from_json(str(contents["wind"])) if "wind" in contents else None,
             )
+        except (TypeError, ValueError, KeyError, IndexError) as error:
+            raise ValueError(f"{path} is not a valid rendezvous solution: {error}") from None
 
 
 def _wind_rate(wind: GustSchedule, t: float, active_time: float) -> np.ndarray:

@@ -113,3 +113,21 @@ def test_problem_rejects_bad_arguments_and_reports_failures(problem):
     with pytest.raises(SolverError) as failure:
         far.solve(model.INITIAL_STATE, target=(100000.0, model.GROUND_HEIGHT))
     assert failure.value.status and failure.value.stage == 10
+
+
+def test_load_rejects_what_is_not_a_solution(tmp_path, solution):
+    solution.save(tmp_path / "good.npz")
+    data = (tmp_path / "good.npz").read_bytes()
+    (tmp_path / "truncated.npz").write_bytes(data[: len(data) // 2])
+    (tmp_path / "empty.npz").write_bytes(b"")
+    np.savez(tmp_path / "other.npz", weights=np.ones(3))
+    with np.load(tmp_path / "good.npz") as good:
+        arrays = dict(good)
+    np.savez(tmp_path / "nan.npz", **{**arrays, "states": np.full_like(arrays["states"], np.nan)})
+    np.savez(tmp_path / "shape.npz", **{**arrays, "controls": arrays["controls"][:, :2]})
+    for name, message in [("truncated", "not a rendezvous solution file"), ("empty", "not a rendezvous solution file"),
+                          ("other", r"lacks \['nodes'"), ("nan", "states must be"), ("shape", "controls must be"),
+                          ("missing", "not a rendezvous solution file")]:
+        with pytest.raises(ValueError, match=message) as error:
+            RendezvousSolution.load(tmp_path / f"{name}.npz")
+        assert f"{name}.npz" in str(error.value)
