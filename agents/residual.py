@@ -58,14 +58,14 @@ _LQR_CACHE: dict = {}
 
 
 def lqr_policy(safety_margin: float = DEFAULT_MARGIN, terminal_tip_weight: float = 0.0):
-    """The LQR tracker (:class:`baselines.policies.LQRPolicy`) on the cached optimum (built once per process).
+    """The LQR tracker (:class:`baselines.lqr.LQRPolicy`) on the cached optimum (built once per process).
 
     The optimum rides the pull-out bound; a larger ``safety_margin`` (e.g. 15 m) keeps the
     aircraft above it under gusts, at the price of a slightly later touchdown.
     ``terminal_tip_weight`` (:class:`baselines.lqr.LQRTracker`) aims the tracker at the
     target with the tip rather than at the nominal state.
     """
-    from baselines.policies import LQRPolicy
+    from baselines.lqr import LQRPolicy
 
     key = (float(safety_margin), float(terminal_tip_weight))
     if key not in _LQR_CACHE:

@@ -50,11 +50,12 @@ import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from baselines import lgl
+from baselines.policies import BaselinePolicy
 from baselines.pseudospectral import RendezvousSolution
 from baselines.transcription import nondimensional_dynamics
 from towcable_env import model
 
-__all__ = ["LQRTracker", "RiccatiError", "MODES", "DEFAULT_Q", "DEFAULT_R"]
+__all__ = ["LQRTracker", "LQRPolicy", "RiccatiError", "MODES", "DEFAULT_Q", "DEFAULT_R"]
 
 MODES = ("finite-horizon", "frozen-time")
 #: The paper's weights, in docs/model.md's non-dimensional units.
@@ -339,3 +340,37 @@ class LQRTracker:
     def __repr__(self) -> str:
         return (f"LQRTracker(mode={self.mode!r}, final_time={self.final_time:.3f} s, "
                 f"nodes={self.solution.nodes.size}, gains at {self.times.size} times)")
+
+
+class LQRPolicy(BaselinePolicy):
+    """The optimum's control plus LQR feedback on the deviation from the nominal state.
+
+    ``u = u_nom - K(t) (x - x_nom(t))`` (non-dimensional, :class:`~baselines.lqr.LQRTracker`),
+    the nominal part read as in :class:`OpenLoopPolicy`, the feedback at the
+    observation's time; saturated at the control bounds.
+
+    ``solution_or_tracker``: a :class:`~baselines.pseudospectral.RendezvousSolution`
+    (a tracker is built from it with ``tracker_options``: ``Q``, ``R``, ``mode``,
+    ``grid_step``, ``rtol``) or a ready :class:`~baselines.lqr.LQRTracker` (then no
+    ``tracker_options``).
+    """
+
+    def __init__(self, solution_or_tracker, control_period: float = 0.1, nominal: str = "average",
+                 **tracker_options):
+        if isinstance(solution_or_tracker, LQRTracker):
+            if tracker_options:
+                raise ValueError(f"tracker options {sorted(tracker_options)} apply only when a solution is given, "
+                                 "not a ready LQRTracker")
+            tracker = solution_or_tracker
+        else:
+            tracker = LQRTracker(solution_or_tracker, **tracker_options)
+        super().__init__(tracker.solution, control_period, nominal)
+        self.tracker = tracker
+
+    def control(self, state, t):
+        return self.tracker.control(state, t, nominal_control=self.nominal_control(t))
+
+    def __repr__(self) -> str:
+        return (f"LQRPolicy(mode={self.tracker.mode!r}, final_time={self.solution.final_time:.3f} s, "
+                f"nodes={self.solution.nodes.size}, control_period={self.control_period:g}, "
+                f"nominal={self.nominal!r})")

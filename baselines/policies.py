@@ -8,8 +8,8 @@ observation (17,) gives one action (3,); a batch (n, 17) gives (n, 3), as SB3's
 ``predict`` does, so the same evaluation loop serves both baselines and agents.
 
 * :class:`OpenLoopPolicy`: the optimum's control, replayed by time.
-* :class:`LQRPolicy`: the optimum's control plus LQR feedback
-  (:class:`baselines.lqr.LQRTracker`) on the deviation from the nominal state.
+* :class:`baselines.lqr.LQRPolicy` (beside its tracker): the optimum's control plus LQR
+  feedback on the deviation from the nominal state.
 
 The environment holds each action for its control period (a zero-order hold),
 so by default the nominal control is the average of ``u_nom`` over
@@ -31,7 +31,7 @@ import numpy as np
 from towcable_env import model
 from towcable_env.observation import checked_observations, state_from_observation
 
-__all__ = ["BaselinePolicy", "OpenLoopPolicy", "LQRPolicy", "NOMINAL_SAMPLINGS", "held_control"]
+__all__ = ["BaselinePolicy", "OpenLoopPolicy", "NOMINAL_SAMPLINGS", "held_control"]
 
 #: How the nominal control is read over one held control period.
 NOMINAL_SAMPLINGS = ("average", "point")
@@ -119,39 +119,3 @@ class OpenLoopPolicy(BaselinePolicy):
     def __repr__(self) -> str:
         return (f"OpenLoopPolicy(final_time={self.solution.final_time:.3f} s, nodes={self.solution.nodes.size}, "
                 f"control_period={self.control_period:g}, nominal={self.nominal!r})")
-
-
-class LQRPolicy(BaselinePolicy):
-    """The optimum's control plus LQR feedback on the deviation from the nominal state.
-
-    ``u = u_nom - K(t) (x - x_nom(t))`` (non-dimensional, :class:`~baselines.lqr.LQRTracker`),
-    the nominal part read as in :class:`OpenLoopPolicy`, the feedback at the
-    observation's time; saturated at the control bounds.
-
-    ``solution_or_tracker``: a :class:`~baselines.pseudospectral.RendezvousSolution`
-    (a tracker is built from it with ``tracker_options``: ``Q``, ``R``, ``mode``,
-    ``grid_step``, ``rtol``) or a ready :class:`~baselines.lqr.LQRTracker` (then no
-    ``tracker_options``).
-    """
-
-    def __init__(self, solution_or_tracker, control_period: float = 0.1, nominal: str = "average",
-                 **tracker_options):
-        from baselines.lqr import LQRTracker
-
-        if isinstance(solution_or_tracker, LQRTracker):
-            if tracker_options:
-                raise ValueError(f"tracker options {sorted(tracker_options)} apply only when a solution is given, "
-                                 "not a ready LQRTracker")
-            tracker = solution_or_tracker
-        else:
-            tracker = LQRTracker(solution_or_tracker, **tracker_options)
-        super().__init__(tracker.solution, control_period, nominal)
-        self.tracker = tracker
-
-    def control(self, state, t):
-        return self.tracker.control(state, t, nominal_control=self.nominal_control(t))
-
-    def __repr__(self) -> str:
-        return (f"LQRPolicy(mode={self.tracker.mode!r}, final_time={self.solution.final_time:.3f} s, "
-                f"nodes={self.solution.nodes.size}, control_period={self.control_period:g}, "
-                f"nominal={self.nominal!r})")

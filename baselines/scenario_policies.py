@@ -1,6 +1,6 @@
 """The open-loop optimum and the LQR tracker for any episode: each about its own nominal optimum.
 
-:class:`baselines.policies.OpenLoopPolicy` and :class:`~baselines.policies.LQRPolicy`
+:class:`baselines.policies.OpenLoopPolicy` and :class:`~baselines.lqr.LQRPolicy`
 fly one given solution, so they fly one start to one target. :class:`ScenarioPolicy`
 reads an episode's start and target from its first observation, takes the calm-air
 optimum from there (:func:`baselines.optimum_cache.nominal_optimum`: solved once, kept
@@ -54,7 +54,8 @@ class ScenarioPolicy(EpisodicPolicy):
         super().__init__(control_period)
 
     def start(self, state, time, target):
-        from baselines.policies import LQRPolicy, OpenLoopPolicy
+        from baselines.lqr import LQRPolicy
+        from baselines.policies import OpenLoopPolicy
 
         if time > 1e-9:
             raise ValueError(f"{type(self).__name__} starts at an episode's first observation (time 0), got {time:g} s")

@@ -4,7 +4,7 @@ import os
 import numpy as np
 import pytest
 
-from towcable_env.cli import build_parser, main
+from towcable.cli import build_parser, main
 
 COARSE = ["--nodes", "30", "50", "--guesses", "35"]
 

@@ -7,7 +7,7 @@ import pytest
 from agents.compare import (COLUMNS, EPISODE_COLUMNS, PAIRED_COLUMNS, EpisodeResults, compare, default_policies,
                             paired_comparisons, resolve_reference, run_episodes)
 from agents.statistics import mcnemar_exact
-from towcable_env import cli
+from towcable import cli
 
 
 def _read_csv(path):

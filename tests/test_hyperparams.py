@@ -132,7 +132,7 @@ def test_a_run_that_fails_after_validation_leaves_no_empty_run_dir(tmp_path, mon
 
 
 def test_cli_reports_a_bad_file_in_one_line(tmp_path, capsys):
-    from towcable_env.cli import main
+    from towcable.cli import main
 
     path = write_yaml(tmp_path, block_changes={"batch_size": "256"})
     assert main(["train", "--algo", "ppo", "--hyperparams", str(path), "--log-dir", str(tmp_path / "runs")]) == 2

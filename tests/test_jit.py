@@ -3,7 +3,8 @@ import warnings
 
 import pytest
 
-from towcable_env import cli, jit
+from towcable import cli
+from towcable_env import jit
 
 
 def test_kernel_cache_is_keyed_by_the_kernel_sources_only(tmp_path, monkeypatch):

@@ -12,7 +12,8 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import towcable_env  # noqa: F401  (registers the ids)
-from baselines.policies import BaselinePolicy, LQRPolicy, OpenLoopPolicy
+from baselines.lqr import LQRPolicy
+from baselines.policies import BaselinePolicy, OpenLoopPolicy
 from towcable_env import model
 from towcable_env.observation import OBSERVATION_DIM, observation_from_state
 

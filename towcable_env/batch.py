@@ -61,7 +61,7 @@ class EpisodeBatch:
             self.gust_rows[i] = 0.0
             self.gust_rows[i, : len(gust_codes)] = gust_rows
             self.gust_codes[i, : len(gust_codes)] = gust_codes
-            self.params[i] = scenario.params._vector
+            self.params[i] = scenario.params.as_vector()
         if not np.all(np.isfinite(self.states[rows])):
             raise ValueError(f"initial state must be finite, got {self.states[rows]}")
         self.steps[rows] = 0

@@ -11,7 +11,8 @@ edit elsewhere (the command line, the docs) does not.
 The directory is ``numba-<hash>`` in :func:`towcable_env.files.cache_root`
 (``TOWCABLE_CACHE_DIR`` overrides it). If it cannot be written (a cache made by
 another user, a read-only home), the kernels compile in memory in every process,
-with one warning, never an exception. ``towcable warmup`` compiles them ahead.
+with one warning, never an exception. ``towcable warmup`` compiles them ahead
+(it steps a one-row vector env).
 """
 from __future__ import annotations
 
@@ -92,19 +93,3 @@ def with_callees(function, **callees):
     compiled; this lets a pure function of another module be compiled as written there.
     """
     return type(function)(function.__code__, {**function.__globals__, **callees})
-
-
-def warmup() -> float:
-    """Compile (or load from the cache) every kernel by stepping a one-row vector env; returns the seconds."""
-    import time
-
-    import numpy as np
-
-    from .vector_env import CableRendezvousVectorEnv
-
-    started = time.perf_counter()
-    envs = CableRendezvousVectorEnv(num_envs=1)
-    envs.reset(seed=0)
-    envs.step(np.zeros((1, 3), dtype=np.float32))
-    envs.close()
-    return time.perf_counter() - started

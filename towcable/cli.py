@@ -36,7 +36,7 @@ def demo(args) -> int:
     import numpy as np
 
     import towcable_env  # noqa: F401
-    from baselines.policies import LQRPolicy
+    from baselines.lqr import LQRPolicy
     from baselines.pseudospectral import solve_rendezvous
 
     print(f"solving the rendezvous optimum (final-time guess {args.guess:g} s, N = {args.nodes}) ...")
@@ -107,7 +107,8 @@ def solve(args) -> int:
 
 def track(args) -> int:
     from baselines.experiment import PAPER, fly, nominal_flight, plot_paper_figures
-    from baselines.policies import LQRPolicy, OpenLoopPolicy
+    from baselines.lqr import LQRPolicy
+    from baselines.policies import OpenLoopPolicy
 
     solution = _load_or_solve(args)
     print(f"optimum: t_f = {solution.final_time:.3f} s, J = {solution.cost:.7f} ({solution.constraints})")
@@ -159,10 +160,19 @@ def nonnegative_int(text: str) -> int:
 
 
 def warmup(args) -> int:
+    """Compile (or load from the cache) every kernel by stepping a one-row vector env."""
+    import numpy as np
+
     from towcable_env import jit
+    from towcable_env.vector_env import CableRendezvousVectorEnv
 
     usable = jit.cache_is_usable()
-    seconds = jit.warmup()
+    started = time.perf_counter()
+    envs = CableRendezvousVectorEnv(num_envs=1)
+    envs.reset(seed=0)
+    envs.step(np.zeros((1, 3), dtype=np.float32))
+    envs.close()
+    seconds = time.perf_counter() - started
     where = f"cached in {jit.CACHE_DIRECTORY}" if usable else f"not cached: {jit.CACHE_DIRECTORY} cannot be written"
     print(f"kernels ready in {seconds:.1f} s, {where}")
     return 0

@@ -1,0 +1,6 @@
+"""``python -m towcable ...`` is ``towcable ...``."""
+import sys
+
+from towcable.cli import main
+
+sys.exit(main())
