@@ -4,7 +4,7 @@ The vector environment spends most of its time on the four sines and cosines of
 every evaluation of the equations; libm's are function calls, which stop LLVM's
 loop vectorizer. This is Cephes' ``sin``/``cos`` (S. L. Moshier): reduction by
 pi/2 in three parts (Cody and Waite), then minimax polynomials on
-[-pi/4, pi/4]; branch-free, so it vectorizes. Within 2 ulp of libm for
+[-pi/4, pi/4]; branch-free, so it vectorizes. Within 1 ulp of libm for
 ``|x| < 1e5`` (tests/test_sincos.py); the environment's angles stay within 4 pi.
 """
 from __future__ import annotations
