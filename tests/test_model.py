@@ -307,8 +307,9 @@ def test_energy_conserved_without_air(control, wind_rate):
     swing = energy[0] - _energy_aircraft_frame(rest, params, frame_acceleration)
     assert swing > 1e3  # a non-trivial swing (J)
     drift = np.abs(energy - energy[0]).max()
-    assert drift / abs(energy[0]) < 1e-8
-    assert drift / swing < 1e-8, f"energy drift {drift:.3e} J of swing energy {swing:.3e} J"
+    # Reached: 3.4e-12 of the total, 7.2e-11 of the swing (DOP853 at rtol 1e-12).
+    assert drift / abs(energy[0]) < 2e-11
+    assert drift / swing < 5e-10, f"energy drift {drift:.3e} J of swing energy {swing:.3e} J"
     # The motion is a real swing, not a rest state.
     assert np.ptp(states[:, 2]) > 0.2 and np.ptp(states[:, 3]) > 0.2
     # l and ld stay fixed.

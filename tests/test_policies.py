@@ -37,11 +37,10 @@ def nominal_observation(solution, t):
 def test_replayed_optimum_touches_down_on_the_target_and_period_averaging_beats_sampling(solution):
     info = fly(OpenLoopPolicy(solution), "none")
     assert info["termination_reason"] == "touchdown"
-    assert info["miss_distance"] < 2.0, info["miss_distance"]
-    # Not asserted: info["is_success"]. The optimum ends with the pull-out margin at
-    # its 100 m bound, and the environment checks the margin at the end of the
-    # touchdown step (the aircraft ~0.06 s further down, ~97 m here), not where the
-    # tip crosses the ground, so the replayed optimum reports no success.
+    assert info["miss_distance"] < 0.05, info["miss_distance"]  # 0.015 m reached
+    # A success: the optimum rides the pull-out bound 1 m above 100 m (its safety margin),
+    # and the environment judges the pull-out where the tip crosses the ground.
+    assert info["is_success"]
     assert abs(info["time"] - solution.final_time) <= 0.1 + 1e-9
     # Holding u(t) for each period instead of its period mean lands much farther off
     # (about 35 m on this mesh): the zero-order hold shifts the control by half a period.
@@ -67,7 +66,7 @@ def test_lqr_lands_closer_than_open_loop_under_the_paper_gusts(solution, tracker
         assert info["termination_reason"] == "touchdown"
     assert open_loop["miss_distance"] > 3.0  # the gusts matter
     assert finite["miss_distance"] < 0.5 * open_loop["miss_distance"]
-    assert finite["miss_distance"] < 2.0
+    assert finite["miss_distance"] < 1.0  # 0.53 m reached (this coarse N = 50 optimum)
     assert frozen["miss_distance"] < 1.5 * open_loop["miss_distance"]
 
 

@@ -92,9 +92,10 @@ def test_cost_is_the_time_term_plus_the_quadrature_of_the_effort(coarse):
 def test_refined_solution_passes_the_papers_reintegration_check(refined):
     assert [stage["node_count"] for stage in refined.stages] == [30, 50]
     check = refined.verify()
-    # The paper: LGL solution and re-integrated controls differ by at most 1.04 %.
-    assert check["max_error_percent"] < 1.04
-    assert check["tip_miss"] < 1.0
+    # The paper: LGL solution and re-integrated controls differ by at most 1.04 %; here
+    # 0.44 % and a tip 4e-4 m off at N = 50.
+    assert check["max_error_percent"] < 0.6
+    assert check["tip_miss"] < 1e-3
     assert set(check["error_percent"]) == set(model.STATE_NAMES)
     np.testing.assert_allclose(check["states"][0], model.INITIAL_STATE)
 
