@@ -1,5 +1,6 @@
 """agents: the SB3 VecEnv adapter, residual wrapper, training from the YAML files, loading models."""
 import shutil
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -116,7 +117,7 @@ def test_train_residual_yaml_saves_a_self_contained_residual(tmp_path):
 def test_checkpoints_are_self_contained(tmp_path):
     import yaml
 
-    data = yaml.safe_load(open("agents/hyperparams/ppo_residual.yml"))
+    data = yaml.safe_load((Path(__file__).resolve().parents[1] / "agents" / "hyperparams" / "ppo_residual.yml").read_text())
     data["towcable"] = {"eval_freq": 0, "checkpoint_freq": 128}
     (tmp_path / "h.yml").write_text(yaml.safe_dump(data))
     train("ppo", seed=3, n_timesteps=256, hyperparams_path=tmp_path / "h.yml", log_dir=tmp_path, progress_bar=False,
