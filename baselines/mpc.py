@@ -37,7 +37,6 @@ from baselines.optimum_cache import nominal_optimum
 from baselines.policies import held_control
 from baselines.pseudospectral import DEFAULT_SAFETY_MARGIN, RendezvousProblem, RendezvousSolution, SolverError
 from baselines.scenario_policies import snap_to_default_start
-from towcable_env import model
 
 __all__ = ["NMPCPolicy", "NMPCController", "COLD_FINAL_TIME_GUESSES"]
 
