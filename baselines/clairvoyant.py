@@ -62,7 +62,7 @@ def clairvoyant_optimum(scenario: Scenario, *, node_count: int = DEFAULT_NODE_CO
         raise ValueError(f"node_count must be an integer >= 3, got {node_count!r}")
     key = solution_key("clairvoyant", initial_state=scenario.initial_state, target=scenario.target,
                        gusts=scenario.gusts, params=scenario.params, node_count=int(node_count),
-                       safety_margin=float(safety_margin))
+                       safety_margin=float(safety_margin), nominal="best of three")
     if cache:
         solution = cached_solution(key)
         if solution is not None:

@@ -87,27 +87,44 @@ def nominal_optimum(initial_state=model.INITIAL_STATE, target=model.TARGET_POSIT
                     safety_margin: float = DEFAULT_SAFETY_MARGIN) -> RendezvousSolution:
     """The calm-air optimum from ``initial_state`` (at 0 s) to ``target``, solved once and kept.
 
-    Continuation N = 30 -> 90 from a 35 s guess, and from 25, 30, 40, 45 s if that fails;
-    raises :class:`~baselines.pseudospectral.SolverError` if every start fails.
+    The default start and target: continuation N = 30 -> 90 from a 35 s guess (the shipped
+    optimum), from 25, 30, 40, 45 s if that fails. Any other start: the best of three starts,
+    N = 90 warm from the default optimum, the continuation warm from it, and the 35 s
+    zero-control continuation. A cold start alone lands in poor local optima for some
+    starts (seed 2026 of the random starts: J 3.252, the upper link reeled in to its 10 m
+    bound, against 3.061 from the default optimum). Raises
+    :class:`~baselines.pseudospectral.SolverError` if every start fails.
     """
     params = model.DEFAULT_PARAMS if params is None else params
     initial_state = np.asarray(initial_state, dtype=float)
     target = np.asarray(target, dtype=float)
+    default = np.array_equal(initial_state, model.INITIAL_STATE) and np.array_equal(target, model.TARGET_POSITION)
     key = solution_key("nominal", initial_state=initial_state, target=target, params=params,
-                       safety_margin=float(safety_margin), node_counts=NOMINAL_NODE_COUNTS)
+                       safety_margin=float(safety_margin), node_counts=NOMINAL_NODE_COUNTS,
+                       method="cold" if default else "best of three")
     solution = cached_solution(key)
     if solution is not None:
         return solution
-    error = None
-    for guesses in NOMINAL_GUESSES:
+    common = dict(initial_state=initial_state, target=target, params=params, progress=False,
+                  safety_margin=float(safety_margin))
+    if default:
+        attempts = [dict(node_counts=NOMINAL_NODE_COUNTS, final_time_guesses=guesses) for guesses in NOMINAL_GUESSES]
+    else:
+        neighbour = nominal_optimum(params=params, safety_margin=safety_margin)
+        attempts = [dict(node_counts=(NOMINAL_NODE_COUNTS[-1],), guess=neighbour),
+                    dict(node_counts=NOMINAL_NODE_COUNTS, guess=neighbour),
+                    dict(node_counts=NOMINAL_NODE_COUNTS, final_time_guesses=NOMINAL_GUESSES[0])]
+    found, error = [], None
+    for attempt in attempts:
         try:
-            solution = solve_rendezvous(node_counts=NOMINAL_NODE_COUNTS, initial_state=initial_state, target=target,
-                                        params=params, final_time_guesses=guesses, progress=False,
-                                        safety_margin=float(safety_margin))
-            break
+            found.append(solve_rendezvous(**common, **attempt))
         except SolverError as failure:
             error = failure
-    else:
+            continue
+        if default:
+            break
+    if not found:
         raise error
+    solution = min(found, key=lambda candidate: candidate.cost)
     store_solution(key, solution)
     return solution
