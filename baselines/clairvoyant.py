@@ -31,7 +31,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from baselines.optimum_cache import cached_solution, nominal_optimum, solution_key, store_solution
-from baselines.pseudospectral import RendezvousSolution, solve_rendezvous
+from baselines.pseudospectral import RendezvousSolution, SolverError, solve_rendezvous
 from towcable_env.scenario import Scenario
 
 __all__ = ["clairvoyant_optimum", "clairvoyant_costs", "DEFAULT_NODE_COUNT"]
@@ -39,6 +39,8 @@ __all__ = ["clairvoyant_optimum", "clairvoyant_costs", "DEFAULT_NODE_COUNT"]
 #: Nodes of the wind-split mesh (each segment at least 20): J* moved by less than 1e-5
 #: from 90 to 135 nodes on the random-gust seeds 1000-1005.
 DEFAULT_NODE_COUNT = 90
+#: The coarser meshes of the continuation start (then ``node_count``).
+CONTINUATION_NODE_COUNTS = (30, 60)
 
 
 def _check_scenario(scenario) -> Scenario:
@@ -52,25 +54,43 @@ def clairvoyant_optimum(scenario: Scenario, *, node_count: int = DEFAULT_NODE_CO
                         cache: bool = True) -> RendezvousSolution:
     """The optimum of ``scenario`` with its gusts and parameters known; ``.cost`` is J*.
 
-    Started from the calm-air optimum of the same start and target (solved with the
-    scenario's parameters), one mesh of ``node_count`` nodes. ``cache``: keep the result
-    (in memory and on disk, :mod:`baselines.optimum_cache`) and reuse a kept one.
-    Raises :class:`~baselines.pseudospectral.SolverError` when IPOPT fails.
+    The best of several starts, each warm from a calm-air optimum (solved with the
+    scenario's parameters): ``node_count`` nodes from the optimum of the same start and
+    target; the continuation 30 -> 60 -> ``node_count`` from it; and, for a start other
+    than the default one, ``node_count`` nodes from the default start's optimum. The
+    wind-split problem has local optima: on the random start of seed 2022 these three
+    ended at J 3.148, 2.952 and 3.000, while NMPC flew it for 3.039. ``cache``: keep
+    the result (in memory and on disk, :mod:`baselines.optimum_cache`) and reuse a kept
+    one. Raises :class:`~baselines.pseudospectral.SolverError` when every start fails.
     """
     scenario = _check_scenario(scenario)
     if isinstance(node_count, bool) or not isinstance(node_count, (int, np.integer)) or node_count < 3:
         raise ValueError(f"node_count must be an integer >= 3, got {node_count!r}")
     key = solution_key("clairvoyant", initial_state=scenario.initial_state, target=scenario.target,
                        gusts=scenario.gusts, params=scenario.params, node_count=int(node_count),
-                       safety_margin=float(safety_margin), nominal="best of three")
+                       safety_margin=float(safety_margin), nominal="best of three", starts="best of three")
     if cache:
         solution = cached_solution(key)
         if solution is not None:
             return solution
     nominal = nominal_optimum(scenario.initial_state, scenario.target, scenario.params, safety_margin=safety_margin)
-    solution = solve_rendezvous(node_counts=(int(node_count),), initial_state=scenario.initial_state,
-                                target=scenario.target, params=scenario.params, wind=scenario.gusts, guess=nominal,
-                                progress=False, safety_margin=float(safety_margin))
+    starts = [dict(guess=nominal, node_counts=(int(node_count),))]
+    if node_count > CONTINUATION_NODE_COUNTS[-1]:
+        starts.append(dict(guess=nominal, node_counts=CONTINUATION_NODE_COUNTS + (int(node_count),)))
+    default = nominal_optimum(params=scenario.params, safety_margin=safety_margin)
+    if default is not nominal:
+        starts.append(dict(guess=default, node_counts=(int(node_count),)))
+    found, error = [], None
+    for start in starts:
+        try:
+            found.append(solve_rendezvous(initial_state=scenario.initial_state, target=scenario.target,
+                                          params=scenario.params, wind=scenario.gusts, progress=False,
+                                          safety_margin=float(safety_margin), **start))
+        except SolverError as failure:
+            error = failure
+    if not found:
+        raise error
+    solution = min(found, key=lambda candidate: candidate.cost)
     if cache:
         store_solution(key, solution)
     return solution
@@ -78,8 +98,6 @@ def clairvoyant_optimum(scenario: Scenario, *, node_count: int = DEFAULT_NODE_CO
 
 def _cost_of(scenario: Scenario, node_count: int, safety_margin: float) -> dict:
     """One worker's job: J* and how it was found (a failure recorded, not raised)."""
-    from baselines.pseudospectral import SolverError
-
     try:
         solution = clairvoyant_optimum(scenario, node_count=node_count, safety_margin=safety_margin)
     except SolverError as error:
