@@ -16,8 +16,8 @@ def test_kernel_cache_is_keyed_by_the_kernel_sources_only(tmp_path, monkeypatch)
     def edited(name):
         return lambda self: (b"edited " if self.name == name else b"") + original(self)
 
-    monkeypatch.setattr(jit.Path, "read_bytes", edited("cli.py"))
-    assert jit._cache_directory() == first  # the command line is not compiled
+    monkeypatch.setattr(jit.Path, "read_bytes", edited("rendering.py"))
+    assert jit._cache_directory() == first  # the renderer is not compiled
     monkeypatch.setattr(jit.Path, "read_bytes", edited("model.py"))
     assert jit._cache_directory() != first  # the equations are
 
