@@ -27,142 +27,158 @@ class CableRendezvousEnv(gym.Env):
     """
     ## Description
 
-    An aircraft tows a payload on a 1000 m cable, modelled as two rigid massive links:
-    the upper one, of length `l`, is reeled in and out at the aircraft; the lower one
-    is 500 m long. Choosing the aircraft's forward and vertical accelerations and the
-    reel's acceleration, the agent must bring the payload down onto a point on the
-    ground as fast as possible, with little control effort, through wind gusts
-    (Sgarioto and Trivailo, "Cable assisted rendezvous for aircraft with surface
-    locations", IFAC 2005). The dynamics are `towcable_env.model.state_derivative`,
-    the same code the pseudospectral optimum and the LQR tracker in `baselines` use.
+    An aircraft tows a payload on a 1000 m cable; choosing the aircraft's forward and vertical
+    accelerations and the reel's acceleration, the agent must bring the payload down onto a
+    point on the ground as fast as possible, with little control effort, through wind gusts
+    (Sgarioto and Trivailo, "Cable assisted rendezvous for aircraft with surface locations",
+    IFAC 2005). The dynamics are `towcable_env.model.state_derivative`, the same code the
+    pseudospectral optimum, the trackers and NMPC in `baselines` use.
 
+    The aircraft is infinitely heavy and flies where its accelerations take it; the cable
+    is two straight inextensible links with mass (the upper one of length `l`, paid out
+    from a reel on the aircraft, the lower one 500 m), the payload a 0.75 m sphere; in-plane
+    motion, gravity and quadratic drag only (`towcable_env/model.py`, docs/model.md).
     Coordinates (SI): `x` forward, `y` up, origin at the aircraft's start, ground at
-    `y = -1500 m`; link angles from the downward vertical, positive trailing.
+    `y = -1500 m`; link angles from the downward vertical, positive trailing. Each action
+    is held for 0.1 s and integrated in RK4 steps of at most 0.05 s (two at 0.1 s, twenty
+    at the longest period, 1 s), split at gust onsets and ends
+    (`towcable_env/integrator.py`; it agrees with `solve_ivp` at rtol 1e-10 to better
+    than 1e-3 m in tip position over 30 s with gusts and a varying control, at periods of
+    0.05, 0.1, 0.5 and 1 s: tested).
 
     ## Action Space
 
-    `Box(-1, 1, (3,), float32)`, scaled to the paper's bounds; actions outside are
-    clipped, a NaN or infinite entry or a wrong shape raises `ValueError`.
+    `Box(-1, 1, (3,), float32)`, scaled to the paper's bounds. Out-of-range actions are
+    clipped; a NaN or infinite action or a wrong shape raises `ValueError`.
 
-    | Num | Action                                   | Min  | Max | Scaled to (m/s^2) |
-    |-----|------------------------------------------|------|-----|-------------------|
-    | 0   | aircraft forward acceleration `u1` (air-relative) | -1 | 1 | ±10  |
-    | 1   | aircraft vertical acceleration `u2` (air-relative) | -1 | 1 | ±7.5 |
-    | 2   | reel acceleration `u3 = ldd`             | -1   | 1   | ±7.5              |
+    | Num | Action | Scaled to |
+    |---|---|---|
+    | 0 | aircraft forward acceleration `u1` (air-relative) | ±10 m/s² |
+    | 1 | aircraft vertical acceleration `u2` (air-relative) | ±7.5 m/s² |
+    | 2 | reel acceleration `u3 = ldd` | ±7.5 m/s² |
 
     ## Observation Space
 
-    `Box((17,), float32)`, each entry of order one (`towcable_env.observation`;
-    `state_from_observation` converts entries 0-12 back to SI state, time and target):
+    `Box((17,), float32)`, each entry of order one (`towcable_env/observation.py`):
 
-    | Num   | Observation                                    | Scale         |
-    |-------|------------------------------------------------|---------------|
-    | 0-1   | aircraft position `x, y`                       | 1000 m        |
-    | 2-3   | link angles `theta1, theta2`                   | rad           |
-    | 4     | upper-link length `l`                          | 1000 m        |
-    | 5-6   | aircraft velocity `xd, yd`                     | 65 m/s        |
-    | 7-8   | link rates `theta1d, theta2d`                  | 0.065 rad/s   |
-    | 9     | reel rate `ld`                                 | 65 m/s        |
-    | 10-11 | target minus tip `(dx, dy)`                    | 1000 m        |
-    | 12    | elapsed time                                   | 15.38 s       |
-    | 13-14 | tip velocity `(vx, vy)`                        | 65 m/s        |
-    | 15    | target minus predicted impact point, along `x` | 1000 m        |
-    | 16    | predicted time to impact                       | 15.38 s       |
+    | Num | Observation | Scale |
+    |---|---|---|
+    | 0-1 | aircraft position `x, y` | 1000 m |
+    | 2-3 | link angles `theta1, theta2` | rad |
+    | 4 | upper-link length `l` | 1000 m |
+    | 5-6 | aircraft velocity `xd, yd` | 65 m/s |
+    | 7-8 | link rates `theta1d, theta2d` | 65/1000 rad/s |
+    | 9 | reel rate `ld` | 65 m/s |
+    | 10-11 | target minus tip `(dx, dy)` | 1000 m |
+    | 12 | elapsed time | 1000/65 s |
+    | 13-14 | tip velocity `(vx, vy)` | 65 m/s |
+    | 15 | target minus predicted impact point, along `x` | 1000 m |
+    | 16 | predicted time to impact | 1000/65 s |
 
-    Entries 13-16 are computed from the state: where the tip would meet the
-    ground if it kept its velocity, `tau = h / max(-vy, 1 m/s)` from its height
-    `h`, capped at 60 s; they are clipped to their bounds. The wind is not
-    observed; `info["wind"]` reports it.
+    The layout is public: `towcable_env.observation_from_state(state, time, target)` and
+    `towcable_env.state_from_observation(observation) -> (state, time, target)` convert
+    between observations and SI values, so the baselines act from observations alone.
+    Entries 13-16 are features for learners, computed from the state: where the tip would
+    meet the ground if it kept its velocity (`tau = h / max(-vy, 1 m/s)` from its height,
+    capped at 60 s), clipped to their bounds. The wind is not observed; `info["wind"]`
+    reports it.
 
     ## Rewards
 
-    `towcable_env.reward.step_reward`, one function. Per step: minus `cost_weight`
-    times the step's share of the paper's cost J (non-dimensional duration plus
-    half the squared non-dimensional control times that duration), plus the
-    potential-based shaping `gamma * phi(s') - phi(s)` with
-    `phi = -shaping_weight * sqrt(dx^2 + (shaping_vertical_weight * dy)^2) / 1000 m`.
-    With `gamma` the agent's discount the shaping adds `gamma^T phi(s_T) - phi(s_0)`
-    to the discounted return whatever the path, so it never pays for lingering.
-    At a touchdown: `success_bonus` on a rendezvous, plus
-    `precision_bonus * exp(-miss / precision_scale) + approach_bonus * exp(-miss / approach_scale)`
-    for any miss. Any other end (the time limit included) costs `failure_penalty`
-    plus the time cost of the time left to the limit, so that ending early never
-    saves what a touchdown pays. With the defaults, on scripted episodes, the
-    return is 52.3 for a 0 m miss, 49.8 (4 m), 38.8 (6 m), 30.8 (50 m),
-    28.2 (300 m) and 3.9 for a time-out (`python -m baselines.reward_table`).
+    One function, `towcable_env.reward.step_reward` (weights in `RewardWeights`, each an
+    env argument). Per step: minus `cost_weight` times the step's share of the paper's cost
+    J (non-dimensional duration plus half the squared non-dimensional control times it,
+    eq. 10), plus the potential-based shaping `gamma * phi(s') - phi(s)`, with
+    `phi = -shaping_weight * sqrt(dx² + (shaping_vertical_weight * dy)²) / 1000 m` (the
+    vertical gap weighs 2.5 times: the tip answers the vertical controls late). With
+    `gamma` the agent's own discount (an env argument; the shipped YAMLs set it to theirs)
+    the shaping adds `gamma^T phi(s_T) - phi(s_0)` to the discounted return whatever the
+    path: it never pays for lingering, and its only policy-dependent part is a linear
+    penalty on the distance left at the end. At a touchdown: `success_bonus` (10) on a
+    rendezvous, plus `precision_bonus * exp(-miss / 15 m) + approach_bonus * exp(-miss / 100 m)`
+    (10 and 5) for any miss. Any other end, the time limit included, costs
+    `failure_penalty` (5) plus the time cost of the time left to the limit, so that ending
+    early never saves the time cost a touchdown pays.
+
+    What that pays, on scripted episodes (the open-loop optimum without gusts, the target
+    moved along the ground to make it miss by the given distance; the time-out is `a = 0`
+    for 60 s; `python -m baselines.reward_table`, tested in `tests/test_reward.py`):
+
+    | outcome | miss (m) | end (s) | return | discounted return (gamma 0.999) |
+    |---|---|---|---|---|
+    | touchdown, miss 0 m | 0.01 | 41.4 | 52.34 | 37.64 |
+    | touchdown, miss 4 m | 3.99 | 41.4 | 49.84 | 35.98 |
+    | touchdown, miss 6 m | 5.99 | 41.4 | 38.79 | 28.68 |
+    | touchdown, miss 50 m | 49.99 | 41.4 | 30.83 | 23.45 |
+    | touchdown, miss 300 m | 299.99 | 41.4 | 28.15 | 21.89 |
+    | time-out (a = 0 for 60 s) | 1436 | 60.0 | 3.91 | 4.34 |
+
+    `info`: `time`, `tip_position`, `distance_to_target`, `is_success`, `cost_J` (the
+    paper's cost so far, so that learned policies and the optimum compare on one number),
+    `wind`, `termination_reason`, and `miss_distance` once the episode has ended.
 
     ## Starting State
 
-    The paper's: level flight at 65 m/s, 1500 m above the ground, 1000 m of cable
-    hanging vertically, `s0 = (0, 0, 0, 0, 500, 65, 0, 0, 0, 0)`; target
-    `(2000, -1500)`. `randomize_target` draws the target's `x` (default range
-    1500-2500 m); `randomize_initial_state` the speed (55-75 m/s), the upper-link
-    length (400-600 m) and both angles (±0.1 rad). `reset(options=...)` sets
-    `initial_state` (10 SI values), `target` (2) and `gusts` (a `GustSchedule`,
-    `"paper"`, `"none"` or a list of `Gust`) exactly.
+    The paper's: level flight at 65 m/s, 1500 m above the ground, 1000 m of cable hanging
+    vertically, `s0 = (0, 0, 0, 0, 500, 65, 0, 0, 0, 0)`; target `(2000, -1500)`.
+    `randomize_target` draws the target's `x` (1500-2500 m), `randomize_initial_state` the
+    speed (55-75 m/s), the upper-link length (400-600 m) and both angles (±0.1 rad).
+    `reset(options=...)` sets `initial_state` (10 SI values), `target` and `gusts` (a
+    `GustSchedule`, `"paper"`, `"none"` or a list of `Gust`) exactly.
 
-    The episode drawn at reset is public as `env.unwrapped.scenario` (the vector
-    env: `envs.scenarios[i]`), a `towcable_env.scenario.Scenario`: the initial state,
-    the target, the whole gust schedule and the physical parameters. A learner never
-    sees it; a baseline that knows the future does (`baselines.clairvoyant`).
+    The episode drawn at reset is public as `env.unwrapped.scenario` (the vector env:
+    `envs.scenarios[i]`), a `towcable_env.scenario.Scenario`: the initial state, the target,
+    the whole gust schedule and the physical parameters. A learner never sees it; a baseline
+    that knows the future does (`baselines.clairvoyant`).
 
     ## Episode End
 
-    Terminated when the tip reaches the ground (`info["is_success"]` if within
-    `capture_radius` of the target, measured where the tip's path crosses the
-    ground inside the step, and the aircraft can still pull out: altitude minus
-    `yd^2 / (2 * 7.5 m/s^2)` when descending at least 100 m); when the aircraft
-    falls below 100 m above the ground; when the upper link leaves [10 m, 3000 m];
-    when the state stops being finite; or when an observation would leave the
-    observation space; and at `time_limit` (60 s, whatever the control period),
-    with the penalty of an end without touchdown. `info["termination_reason"]`
-    says which (`touchdown`, `aircraft_too_low`, `cable_too_short`,
-    `cable_too_long`, `non_finite_state`, `out_of_bounds`, `time_limit`). The time
-    limit is reported as `terminated`, not `truncated`: the elapsed time is
-    observed, so the limit is part of the task (Pardo et al., "Time Limits in
-    Reinforcement Learning", 2018) and a value estimate must not bootstrap past
-    it. No `TimeLimit` wrapper is registered: the environment never truncates.
-
-    `info`: `time`, `tip_position`, `distance_to_target`, `miss_distance` (once the
-    episode has ended), `is_success`, `cost_J` (the paper's cost so
-    far), `wind`, `termination_reason`.
+    Terminated when the tip reaches the ground: a success (`info["is_success"]`) if within
+    `capture_radius` (5 m) of the target, measured where the tip's path crosses the
+    ground inside the step (cubic Hermite interpolation: the tip moves about 6.5 m per
+    step), with the aircraft still able to pull out (altitude minus `yd²/(2·7.5 m/s²)`
+    when descending at least 100 m). Also terminated when the aircraft falls below 100 m
+    above the ground, when the upper link leaves [10 m, 3000 m], when the state stops being
+    finite, or when an observation would leave the observation space;
+    Terminated, too, at `time_limit` (60 s whatever the control period), with the penalty
+    of an end without touchdown: the elapsed time is observed, so the limit is part of the
+    task and is reported as `terminated`, not `truncated` (Pardo et al., *Time Limits in
+    Reinforcement Learning*, 2018); no `TimeLimit` wrapper is registered.
+    `info["termination_reason"]` says which (`touchdown`, `aircraft_too_low`,
+    `cable_too_short`, `cable_too_long`, `non_finite_state`, `out_of_bounds`, `time_limit`).
 
     ## Arguments
 
-    - `gusts`: `"random"` (default; `gust_sampler` draws 0-3 half-sine gusts of up to
-      ±4 m/s per component, onsets 0-30 s, durations 3-10 s), `"paper"` or `"none"`.
-    - `gust_sampler`: a `GustSampler` or a dict of its fields; `gust_shape`:
-      `"half-sine"`, `"full-sine"` or `"one-minus-cosine"`.
-    - `capture_radius`: 5.0 m.
-    - `randomize_target`, `randomize_initial_state`, `randomize_physics`: `False`,
-      `True` (default ranges) or a dict of `(low, high)` ranges; physics scales the
-      payload mass (0.8-1.2), both drag coefficients (0.8-1.2) and the air density
-      (0.9-1.1).
-    - `params`: a `CableParams` or a dict of its fields (paper Table 1 by default).
-    - `control_period`: 0.1 s (0.005-1 s), each action held that long, integrated in RK4
-      steps of at most 0.05 s (two at 0.1 s).
-    - `time_limit`: 60 s.
-    - Reward weights (`towcable_env.reward.RewardWeights`): `cost_weight=1`,
-      `shaping_weight=10`, `shaping_vertical_weight=2.5`, `gamma=0.999` (set it to
-      the agent's discount), `success_bonus=10`, `precision_bonus=10`,
-      `precision_scale=15` m, `approach_bonus=5`, `approach_scale=100` m,
-      `failure_penalty=5`.
-    - `render_mode`: `"human"` or `"rgb_array"`.
+    | argument | default | meaning |
+    |---|---|---|
+    | `gusts` | `"random"` | `"random"`, `"paper"` or `"none"` |
+    | `gust_sampler` | `GustSampler()` | 0-3 gusts, each component of the amplitude in ±4 m/s (the paper's reach 3.75), onsets 0-30 s, durations 3-10 s; a `GustSampler` or a dict of its fields |
+    | `gust_shape` | `"half-sine"` | also `"full-sine"` and `"one-minus-cosine"` |
+    | `capture_radius` | 5.0 | m |
+    | `randomize_target`, `randomize_initial_state`, `randomize_physics` | `False` | `True` (the ranges above) or a dict of `(low, high)` ranges; physics scales the payload mass (0.8-1.2), both drag coefficients (0.8-1.2) and the air density (0.9-1.1) |
+    | `params` | Table 1 | a `CableParams` or a dict of its fields |
+    | `control_period` | 0.1 | s, 0.005 to 1; each action held that long, integrated in RK4 steps of at most 0.05 s |
+    | `time_limit` | 60.0 | s, whatever the control period (at most 600) |
+    | `cost_weight`, `shaping_weight`, `shaping_vertical_weight`, `gamma` | 1, 10, 2.5, 0.999 | reward: cost and shaping (set `gamma` to the agent's discount) |
+    | `success_bonus`, `precision_bonus`, `precision_scale`, `approach_bonus`, `approach_scale`, `failure_penalty` | 10, 10, 15 m, 5, 100 m, 5 | reward: the episode's end |
+    | `render_mode` | `None` | `"human"` or `"rgb_array"` (pygame, as Gymnasium's classic control) |
 
-    Unknown keyword arguments or out-of-range values raise `ValueError`.
+    Unknown keyword arguments and out-of-range values raise `ValueError` naming what is
+    allowed. The vector environment takes the same arguments plus `num_envs`.
 
-    ```python
-    >>> import gymnasium as gym
-    >>> import towcable_env
-    >>> env = gym.make("CableRendezvous-v0", gusts="paper")
-    >>> observation, info = env.reset(seed=0)
-    ```
+    Gusts (`towcable_env/gusts.py`): a gust of amplitude `(Wx, Wy)`, onset `t0` and
+    duration `T` blows `(Wx, Wy) sin(pi (t - t0) / T)` during `[t0, t0 + T]` (one positive
+    lobe, docs/model.md's reading of the paper); gusts add; the wind acts on the drag and pushes
+    the aircraft, which holds its air-relative acceleration. `GustSchedule.paper()` is the
+    paper's pair: (-2.5, 3.75) m/s at 2.5 s for 7.5 s, (1.5, -3.0) m/s at 15 s for 5 s.
 
     ## Version History
 
-    * v0: Initial version (unreleased; changed in place before any release: the
-      reward graded inside the last 100 m, shaping at the agent's discount, the
-      time limit a terminal end with a penalty, observation entries 13-16).
+    * v0: Initial version (unreleased, so changed in place: the reward graded inside the
+      last 100 m with shaping at the agent's discount, the time limit a terminal end with a
+      penalty, observation entries 13-16; RK4 steps of at most 0.05 s at every control
+      period, where 1 s periods took steps of 0.5 s; reset options and arguments checked
+      against the model's envelope; the episode's scenario public).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
