@@ -1,16 +1,23 @@
-"""Every policy through one loop, on one seeded scenario set, with paired statistics.
+"""Every policy through one loop, on the same seeded scenario sets, with paired statistics and regret.
 
-    towcable compare [--seeds 1000:1100] [--reference LABEL] [--model PATH ...] [--output-dir outputs/compare]
+    towcable compare [--seeds 1000:1100] [--start-seeds 2000:2050] [--reference LABEL] [--model PATH ...]
+                     [--no-regret] [--no-nmpc] [--processes N] [--output-dir outputs/compare]
 
 Scenarios: the paper's two gusts (``reset`` option ``gusts="paper"``), no gusts
-(``"none"``) and one random-gust episode (the default gusts) per seed of ``seeds``
+(``"none"``), one random-gust episode (the default gusts) per seed of ``seeds``
 (default ``range(1000, 1100)``, the episodes a single env reset with those seeds gives;
-the CLI's ``--seeds START:STOP`` is ``range(START, STOP)``). Policies: the open-loop
-optimum, the LQR tracker, the LQR tracker on the optimum solved with a 30 m safety margin
-and a terminal tip weight (the residual agents' base), the shipped agents
-(``agents/trained/ppo.zip``, ``sac.zip``, if present) and any model file given.
-All episodes of a scenario run in one native vector env, every policy's
-``predict`` called on the whole batch of running episodes.
+the CLI's ``--seeds START:STOP`` is ``range(START, STOP)``) and, with ``start_seeds``, one
+episode with a random target and start per seed (:data:`RANDOM_START_KWARGS`). Policies:
+the open-loop optimum, the LQR tracker, the LQR tracker on the optimum solved with a 30 m
+safety margin and a terminal tip weight (the residual agents' base), each about the
+episode's own optimum (:class:`baselines.scenario_policies.ScenarioPolicy`), NMPC
+(``include_nmpc``), the shipped agents (``agents/trained/ppo.zip``, ``sac.zip``, if
+present) and any model file given. All episodes of a scenario run in one native vector
+env, every policy's ``predict`` called on the whole batch of running episodes, with
+SB3's recurrent ``state`` and ``episode_start`` (one controller per episode for the
+baselines that plan). With ``regret``, the clairvoyant optimum J* of every random
+episode (:mod:`baselines.clairvoyant`, in worker processes, kept on disk) and each
+successful episode's regret ``J - J*``, J up to the touchdown instant.
 
 Per policy and scenario (``comparison.csv``, ``comparison.md``): success rate with its 95 %
 Wilson interval, miss distance (mean, median, 95th percentile; at touchdown or the
