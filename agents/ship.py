@@ -24,7 +24,7 @@ import numpy as np
 
 from towcable_env.files import copy_atomically, write_atomically, write_text_atomically
 from agents.loading import read_metadata, update_metadata
-from agents.train import plot_learning_curves
+from agents.curves import plot_learning_curves
 
 TRAINED_DIR = Path(__file__).resolve().parent / "trained"
 RUNS_DIR = TRAINED_DIR / "runs"

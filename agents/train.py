@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from towcable_env.files import write_text_atomically
+from agents.curves import EVAL_SEED, plot_learning_curves
 from agents.loading import ALGORITHMS, algorithm_class, load_agent, save_agent, update_metadata
 from agents.zoo_config import (ENV_ID, HYPERPARAMS_DIR, RESIDUAL_WRAPPER, ConfigError, TrainConfig,  # noqa: F401
                                algorithm_kwargs, check_policy_kwargs, default_path, load_config, read_yaml)
@@ -41,8 +42,8 @@ from agents.zoo_config import (ENV_ID, HYPERPARAMS_DIR, RESIDUAL_WRAPPER, Config
 __all__ = ["EVAL_SEED", "TEST_SEED", "load_hyperparams", "build_env", "evaluate_agent", "plot_learning_curves",
            "train", "main", "load_agent"]  # load_agent: re-exported for agents.train.load_agent's old users
 
-#: The seeds of the evaluation during training (kept apart from compare's test seeds, 1000..1199).
-EVAL_SEED = 5000
+#: The final evaluation's test seeds start here (compare's 1000..1199), apart from the evaluation
+#: during training (``EVAL_SEED`` = 5000..) and the demonstrations.
 TEST_SEED = 1000
 #: Demonstration episodes of run seed ``s`` start at ``DEMONSTRATION_SEED + DEMONSTRATION_SEED * s``: far from both.
 DEMONSTRATION_SEED = 100_000
@@ -76,43 +77,6 @@ def evaluate_agent(policy, episodes: int = 100, seed: int = TEST_SEED, env_kwarg
     return {k: v for k, v in result.summary().items() if k != "policy"}
 
 
-def read_evaluations(run_dir) -> dict[str, np.ndarray]:
-    """A run's ``evaluations.csv`` (timesteps, wall_time_s, success_rate, mean_reward) as arrays."""
-    path = Path(run_dir) / "evaluations.csv"
-    rows = np.genfromtxt(path, delimiter=",", names=True, dtype=float, ndmin=1)
-    return {name: np.asarray(rows[name]) for name in rows.dtype.names}
-
-
-def plot_learning_curves(run_dirs, output) -> Path:
-    """Evaluation success rate against env steps and against wall time, one line per run (``evaluations.csv``)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    figure, (ax_steps, ax_wall) = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
-    for run_dir in run_dirs:
-        run_dir = Path(run_dir)
-        if not (run_dir / "evaluations.csv").exists():
-            continue
-        data = read_evaluations(run_dir)
-        ax_steps.plot(data["timesteps"], 100 * data["success_rate"], marker=".", label=run_dir.name)
-        ax_wall.plot(data["wall_time_s"] / 60.0, 100 * data["success_rate"], marker=".", label=run_dir.name)
-    ax_steps.set_xlabel("env steps of RL (0: the pretrained policy)")
-    ax_wall.set_xlabel("wall time since the run's start, demonstrations included (min)")
-    ax_steps.set_ylabel(f"success on the evaluation seeds {EVAL_SEED}.. (%)")
-    for axis in (ax_steps, ax_wall):
-        axis.grid(alpha=0.3)
-        if axis.get_legend_handles_labels()[0]:
-            axis.legend(fontsize=8)
-    figure.tight_layout()
-    output = Path(output)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(output, dpi=100)
-    plt.close(figure)
-    return output
-
-
 # -- the run ---------------------------------------------------------------------------------------------------
 def _command_line_overrides(config: TrainConfig, n_timesteps, eval_freq, n_eval_episodes) -> TrainConfig:
     """The command line's budget and evaluation settings over the file's, checked like the file's."""
@@ -142,96 +106,26 @@ def _run_directory(run_dir: Path):
         raise
 
 
-def _write_csv_atomically(path: Path, header: list[str], rows: list[list]) -> None:
-    write_text_atomically(path, "\n".join(",".join(str(v) for v in row) for row in [header, *rows]) + "\n")
-
-
-def _callbacks(config: TrainConfig, run_dir: Path, eval_env, save, max_minutes, verbose, run_started: float, model):
+def _callbacks(config: TrainConfig, run_dir: Path, eval_env, save, max_minutes, verbose, run_started: float):
     """Evaluation (best model saved by ``save``), checkpoints (the same format), the actor warm-up and the
-    wall-clock limit (``max_minutes`` from ``run_started``, the run's start, demonstrations included)."""
-    from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
-
-    class SaveBest(BaseCallback):
-        """Saves ``best_model.zip`` (self-contained) when the evaluation finds a new best."""
-
-        def _on_step(self) -> bool:
-            save(run_dir / "best_model.zip", {"best_mean_reward": float(self.parent.best_mean_reward),
-                                              "timesteps_at_save": int(self.num_timesteps)})
-            return True
-
-    class SeededEvalCallback(EvalCallback):
-        """``EvalCallback`` that re-seeds its env before every evaluation (the same episodes each time),
-        evaluates once before the first step too (a pretrained policy is a candidate for the best model),
-        and writes ``evaluations.csv`` (steps, wall time since the run's start, success rate, mean return)."""
-
-        def _on_training_start(self) -> None:
-            super()._on_training_start()
-            self.rows = []
-            self._on_step()  # n_calls is 0: an evaluation of the starting policy
-
-        def _on_step(self) -> bool:
-            evaluate = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
-            if evaluate:
-                self.eval_env.seed(EVAL_SEED)
-            result = super()._on_step()
-            if evaluate:
-                success = float(np.mean(self._is_success_buffer)) if self._is_success_buffer else float("nan")
-                self.rows.append([self.num_timesteps, round(time.perf_counter() - run_started, 2), success,
-                                  self.last_mean_reward])
-                _write_csv_atomically(run_dir / "evaluations.csv",
-                                      ["timesteps", "wall_time_s", "success_rate", "mean_reward"], self.rows)
-            return result
-
-    class Checkpoints(BaseCallback):
-        """``checkpoints/<algo>_<steps>_steps.zip`` every ``checkpoint_freq`` env steps, self-contained."""
-
-        def __init__(self, every_calls: int):
-            super().__init__()
-            self.every_calls = every_calls
-
-        def _on_step(self) -> bool:
-            if self.n_calls % self.every_calls == 0:
-                save(run_dir / "checkpoints" / f"{config.algo}_{self.num_timesteps}_steps.zip",
-                     {"timesteps_at_save": int(self.num_timesteps)})
-            return True
-
-    class WallClockLimit(BaseCallback):
-        """Stops training ``max_minutes`` after the run's start (the model is then saved as usual)."""
-
-        def _on_step(self) -> bool:
-            return time.perf_counter() - run_started < 60.0 * max_minutes
-
-    class ActorWarmup(BaseCallback):
-        """Freezes the policy for the first ``actor_warmup_steps`` env steps: the critic or value function
-        learns the pretrained policy's returns before the policy follows its gradients."""
-
-        def _on_training_start(self) -> None:
-            from agents.demonstrations import policy_parameters
-
-            self.parameters = policy_parameters(model)
-            self.frozen = config.actor_warmup_steps > 0
-            for parameter in self.parameters:
-                parameter.requires_grad_(not self.frozen)
-
-        def _on_step(self) -> bool:
-            if self.frozen and self.num_timesteps >= config.actor_warmup_steps:
-                for parameter in self.parameters:
-                    parameter.requires_grad_(True)
-                self.frozen = False
-            return True
+    wall-clock limit (``max_minutes`` from ``run_started``, the run's start, demonstrations included);
+    :mod:`agents.callbacks`."""
+    from agents.callbacks import ActorWarmup, Checkpoints, SaveBest, SeededEvalCallback, WallClockLimit
 
     callbacks = []
     if eval_env is not None:
         callbacks.append(SeededEvalCallback(
-            eval_env, callback_on_new_best=SaveBest(), n_eval_episodes=config.n_eval_episodes,
+            eval_env, seed=EVAL_SEED, csv_path=run_dir / "evaluations.csv", run_started=run_started,
+            callback_on_new_best=SaveBest(save, run_dir / "best_model.zip"), n_eval_episodes=config.n_eval_episodes,
             eval_freq=max(config.eval_freq // config.n_envs, 1), log_path=str(run_dir), best_model_save_path=None,
             deterministic=True, verbose=verbose))
     if config.checkpoint_freq > 0:
-        callbacks.append(Checkpoints(max(config.checkpoint_freq // config.n_envs, 1)))
+        callbacks.append(Checkpoints(max(config.checkpoint_freq // config.n_envs, 1), save, run_dir / "checkpoints",
+                                     config.algo))
     if config.actor_warmup_steps > 0:
-        callbacks.append(ActorWarmup())
+        callbacks.append(ActorWarmup(config.actor_warmup_steps))
     if max_minutes is not None:
-        callbacks.append(WallClockLimit())
+        callbacks.append(WallClockLimit(run_started, max_minutes))
     return callbacks
 
 
@@ -319,7 +213,7 @@ def _run(config: TrainConfig, cls, algo_kwargs: dict, seed: int, run_dir: Path, 
                                         "first_seed": DEMONSTRATION_SEED * (1 + seed),
                                         "wall_time_s": time.perf_counter() - started}
             save(run_dir / "pretrained_model.zip", {"timesteps_at_save": 0})
-        callbacks = _callbacks(config, run_dir, eval_env, save, max_minutes, verbose, started, model)
+        callbacks = _callbacks(config, run_dir, eval_env, save, max_minutes, verbose, started)
         model.learn(total_timesteps=config.n_timesteps, callback=CallbackList(callbacks),
                     progress_bar=progress_bar, tb_log_name=config.algo)
         wall = time.perf_counter() - started
