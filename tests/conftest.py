@@ -1,5 +1,11 @@
 """Fixtures shared by the baseline tests: one coarse optimum and its tracker per session."""
+import importlib.util
+
 import pytest
+
+# RLlib's test runs where Ray is installed (its own environment in .ci/run: Ray pins its
+# own Gymnasium); elsewhere it is not collected, rather than skipped.
+collect_ignore = [] if importlib.util.find_spec("ray") else ["test_rllib.py"]
 
 from baselines.lqr import LQRTracker
 from baselines.pseudospectral import solve_rendezvous

@@ -1,0 +1,32 @@
+"""RLlib (``agents/rllib.py``): the plain id in Ray's workers and the project's episode metrics.
+
+Ray pins its own Gymnasium, so this file runs in an environment of its own (``.ci/run``
+installs ``.[rllib]`` beside the main one); where Ray is not installed, ``conftest.py``
+does not collect it.
+"""
+import math
+
+import ray
+from ray.rllib.algorithms.ppo import PPOConfig
+
+from agents.rllib import ENV_ID, TowcableMetrics, register
+
+
+def test_one_ppo_iteration_with_two_env_runners_reports_the_metrics():
+    ray.init(num_cpus=3, include_dashboard=False, log_to_driver=False)
+    try:
+        register()
+        config = (PPOConfig().environment(ENV_ID, env_config={"time_limit": 5.0})
+                  .env_runners(num_env_runners=2, num_envs_per_env_runner=1)
+                  .training(train_batch_size_per_learner=400, minibatch_size=100, num_epochs=1)
+                  .callbacks(TowcableMetrics))
+        algorithm = config.build_algo()
+        result = algorithm.train()
+        algorithm.stop()
+    finally:
+        ray.shutdown()
+    runners = result["env_runners"]
+    assert runners["num_env_steps_sampled"] >= 400
+    # 5-s episodes end at the time limit: no touchdown, no success, a cost J of 5 s worth at least.
+    assert runners["towcable/is_success"] == 0.0
+    assert runners["towcable/cost_J"] >= 5.0 / 15.4 and math.isfinite(runners["towcable/miss_distance"])
