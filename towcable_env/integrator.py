@@ -28,16 +28,16 @@ import numpy as np
 
 from .gusts import gust_shape, next_breakpoint, wind_and_rate
 from .jit import cached_njit, with_callees
-from .model import _make_equations
+from .model import make_equations
 from .sincos import sincos
 
 _jit = numba.njit(error_model="numpy")  # IEEE division (inf/nan) instead of raising, which keeps loops vectorizable
 # Inlined at the Numba level, so that LLVM sees the whole loop body and vectorizes it.
-_equations_given_trig = numba.njit(error_model="numpy", inline="always")(_make_equations(math.sin, math.cos, math.sqrt)[1])
+_equations_given_trig = numba.njit(error_model="numpy", inline="always")(make_equations(math.sin, math.cos, math.sqrt)[1])
 _sincos = numba.njit(error_model="numpy", inline="always")(sincos)
 _gust_shape = _jit(gust_shape)
 # gusts.py's own function, its callee bound to the compiled shape.
-_wind_and_rate = _jit(with_callees(wind_and_rate, gust_shape=_gust_shape))
+compiled_wind_and_rate = _jit(with_callees(wind_and_rate, gust_shape=_gust_shape))
 _next_breakpoint = _jit(next_breakpoint)
 
 BLOCK = 64  # rows per SIMD block
@@ -45,7 +45,7 @@ BLOCK = 64  # rows per SIMD block
 
 @_jit
 def _derivative_into(out, state, control, time, active_time, gust_rows, gust_codes, params):
-    wx, wy, rate_x, rate_y = _wind_and_rate(time, gust_rows, gust_codes, active_time)
+    wx, wy, rate_x, rate_y = compiled_wind_and_rate(time, gust_rows, gust_codes, active_time)
     sin1, cos1 = _sincos(state[2])
     sin2, cos2 = _sincos(state[3])
     derivative = _equations_given_trig(state, sin1, cos1, sin2, cos2, control, (wx, wy), (rate_x, rate_y), params)
@@ -125,7 +125,7 @@ def _block_derivative(out, stage, trig, controls, wind, params, count):
 def _block_wind(wind, times, offset, active_offset, rows, gust_rows, gust_codes, count):
     for b in range(count):
         i = rows[b]
-        wx, wy, rate_x, rate_y = _wind_and_rate(times[i] + offset, gust_rows[i], gust_codes[i], times[i] + active_offset)
+        wx, wy, rate_x, rate_y = compiled_wind_and_rate(times[i] + offset, gust_rows[i], gust_codes[i], times[i] + active_offset)
         wind[b], wind[BLOCK + b], wind[2 * BLOCK + b], wind[3 * BLOCK + b] = wx, wy, rate_x, rate_y
 
 

@@ -17,7 +17,7 @@ import math
 import numba
 import numpy as np
 
-from .integrator import _wind_and_rate, rk4_step_batch
+from .integrator import compiled_wind_and_rate, rk4_step_batch
 from .jit import cached_njit, with_callees
 from .model import ACCELERATION_SCALE, CONTROL_BOUNDS, TIME_SCALE, tip_kinematics_math
 from .observation import FEATURE_START, OBSERVATION_DIM, OBSERVATION_HIGH, OBSERVATION_LOW, impact_prediction, observation_entries
@@ -78,7 +78,7 @@ def start_rows(rows, states, targets, gust_rows, gust_codes, params, tips, dista
         x, y, vx, vy = _tip_kinematics(states[i], params[i, 3])
         tips[i, 0], tips[i, 1], tips[i, 2], tips[i, 3] = x, y, vx, vy
         distances[i] = math.sqrt((targets[i, 0] - x) ** 2 + (targets[i, 1] - y) ** 2)
-        wx, wy, _, _ = _wind_and_rate(0.0, gust_rows[i], gust_codes[i], 0.0)
+        wx, wy, _, _ = compiled_wind_and_rate(0.0, gust_rows[i], gust_codes[i], 0.0)
         winds[i, 0], winds[i, 1] = wx, wy
         _write_observation(observations[i], _observation_entries(states[i], 0.0, (x, y, vx, vy), targets[i]))
 
@@ -178,7 +178,7 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
         successes[i] = success
         miss_distances[i] = miss
         distances[i] = distance_after
-        wx, wy, _, _ = _wind_and_rate(step_end, gust_rows[i], gust_codes[i], step_end)
+        wx, wy, _, _ = compiled_wind_and_rate(step_end, gust_rows[i], gust_codes[i], step_end)
         winds[i, 0], winds[i, 1] = wx, wy
         reasons[i] = reason
         potential_after = _shaping_potential(target[0] - x1, target[1] - y1, weights)

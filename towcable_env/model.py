@@ -2,7 +2,7 @@
 
 Everything in the project (the Gymnasium environment, its native vector version,
 the pseudospectral optimizer and the LQR tracker) calls the equations of motion
-in this file. They are written a single time, in :func:`_make_equations`, over
+in this file. They are written a single time, in :func:`make_equations`, over
 three elementary functions (``sin``, ``cos``, ``sqrt``) and plain arithmetic, and
 instantiated for
 
@@ -125,7 +125,7 @@ PARAM_VECTOR_NAMES = ("g", "mu", "mp", "l2", "cable_drag_factor", "payload_drag_
 DEFAULT_PARAMS = CableParams()
 
 
-def _make_equations(sin, cos, sqrt):
+def make_equations(sin, cos, sqrt):
     """Build the equations of motion over the given elementary functions.
 
     Returns ``(equations, equations_given_trig)``; the latter takes
@@ -217,14 +217,14 @@ def _make_equations(sin, cos, sqrt):
     return equations, equations_given_trig
 
 
-equations_math = _make_equations(math.sin, math.cos, math.sqrt)[0]
-equations_numpy = _make_equations(np.sin, np.cos, np.sqrt)[0]
+equations_math = make_equations(math.sin, math.cos, math.sqrt)[0]
+equations_numpy = make_equations(np.sin, np.cos, np.sqrt)[0]
 
 
 def _casadi_equations():
     import casadi
 
-    return _make_equations(casadi.sin, casadi.cos, casadi.sqrt)[0]
+    return make_equations(casadi.sin, casadi.cos, casadi.sqrt)[0]
 
 
 def _is_casadi(*values: Any) -> bool:
