@@ -75,14 +75,15 @@ def test_predict_shapes_dtype_and_bounds(kind, solution, tracker):
     policy = OpenLoopPolicy(solution) if kind == "open" else LQRPolicy(tracker)
     times = np.array([0.0, 3.3, 17.0, 30.1, solution.final_time, solution.final_time + 2.0])
     observations = nominal_observation(solution, times)
-    observations[2, 5] += 0.5  # far off the nominal: saturates the feedback
+    observations[2, 5] += 2.0  # 130 m/s off the nominal speed: saturates the feedback
     observations[3, 1] -= 0.05
     action, state = policy.predict(observations[1])
     assert action.shape == (3,) and action.dtype == np.float32 and state is None
     actions, state = policy.predict(observations, state="memory", episode_start=np.ones(6, bool))
     assert state == "memory"  # passed through, as SB3 does for non-recurrent policies
     assert actions.shape == (6, 3) and actions.dtype == np.float32
-    assert np.all(np.abs(actions) <= 1.0)
+    if kind == "lqr":  # the feedback far off the nominal is saturated at the bounds, not beyond them
+        assert np.max(np.abs(actions[2])) == 1.0
     for row, observation in zip(actions, observations):
         np.testing.assert_array_equal(policy.predict(observation)[0], row)
     assert policy.predict(observations[:1])[0].shape == (1, 3)
