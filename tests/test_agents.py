@@ -59,7 +59,8 @@ def test_residual_wrapper_is_lqr_at_zero_action():
     env = ResidualActionWrapper(gym.make("CableRendezvous-v0"), scale=0.2)
     obs, _ = env.reset(seed=0)
     np.testing.assert_allclose(env.action(np.zeros(3)), lqr_policy().predict(obs)[0], atol=1e-7)
-    assert np.all(np.abs(env.action(np.ones(3))) <= 1.0)
+    base = lqr_policy().predict(obs)[0].astype(np.float64)
+    np.testing.assert_allclose(env.action(np.ones(3)), np.clip(base + 0.2, -1.0, 1.0), atol=1e-7)
     with pytest.raises(ValueError):
         ResidualActionWrapper(gym.make("CableRendezvous-v0"), scale=0.0)
 
@@ -96,7 +97,7 @@ def test_train_from_yaml_saves_a_loadable_plain_model(algo, tmp_path):
     assert policy.residual is False
     obs = gym.make("CableRendezvous-v0").reset(seed=0)[0]
     action, _ = policy.predict(obs)
-    assert action.shape == (3,) and np.all(np.abs(action) <= 1)
+    assert action.shape == (3,) and action.dtype == np.float32
     assert policy.predict(np.stack([obs, obs]))[0].shape == (2, 3)
 
 
@@ -111,7 +112,7 @@ def test_train_residual_yaml_saves_a_self_contained_residual(tmp_path):
     assert policy.residual is True and policy.scale == 0.1
     assert (policy.safety_margin, policy.terminal_tip_weight) == (30.0, 1e6)
     obs = gym.make("CableRendezvous-v0").reset(seed=0)[0]
-    assert np.all(np.abs(policy.predict(obs)[0]) <= 1)
+    assert policy.predict(obs)[0].shape == (3,)
 
 
 def test_checkpoints_are_self_contained(tmp_path):

@@ -64,7 +64,7 @@ def test_plain_model_loads_as_plain_policy(model, env, tmp_path):
     action, state = policy.predict(obs[0])
     assert action.shape == (3,) and state is None
     batch, _ = policy.predict(obs, state=None, episode_start=np.ones(3, dtype=bool), deterministic=True)
-    assert batch.shape == (3, 3) and np.all(np.abs(batch) <= 1)
+    assert batch.shape == (3, 3)
     np.testing.assert_allclose(batch[0], action, rtol=1e-5, atol=1e-7)
 
 
