@@ -6,7 +6,8 @@ a process that imported ``towcable_env``; Ray's env runners are other processes,
 work:
 
 * ``config.environment("towcable_env:CableRendezvous-v0")``: Gymnasium imports the
-  module first, in every worker;
+  module first, in every worker; with ``env_runners(num_envs_per_env_runner=N,
+  gym_env_vectorize_mode="vector_entry_point")`` each runner steps the native vector env;
 * :func:`register` in the driver, then ``config.environment("CableRendezvous-v0")``:
   the id goes to Ray's own registry (``ray.tune.register_env``), which every worker reads.
 

@@ -1,7 +1,12 @@
-"""PPO on CableRendezvous-v0 with RLlib: two env runners, the project's episode metrics.
+"""PPO on CableRendezvous-v0 with RLlib: two env runners on the native vector env, the project's metrics.
 
     pip install -e ".[rllib]"            # Ray pins its own Gymnasium: a separate environment is simplest
-    python examples/rllib_ppo.py [--iterations 3] [--env-runners 2]
+    python examples/rllib_ppo.py [--iterations 3] [--env-runners 2] [--envs-per-runner 16] [--single]
+
+Each env runner steps ``--envs-per-runner`` episodes in one native vector env
+(``gym_env_vectorize_mode="vector_entry_point"``, the module-prefixed id so that each
+worker imports the package); ``--single`` uses single envs under the plain id instead
+(:func:`agents.rllib.register`).
 
 Prints, per iteration, the env steps sampled, the sampling rate and the mean episode
 return, success rate, cost J and miss distance (:class:`agents.rllib.TowcableMetrics`).
@@ -17,7 +22,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--iterations", type=int, default=3)
     parser.add_argument("--env-runners", type=int, default=2)
-    parser.add_argument("--batch", type=int, default=4000, help="train batch size (env steps per iteration)")
+    parser.add_argument("--envs-per-runner", type=int, default=16)
+    parser.add_argument("--single", action="store_true", help="single envs under the plain id, not the vector env")
+    parser.add_argument("--batch", type=int, default=8000, help="train batch size (env steps per iteration)")
     args = parser.parse_args()
 
     import ray
@@ -26,11 +33,16 @@ def main() -> None:
     from agents.rllib import ENV_ID, TowcableMetrics, register
 
     ray.init(num_cpus=max(args.env_runners + 1, 2), include_dashboard=False, log_to_driver=False)
-    register()  # the plain id in every worker
+    if args.single:
+        register()  # the plain id in every worker
+        environment, runners = ENV_ID, {"num_envs_per_env_runner": 1}
+    else:
+        environment = f"towcable_env:{ENV_ID}"
+        runners = {"num_envs_per_env_runner": args.envs_per_runner, "gym_env_vectorize_mode": "vector_entry_point"}
     config = (PPOConfig()
-              .environment(ENV_ID, env_config={"gamma": 0.999})
-              .env_runners(num_env_runners=args.env_runners, num_envs_per_env_runner=1)
-              .training(train_batch_size_per_learner=args.batch, minibatch_size=500, num_epochs=2, gamma=0.999)
+              .environment(environment, env_config={"gamma": 0.999})
+              .env_runners(num_env_runners=args.env_runners, **runners)
+              .training(train_batch_size_per_learner=args.batch, minibatch_size=1000, num_epochs=2, gamma=0.999)
               .callbacks(TowcableMetrics))
     algorithm = config.build_algo()
     for iteration in range(args.iterations):

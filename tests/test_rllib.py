@@ -30,3 +30,19 @@ def test_one_ppo_iteration_with_two_env_runners_reports_the_metrics():
     # 5-s episodes end at the time limit: no touchdown, no success, a cost J of 5 s worth at least.
     assert runners["towcable/is_success"] == 0.0
     assert runners["towcable/cost_J"] >= 5.0 / 15.4 and math.isfinite(runners["towcable/miss_distance"])
+
+
+def test_env_runners_step_the_native_vector_env():
+    ray.init(num_cpus=3, include_dashboard=False, log_to_driver=False)
+    try:
+        config = (PPOConfig().environment(f"towcable_env:{ENV_ID}", env_config={"time_limit": 5.0})
+                  .env_runners(num_env_runners=1, num_envs_per_env_runner=8, gym_env_vectorize_mode="vector_entry_point")
+                  .training(train_batch_size_per_learner=800, minibatch_size=200, num_epochs=1)
+                  .callbacks(TowcableMetrics))
+        algorithm = config.build_algo()
+        result = algorithm.train()
+        algorithm.stop()
+    finally:
+        ray.shutdown()
+    assert result["env_runners"]["num_env_steps_sampled"] >= 800
+    assert result["env_runners"]["towcable/is_success"] == 0.0  # 5-s episodes: no touchdown
