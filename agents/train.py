@@ -25,6 +25,7 @@ import contextlib
 import dataclasses
 import json
 import math
+import numbers
 import os
 import sys
 import time
@@ -150,9 +151,9 @@ def train(algo: str, seed: int = 0, n_timesteps: int | None = None, hyperparams_
     hyperparams_path = Path(hyperparams_path) if hyperparams_path else default_path(algo, residual)
     config = _command_line_overrides(load_config(hyperparams_path, algo, overrides, project_overrides), n_timesteps, eval_freq,
                                      n_eval_episodes)
-    if max_minutes is not None and (isinstance(max_minutes, bool) or not isinstance(max_minutes, (int, float))
+    if max_minutes is not None and (isinstance(max_minutes, bool) or not isinstance(max_minutes, numbers.Real)
                                     or not math.isfinite(max_minutes) or max_minutes <= 0):
-        raise ConfigError(f"max_minutes must be a number > 0, got {max_minutes!r}")
+        raise ConfigError(f"max_minutes must be a real number > 0, got {max_minutes!r}")
     if isinstance(final_eval_episodes, bool) or not isinstance(final_eval_episodes, int) or final_eval_episodes < 0:
         raise ConfigError(f"final_eval_episodes must be an integer >= 0, got {final_eval_episodes!r}")
 

@@ -19,12 +19,11 @@ observation) and :meth:`EpisodicPolicy.act` (its control for an observation).
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from towcable_env import model
 from towcable_env.observation import checked_observations, state_from_observation
+from towcable_env.validation import real_number
 
 __all__ = ["EpisodicPolicy"]
 
@@ -33,10 +32,7 @@ class EpisodicPolicy:
     """Base of the per-episode baselines; ``control_period`` is the environment's (s)."""
 
     def __init__(self, control_period: float = 0.1):
-        if (isinstance(control_period, bool) or not isinstance(control_period, (int, float, np.floating))
-                or not math.isfinite(control_period) or control_period <= 0):
-            raise ValueError(f"control_period must be a positive number of seconds, got {control_period!r}")
-        self.control_period = float(control_period)
+        self.control_period = real_number(control_period, "control_period (s)", above=0.0)
         self.reset()
 
     def reset(self) -> None:

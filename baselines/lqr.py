@@ -54,6 +54,7 @@ from baselines.policies import BaselinePolicy
 from baselines.pseudospectral import RendezvousSolution
 from baselines.transcription import nondimensional_dynamics
 from towcable_env import model
+from towcable_env.validation import real_number
 
 __all__ = ["LQRTracker", "LQRPolicy", "RiccatiError", "MODES", "DEFAULT_Q", "DEFAULT_R"]
 
@@ -153,14 +154,9 @@ class LQRTracker:
                              f"{solution.initial_time:g} s")
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-        if (isinstance(grid_step, bool) or not isinstance(grid_step, (int, float))
-                or not math.isfinite(grid_step) or grid_step <= 0):
-            raise ValueError(f"grid_step must be a positive number of seconds, got {grid_step!r}")
-        if isinstance(rtol, bool) or not isinstance(rtol, (int, float)) or not 0 < rtol < 1:
-            raise ValueError(f"rtol must be a number in (0, 1), got {rtol!r}")
-        if (isinstance(terminal_tip_weight, bool) or not isinstance(terminal_tip_weight, (int, float))
-                or not math.isfinite(terminal_tip_weight) or terminal_tip_weight < 0):
-            raise ValueError(f"terminal_tip_weight must be a finite number >= 0, got {terminal_tip_weight!r}")
+        grid_step = real_number(grid_step, "grid_step (s)", above=0.0)
+        rtol = real_number(rtol, "rtol", above=0.0, maximum=0.5)
+        terminal_tip_weight = real_number(terminal_tip_weight, "terminal_tip_weight", minimum=0.0)
         if terminal_tip_weight and mode != "finite-horizon":
             raise ValueError("terminal_tip_weight applies to mode='finite-horizon' only")
         self.solution = solution

@@ -24,12 +24,11 @@ target the solution was computed for.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from towcable_env import model
 from towcable_env.observation import checked_observations, state_from_observation
+from towcable_env.validation import real_number
 
 __all__ = ["BaselinePolicy", "OpenLoopPolicy", "NOMINAL_SAMPLINGS", "held_control"]
 
@@ -64,9 +63,7 @@ class BaselinePolicy:
     """Common ``predict`` of the baselines; a subclass provides :meth:`control` (SI)."""
 
     def __init__(self, solution, control_period: float = 0.1, nominal: str = "average"):
-        if (isinstance(control_period, bool) or not isinstance(control_period, (int, float))
-                or not math.isfinite(control_period) or control_period <= 0):
-            raise ValueError(f"control_period must be a positive number of seconds, got {control_period!r}")
+        control_period = real_number(control_period, "control_period (s)", above=0.0)
         if nominal not in NOMINAL_SAMPLINGS:
             raise ValueError(f"nominal must be one of {NOMINAL_SAMPLINGS}, got {nominal!r}")
         self.solution = solution

@@ -19,6 +19,7 @@ from scipy.integrate import solve_ivp
 from baselines import lgl
 from towcable_env import model
 from towcable_env.gusts import Gust, GustSchedule, wind_and_rate
+from towcable_env.validation import real_number
 
 __all__ = ["RendezvousSolution"]
 
@@ -135,8 +136,7 @@ class RendezvousSolution:
         * ``tip_miss``: distance (m) of the integrated tip from the target at t_f;
         * ``states``: the integrated states at the node times.
         """
-        if not (isinstance(rtol, (int, float)) and 0 < rtol < 1):
-            raise ValueError(f"rtol must be a number in (0, 1), got {rtol!r}")
+        rtol = real_number(rtol, "rtol", above=0.0, maximum=0.5)
         params, wind = self.params, self.wind
         integrated, state = [], np.asarray(self.initial_state, dtype=float)
         for k, columns in enumerate(self._segments):

@@ -76,3 +76,19 @@ def test_validators_name_the_field_and_the_range():
         real_pair(3.0, "p")
     with pytest.raises(ValueError, match="CableParams.gravity"):
         CableParams(gravity="9.81")
+
+
+def test_baselines_take_numpy_numbers_and_reject_strings(solution):
+    from baselines.lqr import LQRTracker
+    from baselines.mpc import NMPCPolicy
+    from baselines.policies import OpenLoopPolicy
+
+    assert OpenLoopPolicy(solution, np.float32(0.1)).control_period == pytest.approx(0.1)
+    assert LQRTracker(solution, terminal_tip_weight=np.int64(10), grid_step=np.float32(0.05)).terminal_tip_weight == 10.0
+    assert NMPCPolicy(resolve_period=np.float32(2.0)).resolve_period == 2.0
+    with pytest.raises(ValueError, match="control_period"):
+        OpenLoopPolicy(solution, "0.1")
+    with pytest.raises(ValueError, match="grid_step"):
+        LQRTracker(solution, grid_step=True)
+    with pytest.raises(ValueError, match="rtol"):
+        solution.verify(rtol="1e-8")

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from towcable_env.model import DEFAULT_PARAMS, GROUND_HEIGHT, CableParams, joint_position, tip_position
+from .validation import real_number
 
 RENDER_MODES = ("human", "rgb_array")
 
@@ -132,8 +133,7 @@ class CableRenderer:
     def __init__(self, render_mode: str, render_fps: int, screen_size=(900, 540)):
         if render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be one of {RENDER_MODES}, got {render_mode!r}")
-        if not isinstance(render_fps, (int, float)) or isinstance(render_fps, bool) or not render_fps > 0:
-            raise ValueError(f"render_fps must be a positive number, got {render_fps!r}")
+        render_fps = real_number(render_fps, "render_fps", above=0.0)
         width, height = (int(v) for v in screen_size)
         if width < 200 or height < 150:
             raise ValueError(f"screen_size must be at least (200, 150), got {tuple(screen_size)!r}")
