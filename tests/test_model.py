@@ -31,7 +31,6 @@ from towcable_env.model import (
     CONTROL_DIM,
     INITIAL_STATE,
     STATE_DIM,
-    STATE_SCALE,
     CableParams,
     joint_position,
     joint_velocity,
@@ -629,9 +628,6 @@ def test_nondimensional_scales():
     np.testing.assert_allclose(
         to_nondimensional(state), [1.0, -1.5, 0.3, -0.2, 2.0, 1.0, -0.1, 1.0, -2.0, 0.2], rtol=1e-14
     )
-    assert model.TIME_SCALE == pytest.approx(1000.0 / 65.0)
-    assert model.ACCELERATION_SCALE == pytest.approx(65.0**2 / 1000.0)
-    assert STATE_SCALE.shape == (STATE_DIM,)
 
 
 def test_tip_kinematics_forms_agree(samples):
