@@ -30,8 +30,8 @@ import os
 import numpy as np
 from tqdm.auto import tqdm
 
-from baselines.optimum_cache import cached_solution, nominal_optimum, solution_key, store_solution
-from baselines.pseudospectral import RendezvousSolution, SolverError, solve_rendezvous
+from baselines.optimum_cache import best_of_starts, cached_solution, nominal_optimum, solution_key, store_solution
+from baselines.pseudospectral import RendezvousSolution, SolverError
 from towcable_env.scenario import Scenario
 
 __all__ = ["clairvoyant_optimum", "clairvoyant_costs", "DEFAULT_NODE_COUNT"]
@@ -80,17 +80,9 @@ def clairvoyant_optimum(scenario: Scenario, *, node_count: int = DEFAULT_NODE_CO
     default = nominal_optimum(params=scenario.params, safety_margin=safety_margin)
     if default is not nominal:
         starts.append(dict(guess=default, node_counts=(int(node_count),)))
-    found, error = [], None
-    for start in starts:
-        try:
-            found.append(solve_rendezvous(initial_state=scenario.initial_state, target=scenario.target,
-                                          params=scenario.params, wind=scenario.gusts, progress=False,
-                                          safety_margin=float(safety_margin), **start))
-        except SolverError as failure:
-            error = failure
-    if not found:
-        raise error
-    solution = min(found, key=lambda candidate: candidate.cost)
+    solution = best_of_starts(starts, initial_state=scenario.initial_state, target=scenario.target,
+                              params=scenario.params, wind=scenario.gusts, progress=False,
+                              safety_margin=float(safety_margin))
     if cache:
         store_solution(key, solution)
     return solution

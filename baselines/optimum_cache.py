@@ -22,7 +22,7 @@ from baselines.pseudospectral import DEFAULT_SAFETY_MARGIN, RendezvousSolution, 
 from towcable_env import model
 from towcable_env.files import cache_root, write_atomically
 
-__all__ = ["cache_directory", "solution_key", "cached_solution", "store_solution", "nominal_optimum"]
+__all__ = ["cache_directory", "solution_key", "cached_solution", "store_solution", "best_of_starts", "nominal_optimum"]
 
 #: Final-time guesses (s) of a nominal solve: the first alone usually suffices, the rest if it fails.
 NOMINAL_GUESSES = ((35.0,), (25.0, 30.0, 40.0, 45.0))
@@ -82,6 +82,24 @@ def store_solution(key: str, solution: RendezvousSolution) -> None:
                       "writable directory", RuntimeWarning, stacklevel=2)
 
 
+def best_of_starts(attempts, *, stop_at_first: bool = False, **common) -> RendezvousSolution:
+    """The cheapest of :func:`~baselines.pseudospectral.solve_rendezvous` over ``attempts`` (each a dict of
+    its arguments, over ``common``); with ``stop_at_first``, the first that succeeds. Raises the last
+    :class:`~baselines.pseudospectral.SolverError` when every attempt fails."""
+    found, error = [], None
+    for attempt in attempts:
+        try:
+            found.append(solve_rendezvous(**common, **attempt))
+        except SolverError as failure:
+            error = failure
+            continue
+        if stop_at_first:
+            break
+    if not found:
+        raise error
+    return min(found, key=lambda candidate: candidate.cost)
+
+
 def nominal_optimum(initial_state=model.INITIAL_STATE, target=model.TARGET_POSITION,
                     params: model.CableParams | None = None,
                     safety_margin: float = DEFAULT_SAFETY_MARGIN) -> RendezvousSolution:
@@ -114,17 +132,6 @@ def nominal_optimum(initial_state=model.INITIAL_STATE, target=model.TARGET_POSIT
         attempts = [dict(node_counts=(NOMINAL_NODE_COUNTS[-1],), guess=neighbour),
                     dict(node_counts=NOMINAL_NODE_COUNTS, guess=neighbour),
                     dict(node_counts=NOMINAL_NODE_COUNTS, final_time_guesses=NOMINAL_GUESSES[0])]
-    found, error = [], None
-    for attempt in attempts:
-        try:
-            found.append(solve_rendezvous(**common, **attempt))
-        except SolverError as failure:
-            error = failure
-            continue
-        if default:
-            break
-    if not found:
-        raise error
-    solution = min(found, key=lambda candidate: candidate.cost)
+    solution = best_of_starts(attempts, stop_at_first=default, **common)
     store_solution(key, solution)
     return solution
