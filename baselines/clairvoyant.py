@@ -27,12 +27,12 @@ import concurrent.futures
 import multiprocessing
 import os
 
-import numpy as np
 from tqdm.auto import tqdm
 
 from baselines.optimum_cache import best_of_starts, cached_solution, nominal_optimum, solution_key, store_solution
-from baselines.pseudospectral import RendezvousSolution, SolverError
+from baselines.pseudospectral import RendezvousSolution, SolverError, worker_initializer
 from towcable_env.scenario import Scenario
+from towcable_env.validation import integer
 
 __all__ = ["clairvoyant_optimum", "clairvoyant_costs", "DEFAULT_NODE_COUNT"]
 
@@ -64,8 +64,7 @@ def clairvoyant_optimum(scenario: Scenario, *, node_count: int = DEFAULT_NODE_CO
     one. Raises :class:`~baselines.pseudospectral.SolverError` when every start fails.
     """
     scenario = _check_scenario(scenario)
-    if isinstance(node_count, bool) or not isinstance(node_count, (int, np.integer)) or node_count < 3:
-        raise ValueError(f"node_count must be an integer >= 3, got {node_count!r}")
+    node_count = integer(node_count, "node_count", minimum=3)
     key = solution_key("clairvoyant", initial_state=scenario.initial_state, target=scenario.target,
                        gusts=scenario.gusts, params=scenario.params, node_count=int(node_count),
                        safety_margin=float(safety_margin), nominal="best of three", starts="best of three")
@@ -97,10 +96,6 @@ def _cost_of(scenario: Scenario, node_count: int, safety_margin: float) -> dict:
     return {"cost": solution.cost, "final_time": solution.final_time, "status": solution.stages[-1]["status"]}
 
 
-def _worker_initializer() -> None:
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
-
 def clairvoyant_costs(scenarios, *, processes: int | None = None, progress: bool = True,
                       node_count: int = DEFAULT_NODE_COUNT, safety_margin: float = 0.0) -> list[dict]:
     """J* of every scenario (``{"cost", "final_time", "status"}`` each, NaN cost where IPOPT failed).
@@ -119,7 +114,7 @@ def clairvoyant_costs(scenarios, *, processes: int | None = None, progress: bool
         else:
             context = multiprocessing.get_context("spawn")  # no fork of a threaded process
             with concurrent.futures.ProcessPoolExecutor(max_workers=processes, mp_context=context,
-                                                        initializer=_worker_initializer) as pool:
+                                                        initializer=worker_initializer) as pool:
                 futures = {pool.submit(_cost_of, scenario, node_count, safety_margin): i
                            for i, scenario in enumerate(scenarios)}
                 for future in concurrent.futures.as_completed(futures):

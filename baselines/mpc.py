@@ -28,7 +28,6 @@ Acts on observations alone, one controller per running episode
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
@@ -37,6 +36,7 @@ from baselines.optimum_cache import nominal_optimum
 from baselines.policies import held_control
 from baselines.pseudospectral import DEFAULT_SAFETY_MARGIN, RendezvousProblem, RendezvousSolution, SolverError
 from baselines.scenario_policies import snap_to_default_start
+from towcable_env.validation import real_number
 
 __all__ = ["NMPCPolicy", "NMPCController", "COLD_FINAL_TIME_GUESSES"]
 
@@ -55,13 +55,6 @@ class NMPCController:
     failures: int = 0
 
 
-def _positive(value, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a positive number of seconds, got {value!r}")
-    return float(value)
-
-
 class NMPCPolicy(EpisodicPolicy):
     """Shrinking-horizon NMPC on the rendezvous optimum.
 
@@ -69,16 +62,16 @@ class NMPCPolicy(EpisodicPolicy):
     re-solves; ``deadline`` (s, default ``resolve_period``) of a re-solve;
     ``safety_margin`` (m) of the plans' altitude and pull-out floors (as
     :func:`~baselines.pseudospectral.solve_rendezvous`'s); ``min_horizon`` (s, default
-    2): no re-solve closer than this to the plan's touchdown; ``control_period``: the
+    0.5): no re-solve closer than this to the plan's touchdown; ``control_period``: the
     environment's (s).
     """
 
     def __init__(self, node_count: int = 30, *, resolve_period: float = 1.0, deadline: float | None = None,
                  safety_margin: float = DEFAULT_SAFETY_MARGIN, min_horizon: float = 0.5,
                  control_period: float = 0.1):
-        self.resolve_period = _positive(resolve_period, "resolve_period")
-        self.deadline = self.resolve_period if deadline is None else _positive(deadline, "deadline")
-        self.min_horizon = _positive(min_horizon, "min_horizon")
+        self.resolve_period = real_number(resolve_period, "resolve_period (s)", above=0.0)
+        self.deadline = self.resolve_period if deadline is None else real_number(deadline, "deadline (s)", above=0.0)
+        self.min_horizon = real_number(min_horizon, "min_horizon (s)", above=0.0)
         self.safety_margin = float(safety_margin)
         self.problem = RendezvousProblem(node_count, safety_margin=safety_margin,
                                          ipopt_options={"max_wall_time": self.deadline})

@@ -49,6 +49,7 @@ from baselines.transcription import (
 )
 from towcable_env import model
 from towcable_env.gusts import GustSchedule
+from towcable_env.validation import integer, real_number
 
 __all__ = ["SolverError", "RendezvousSolution", "RendezvousProblem", "solve_rendezvous", "CONSTRAINT_SETS",
            "nondimensional_dynamics"]
@@ -316,19 +317,14 @@ def _run_start(problem: _Problem, final_time_guess: float, on_stage=None) -> dic
     return {"record": record, "solution": solution}
 
 
-def _worker_initializer() -> None:
-    # Each worker gets a core: one BLAS thread (read when IPOPT's MUMPS and its
-    # OpenBLAS load, at the first solver built in this process).
+def worker_initializer() -> None:
+    """A solver worker process's start: one BLAS thread, so that each worker takes one core (read when
+    IPOPT's MUMPS and its OpenBLAS load, at the first solver built in the process)."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 # ---------------------------------------------------------------------------
 # The public entry points
-
-
-def _finite_number(value) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_)) \
-        and math.isfinite(value)
 
 
 def _validated_common(constraints, target, initial_state, params, ipopt_options, safety_margin, initial_time, guess):
@@ -348,10 +344,8 @@ def _validated_common(constraints, target, initial_state, params, ipopt_options,
         ipopt_options = {}
     elif not isinstance(ipopt_options, dict) or not all(isinstance(k, str) for k in ipopt_options):
         raise ValueError(f"ipopt_options must be a dict of IPOPT option names to values, got {ipopt_options!r}")
-    if not _finite_number(safety_margin) or safety_margin < 0:
-        raise ValueError(f"safety_margin must be a finite number of metres >= 0, got {safety_margin!r}")
-    if not _finite_number(initial_time) or initial_time < 0:
-        raise ValueError(f"initial_time must be a finite number of seconds >= 0, got {initial_time!r}")
+    real_number(safety_margin, "safety_margin (m)", minimum=0.0)
+    real_number(initial_time, "initial_time (s)", minimum=0.0)
     if guess is not None and not isinstance(guess, RendezvousSolution):
         raise ValueError(f"guess must be a RendezvousSolution (a previous plan) or None, got {type(guess).__name__}")
     return constraints, target, initial_state, params, ipopt_options
@@ -451,7 +445,7 @@ def solve_rendezvous(
         else:
             context = multiprocessing.get_context("spawn")  # no fork of a threaded process
             with concurrent.futures.ProcessPoolExecutor(
-                    max_workers=processes, mp_context=context, initializer=_worker_initializer) as pool:
+                    max_workers=processes, mp_context=context, initializer=worker_initializer) as pool:
                 futures = [pool.submit(_run_start, problem, g) for g in guesses]
                 for future in concurrent.futures.as_completed(futures):
                     bar.update(len(problem.node_counts))
@@ -489,8 +483,7 @@ class RendezvousProblem:
     def __init__(self, node_count: int = 30, *, constraints: str = "operational",
                  params: model.CableParams | None = None, safety_margin: float = DEFAULT_SAFETY_MARGIN,
                  ipopt_options: dict[str, Any] | None = None):
-        if isinstance(node_count, bool) or not isinstance(node_count, (int, np.integer)) or node_count < 3:
-            raise ValueError(f"node_count must be an integer >= 3, got {node_count!r}")
+        node_count = integer(node_count, "node_count", minimum=3)
         constraints, _, _, params, ipopt_options = _validated_common(
             constraints, model.TARGET_POSITION, model.INITIAL_STATE, params, ipopt_options, safety_margin, 0.0, None)
         self.node_count = int(node_count)
@@ -516,8 +509,7 @@ class RendezvousProblem:
         """
         _, target, initial_state, _, _ = _validated_common(
             self.constraints, target, initial_state, self.params, None, self.safety_margin, initial_time, guess)
-        if not _finite_number(final_time_guess) or not FINAL_TIME_RANGE[0] <= final_time_guess <= FINAL_TIME_RANGE[1]:
-            raise ValueError(f"final_time_guess must be seconds in {FINAL_TIME_RANGE}, got {final_time_guess!r}")
+        real_number(final_time_guess, "final_time_guess (s)", minimum=FINAL_TIME_RANGE[0], maximum=FINAL_TIME_RANGE[1])
         transcription, build_time = self._transcription(warm=guess is not None)
         duration = _guess_duration(guess, float(initial_time), final_time_guess)
         z0 = _guess_on(transcription, float(initial_time), initial_state, guess, duration, None)
