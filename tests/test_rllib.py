@@ -12,20 +12,25 @@ from ray.rllib.algorithms.ppo import PPOConfig
 from agents.rllib import ENV_ID, TowcableMetrics, register
 
 
-def test_one_ppo_iteration_with_two_env_runners_reports_the_metrics():
+def _one_iteration(environment: str, batch: int, **env_runners) -> dict:
+    """One PPO iteration on 5-s episodes; its ``env_runners`` results."""
     ray.init(num_cpus=3, include_dashboard=False, log_to_driver=False)
     try:
-        register()
-        config = (PPOConfig().environment(ENV_ID, env_config={"time_limit": 5.0})
-                  .env_runners(num_env_runners=2, num_envs_per_env_runner=1)
-                  .training(train_batch_size_per_learner=400, minibatch_size=100, num_epochs=1)
+        config = (PPOConfig().environment(environment, env_config={"time_limit": 5.0})
+                  .env_runners(**env_runners)
+                  .training(train_batch_size_per_learner=batch, minibatch_size=batch // 4, num_epochs=1)
                   .callbacks(TowcableMetrics))
         algorithm = config.build_algo()
         result = algorithm.train()
         algorithm.stop()
     finally:
         ray.shutdown()
-    runners = result["env_runners"]
+    return result["env_runners"]
+
+
+def test_one_ppo_iteration_with_two_env_runners_reports_the_metrics():
+    register()
+    runners = _one_iteration(ENV_ID, 400, num_env_runners=2, num_envs_per_env_runner=1)
     assert runners["num_env_steps_sampled"] >= 400
     # 5-s episodes end at the time limit: no touchdown, no success, a cost J of 5 s worth at least.
     assert runners["towcable/is_success"] == 0.0
@@ -33,16 +38,7 @@ def test_one_ppo_iteration_with_two_env_runners_reports_the_metrics():
 
 
 def test_env_runners_step_the_native_vector_env():
-    ray.init(num_cpus=3, include_dashboard=False, log_to_driver=False)
-    try:
-        config = (PPOConfig().environment(f"towcable_env:{ENV_ID}", env_config={"time_limit": 5.0})
-                  .env_runners(num_env_runners=1, num_envs_per_env_runner=8, gym_env_vectorize_mode="vector_entry_point")
-                  .training(train_batch_size_per_learner=800, minibatch_size=200, num_epochs=1)
-                  .callbacks(TowcableMetrics))
-        algorithm = config.build_algo()
-        result = algorithm.train()
-        algorithm.stop()
-    finally:
-        ray.shutdown()
-    assert result["env_runners"]["num_env_steps_sampled"] >= 800
-    assert result["env_runners"]["towcable/is_success"] == 0.0  # 5-s episodes: no touchdown
+    runners = _one_iteration(f"towcable_env:{ENV_ID}", 800, num_env_runners=1, num_envs_per_env_runner=8,
+                             gym_env_vectorize_mode="vector_entry_point")
+    assert runners["num_env_steps_sampled"] >= 800
+    assert runners["towcable/is_success"] == 0.0  # 5-s episodes: no touchdown
