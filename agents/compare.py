@@ -567,9 +567,11 @@ def main(args) -> int:
                                 include_nmpc=not getattr(args, "no_nmpc", False))
     seeds = getattr(args, "seeds", None)
     regret = not getattr(args, "no_regret", False)
+    start_seeds = getattr(args, "start_seeds", None)
+    start_seeds = DEFAULT_START_SEEDS if start_seeds is None else start_seeds
     compare(policies, episodes=getattr(args, "episodes", None), seed=getattr(args, "seed", None),
             seeds=seeds, reference=getattr(args, "reference", None), output_dir=args.output_dir,
-            progress=not args.no_progress_bar, start_seeds=getattr(args, "start_seeds", None), regret=regret,
+            progress=not args.no_progress_bar, start_seeds=start_seeds, regret=regret,
             processes=getattr(args, "processes", None))
     written = "comparison.csv, comparison.md, episodes.csv, paired.csv, paired.md, tip_paths_paper.png, " \
               "miss_distribution.png" + (", clairvoyant.csv, regret_distribution.png" if regret else "")

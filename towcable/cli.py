@@ -261,7 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 help="paired comparison of every policy against this one (its label or a unique part "
                                      "of it, e.g. LQR or margin); default: every pair")
     compare_parser.add_argument("--model", nargs="*", default=[], help="more SB3 model files (.zip) to compare")
-    compare_parser.add_argument("--start-seeds", type=seed_range, default=range(2000, 2050), metavar="START:STOP",
+    compare_parser.add_argument("--start-seeds", type=seed_range, default=None, metavar="START:STOP",
                                 help="seeds of the second set, random targets and starts with random gusts "
                                      "(default: 2000:2050; 0:0 for none)")
     compare_parser.add_argument("--no-regret", action="store_true",
