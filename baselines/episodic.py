@@ -83,8 +83,9 @@ class EpisodicPolicy:
         for i in range(n):
             known = int(ids[i]) in self.controllers
             if not known or starts[i] or times[i] < self._last_times.get(int(ids[i]), -np.inf) - 1e-9:
-                if known:
+                if known:  # its episode is over
                     del self.controllers[int(ids[i])]
+                    del self._last_times[int(ids[i])]
                 ids[i] = self._new_id(states[i], float(times[i]), targets[i])
             self._last_times[int(ids[i])] = float(times[i])
             controls[i] = self.act(self.controllers[int(ids[i])], states[i], float(times[i]), targets[i])
