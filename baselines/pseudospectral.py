@@ -42,6 +42,7 @@ from baselines.transcription import (
     MIN_CABLE_LENGTH_PAPER,
     PULL_OUT_ACCELERATION,
     SPEED_RANGE,
+    TOUCHDOWNS,
     Transcription,
     WindLayout,
     nondimensional_dynamics,
@@ -68,6 +69,10 @@ DEFAULT_SAFETY_MARGIN = 1.0
 MIN_SEGMENT_NODES = 20
 # How often a wind-split mesh is re-split when the optimum's final time moves past a gust edge.
 MAX_RESPLITS = 4
+
+# A soft touchdown's speed bound is tightened by this much (m/s) unless told otherwise:
+# the optimum rides it, and the environment checks the limit exactly at the crossing.
+DEFAULT_SPEED_MARGIN = 0.5
 
 SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
@@ -123,14 +128,15 @@ _TRANSCRIPTIONS: collections.OrderedDict = collections.OrderedDict()
 _TRANSCRIPTION_CACHE_SIZE = 64  # wind-split meshes are built per gust schedule
 
 
-def _transcription(segment_node_counts, constraints, params, ipopt_options, wind=None) -> tuple[Transcription, float]:
+def _transcription(segment_node_counts, constraints, params, ipopt_options, wind=None,
+                   touchdown="fly-through") -> tuple[Transcription, float]:
     """The NLP on these segments and the time its build took (when it was built)."""
-    key = (tuple(segment_node_counts), constraints, params, repr(sorted(ipopt_options.items())), wind)
+    key = (tuple(segment_node_counts), constraints, params, repr(sorted(ipopt_options.items())), wind, touchdown)
     if key in _TRANSCRIPTIONS:
         _TRANSCRIPTIONS.move_to_end(key)
     else:
         start = time.perf_counter()
-        transcription = transcribe(segment_node_counts, constraints, params, ipopt_options, wind)
+        transcription = transcribe(segment_node_counts, constraints, params, ipopt_options, wind, touchdown)
         _TRANSCRIPTIONS[key] = transcription, time.perf_counter() - start
         while len(_TRANSCRIPTIONS) > _TRANSCRIPTION_CACHE_SIZE:
             _TRANSCRIPTIONS.popitem(last=False)
@@ -188,7 +194,7 @@ def _solve_stage(transcription, bounds, z0):
 
 
 def _solution_from(transcription: Transcription, result, *, initial_time, initial_state, target, stages, starts,
-                   wind) -> RendezvousSolution:
+                   wind, max_touchdown_speed=None) -> RendezvousSolution:
     """The SI solution of a solved stage."""
     states_nd, controls_nd, duration_nd = transcription.unpack(result["x"])
     cost_time, cost_effort = transcription.costs(controls_nd, duration_nd)
@@ -211,6 +217,8 @@ def _solution_from(transcription: Transcription, result, *, initial_time, initia
         initial_time=float(initial_time),
         segment_starts=transcription.segment_starts,
         wind=wind,
+        touchdown=transcription.touchdown,
+        max_touchdown_speed=max_touchdown_speed,
     )
 
 
@@ -234,6 +242,8 @@ class _Problem:
     initial_time: float = 0.0
     wind: GustSchedule | None = None
     guess: RendezvousSolution | None = None
+    touchdown: str = "fly-through"
+    max_touchdown_speed: float | None = None  # the bound the NLP gets: the limit minus the margin
 
 
 def _stage(problem: _Problem, node_count: int, start_from, duration: float, first: bool):
@@ -248,8 +258,10 @@ def _stage(problem: _Problem, node_count: int, start_from, duration: float, firs
         if problem.wind is not None:
             layout = WindLayout.of(problem.wind, problem.initial_time, problem.initial_time + duration)
         counts = _segment_node_counts(layout, node_count, duration)
-        transcription, build_time = _transcription(counts, problem.constraints, problem.params, options, layout)
-        bounds = transcription.bounds(problem.initial_state, problem.target, problem.safety_margin)
+        transcription, build_time = _transcription(counts, problem.constraints, problem.params, options, layout,
+                                                   problem.touchdown)
+        bounds = transcription.bounds(problem.initial_state, problem.target, problem.safety_margin,
+                                      problem.max_touchdown_speed)
         duration = max(duration, sum(transcription.fixed_durations) + 0.5)
         z0 = _guess_on(transcription, problem.initial_time, problem.initial_state, start_from, duration, problem.wind)
         result, stats, solve_time = _solve_stage(transcription, bounds, z0)
@@ -260,7 +272,8 @@ def _stage(problem: _Problem, node_count: int, start_from, duration: float, firs
             # One retry from the same guess: a cold start with the adaptive barrier
             # update, a warm one that went astray as IPOPT starts by default.
             fallback = {**BASE_IPOPT_OPTIONS, **(FIRST_STAGE_FALLBACK if cold else {}), **user}
-            transcription, extra_build = _transcription(counts, problem.constraints, problem.params, fallback, layout)
+            transcription, extra_build = _transcription(counts, problem.constraints, problem.params, fallback, layout,
+                                                        problem.touchdown)
             result, stats, extra_solve = _solve_stage(transcription, bounds, z0)
             record.update(first_status=status, iterations=record["iterations"] + int(stats["iter_count"]),
                           build_time=record["build_time"] + extra_build,
@@ -271,7 +284,7 @@ def _stage(problem: _Problem, node_count: int, start_from, duration: float, firs
             raise SolverError(f"IPOPT failed at N={node_count}: {status}", status=status, stage=node_count)
         solution = _solution_from(transcription, result, initial_time=problem.initial_time,
                                   initial_state=problem.initial_state, target=problem.target, stages=[], starts=[],
-                                  wind=problem.wind)
+                                  wind=problem.wind, max_touchdown_speed=problem.max_touchdown_speed)
         if layout is None or layout.matches(problem.wind, solution.final_time):
             if layout is not None:
                 record["segment_node_counts"] = list(counts)
@@ -351,8 +364,25 @@ def _validated_common(constraints, target, initial_state, params, ipopt_options,
     return constraints, target, initial_state, params, ipopt_options
 
 
+def _touchdown_bound(touchdown, max_touchdown_speed, speed_margin) -> float | None:
+    """The NLP's bound on the tip's speed at t_f (m/s), or None for the paper's fly-through."""
+    if touchdown not in TOUCHDOWNS:
+        raise ValueError(f"touchdown must be one of {TOUCHDOWNS}, got {touchdown!r}")
+    if touchdown == "fly-through":
+        if max_touchdown_speed is not None:
+            raise ValueError("max_touchdown_speed applies to touchdown='soft' only")
+        return None
+    if max_touchdown_speed is None or not _finite_number(max_touchdown_speed) or max_touchdown_speed <= 0:
+        raise ValueError(f"max_touchdown_speed must be a finite speed > 0 m/s with touchdown='soft', "
+                         f"got {max_touchdown_speed!r}")
+    if not _finite_number(speed_margin) or not 0 <= speed_margin < max_touchdown_speed:
+        raise ValueError(f"speed_margin must be a finite speed in [0, max_touchdown_speed) m/s, got {speed_margin!r}")
+    return float(max_touchdown_speed) - float(speed_margin)
+
+
 def _validated(node_counts, constraints, target, initial_state, final_time_guesses, params, processes, progress,
-               ipopt_options, safety_margin, initial_time, wind, guess):
+               ipopt_options, safety_margin, initial_time, wind, guess, touchdown="fly-through",
+               max_touchdown_speed=None, speed_margin=0.0):
     try:
         counts = tuple(node_counts)
     except TypeError:
@@ -382,7 +412,8 @@ def _validated(node_counts, constraints, target, initial_state, final_time_guess
         node_counts=tuple(int(c) for c in counts), constraints=constraints, target=tuple(target.tolist()),
         initial_state=tuple(initial_state.tolist()), params=params,
         ipopt_options=tuple(sorted(ipopt_options.items())), safety_margin=float(safety_margin),
-        initial_time=float(initial_time), wind=wind, guess=guess,
+        initial_time=float(initial_time), wind=wind, guess=guess, touchdown=touchdown,
+        max_touchdown_speed=_touchdown_bound(touchdown, max_touchdown_speed, speed_margin),
     )
     return problem, (guesses[0],) if guess is not None else guesses
 
@@ -402,6 +433,9 @@ def solve_rendezvous(
     initial_time: float = 0.0,
     wind: GustSchedule | None = None,
     guess: RendezvousSolution | None = None,
+    touchdown: str = "fly-through",
+    max_touchdown_speed: float | None = None,
+    speed_margin: float = DEFAULT_SPEED_MARGIN,
 ) -> RendezvousSolution:
     """Solve the rendezvous problem (docs/model.md) by LGL pseudospectral collocation.
 
@@ -432,11 +466,18 @@ def solve_rendezvous(
     evaluated at the new nodes (shifted to ``initial_time``) and solved with IPOPT's
     warm-start options.
 
+    ``touchdown="soft"`` (a delivery, the paper's future work) replaces the paper's
+    terminal rates (theta1d = theta2d = ld = 0) by a bound on the tip's ground-frame
+    speed at t_f, ``max_touchdown_speed`` (m/s) less ``speed_margin`` (m/s, default 0.5:
+    the bound is met by a replay in 0.1 s holds too); ``"fly-through"`` (default) is the
+    paper's problem.
+
     Raises :class:`SolverError` if no start succeeds; ``ValueError`` for invalid
     arguments.
     """
     problem, guesses = _validated(node_counts, constraints, target, initial_state, final_time_guesses, params,
-                                  processes, progress, ipopt_options, safety_margin, initial_time, wind, guess)
+                                  processes, progress, ipopt_options, safety_margin, initial_time, wind, guess,
+                                  touchdown, max_touchdown_speed, speed_margin)
     processes = 1 if processes is None else min(processes, len(guesses))
     bar = tqdm(total=len(guesses) * len(problem.node_counts), desc="rendezvous stages", disable=not progress)
     try:

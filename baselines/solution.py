@@ -54,7 +54,8 @@ class RendezvousSolution:
 
     ``cost = cost_time + cost_effort`` (docs/model.md's units) of the flight from
     ``initial_time``: its time term is ``(t_f - t_0) / (L/V0)``. ``wind``: the gusts the
-    optimizer knew (None: calm air). ``stages``: one dict per mesh of the best start
+    optimizer knew (None: calm air). ``touchdown``: ``"fly-through"`` (the paper's terminal
+    rates) or ``"soft"`` (the tip's speed at t_f at most ``max_touchdown_speed``, m/s). ``stages``: one dict per mesh of the best start
     (``node_count, status, iterations, build_time, solve_time``; ``build_time`` is that
     NLP's, built once per process and reused by later starts and solves;
     ``first_status`` where a failed attempt was retried). ``starts``: one dict per
@@ -79,6 +80,8 @@ class RendezvousSolution:
     initial_time: float = 0.0
     segment_starts: np.ndarray = dataclasses.field(default_factory=lambda: np.array([0]), repr=False)
     wind: GustSchedule | None = dataclasses.field(default=None, repr=False)
+    touchdown: str = "fly-through"
+    max_touchdown_speed: float | None = None  # the speed bound the optimizer met at t_f (m/s), soft only
 
     _ARRAYS = ("nodes", "times", "states", "controls", "target", "initial_state")
     _FLOATS = ("final_time", "cost", "cost_time", "cost_effort")
@@ -183,6 +186,8 @@ class RendezvousSolution:
             initial_time=np.array(self.initial_time),
             segment_starts=self.segment_starts,
             wind=np.array(_gusts_to_json(self.wind)),
+            touchdown=np.array(self.touchdown),
+            max_touchdown_speed=np.array(np.nan if self.max_touchdown_speed is None else self.max_touchdown_speed),
         )
 
     @classmethod
@@ -224,6 +229,10 @@ class RendezvousSolution:
                 initial_time=float(contents["initial_time"]) if "initial_time" in contents else 0.0,
                 segment_starts=segment_starts,
                 wind=_gusts_from_json(str(contents["wind"])) if "wind" in contents else None,
+                touchdown=str(contents["touchdown"]) if "touchdown" in contents else "fly-through",
+                max_touchdown_speed=(float(contents["max_touchdown_speed"])
+                                     if "max_touchdown_speed" in contents
+                                     and np.isfinite(contents["max_touchdown_speed"]) else None),
             )
         except (TypeError, ValueError, KeyError, IndexError) as error:
             raise ValueError(f"{path} is not a valid rendezvous solution: {error}") from None

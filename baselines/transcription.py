@@ -31,9 +31,13 @@ from towcable_env import model
 from towcable_env.gusts import GUST_SHAPES, GustSchedule, gust_shape
 from towcable_env.jit import with_callees
 
-__all__ = ["nondimensional_dynamics", "WindLayout", "Transcription", "transcribe", "CONSTRAINT_SETS"]
+__all__ = ["nondimensional_dynamics", "WindLayout", "Transcription", "transcribe", "CONSTRAINT_SETS", "TOUCHDOWNS"]
 
 CONSTRAINT_SETS = ("operational", "paper")
+#: How the flight ends: the paper's (tip on the target, link and reel rates zero: the tip
+#: crosses the ground at the aircraft's speed) or a delivery (tip on the target, its
+#: ground-frame speed bounded, the rates free).
+TOUCHDOWNS = ("fly-through", "soft")
 
 # docs/model.md's operational constraints (SI), defined with the model.
 MIN_ALTITUDE = model.MIN_ALTITUDE
@@ -146,6 +150,7 @@ class Transcription:
     constraints: str
     params: model.CableParams
     wind: WindLayout | None = None
+    touchdown: str = "fly-through"
 
     @property
     def node_count(self) -> int:
@@ -181,17 +186,23 @@ class Transcription:
             start += length
         return np.concatenate(times)
 
-    def bounds(self, initial_state, target, safety_margin: float = 0.0) -> dict:
+    def bounds(self, initial_state, target, safety_margin: float = 0.0,
+               max_touchdown_speed: float | None = None) -> dict:
         """``lbx, ubx, lbg, ubg`` (non-dimensional) for this initial state and target.
 
-        ``safety_margin`` (m) raises the aircraft's altitude and pull-out floors.
+        ``safety_margin`` (m) raises the aircraft's altitude and pull-out floors;
+        ``max_touchdown_speed`` (m/s) bounds the tip's speed at t_f (``touchdown="soft"`` only).
         """
+        if (self.touchdown == "soft") != (max_touchdown_speed is not None):
+            raise ValueError(f"max_touchdown_speed goes with touchdown='soft' (this NLP's: {self.touchdown!r}), "
+                             f"got {max_touchdown_speed!r}")
         floor = model.GROUND_HEIGHT + MIN_ALTITUDE + safety_margin
         n, L = self.n, model.LENGTH_SCALE
         state_lower = np.full((n, 10), -np.inf)
         state_upper = np.full((n, 10), np.inf)
         state_lower[0] = state_upper[0] = np.asarray(initial_state, dtype=float) / model.STATE_SCALE
-        state_lower[-1, 7:] = state_upper[-1, 7:] = 0.0  # theta1d = theta2d = ld = 0 at t_f
+        if self.touchdown == "fly-through":
+            state_lower[-1, 7:] = state_upper[-1, 7:] = 0.0  # theta1d = theta2d = ld = 0 at t_f
         if self.constraints == "operational":
             state_lower[1:, 1] = floor / L
             state_lower[1:, 4], state_upper[1:, 4] = np.array(CABLE_LENGTH_RANGE) / L
@@ -207,6 +218,9 @@ class Transcription:
         continuity = np.zeros(10 * (len(self.segment_node_counts) - 1))
         lbg = [np.zeros(10 * n), continuity, tip_target]
         ubg = [np.zeros(10 * n), continuity, tip_target]
+        if self.touchdown == "soft":  # |v_tip(t_f)|^2 <= v_max^2
+            lbg.append(np.zeros(1))
+            ubg.append(np.array([(max_touchdown_speed / model.SPEED_SCALE) ** 2]))
         if self.constraints == "operational":
             ground = model.GROUND_HEIGHT / L
             lbg += [np.full(n - 2, ground), np.full(n - 1, (SPEED_RANGE[0] / model.SPEED_SCALE) ** 2),
@@ -226,12 +240,14 @@ class Transcription:
 
 
 def transcribe(segment_node_counts, constraints: str, params: model.CableParams, ipopt_options: dict,
-               wind: WindLayout | None = None) -> Transcription:
+               wind: WindLayout | None = None, touchdown: str = "fly-through") -> Transcription:
     """Write the rendezvous NLP on LGL segments of ``segment_node_counts`` (one count per segment).
 
     ``wind``: the layout of a known wind (its edges fix every segment but the last);
-    None: no wind (then only one segment).
+    None: no wind (then only one segment). ``touchdown``: one of :data:`TOUCHDOWNS`.
     """
+    if touchdown not in TOUCHDOWNS:
+        raise ValueError(f"touchdown must be one of {TOUCHDOWNS}, got {touchdown!r}")
     counts = tuple(int(c) for c in segment_node_counts)
     if wind is None and len(counts) != 1:
         raise ValueError(f"a mesh without wind has one segment, got node counts {counts}")
@@ -279,6 +295,9 @@ def transcribe(segment_node_counts, constraints: str, params: model.CableParams,
     # Boundary conditions: X[:, 0] and the final rates are fixed by bounds; the tip
     # at t_f is on the target.
     groups = [derivative_at_nodes - dynamics_at_nodes, *continuity, tip_nd(X[:, -1], lower_link)]
+    if touchdown == "soft":  # the tip's ground-frame speed at t_f, squared (units of 65 m/s)
+        _, _, tip_vx, tip_vy = model.tip_kinematics_casadi(X[:, -1], lower_link)
+        groups.append(tip_vx**2 + tip_vy**2)
 
     if constraints == "operational":
         # Path constraints at nodes 1..n-1 (node 0 is the given initial state); the tip
@@ -314,4 +333,4 @@ def transcribe(segment_node_counts, constraints: str, params: model.CableParams,
     name = "rendezvous_" + "_".join(str(c) for c in counts)
     solver = casadi.nlpsol(name, "ipopt", {"x": z, "f": objective, "g": constraint_vector}, options)
     return Transcription(counts, np.concatenate([m[0] for m in meshes]), np.concatenate([m[1] for m in meshes]),
-                         fixed_durations, solver, constraints, params, wind)
+                         fixed_durations, solver, constraints, params, wind, touchdown)

@@ -20,3 +20,17 @@ def test_docstring_has_gymnasiums_sections_in_order():
     headings = re.findall(r"^## (.+)$", inspect.cleandoc(CableRendezvousEnv.__doc__), flags=re.M)
     assert headings == ["Description", "Action Space", "Observation Space", "Rewards", "Starting State",
                         "Episode End", "Arguments", "Version History"]
+
+
+def test_delivery_docstring_is_its_readme_section_in_gymnasiums_order():
+    from towcable_env.delivery_env import CableDeliveryEnv
+
+    readme = README.read_text()
+    start = readme.index("## The environment: `CableDelivery-v0`")
+    section = readme[readme.index("### Description", start):readme.index("## The model", start)].rstrip()
+    doc = inspect.cleandoc(CableDeliveryEnv.__doc__)
+    assert re.sub(r"^## ", "### ", doc, flags=re.M) == section, (
+        "README.md's CableDelivery-v0 section and CableDeliveryEnv's docstring must say the same: edit both")
+    assert re.findall(r"^## (.+)$", doc, flags=re.M) == [
+        "Description", "Action Space", "Observation Space", "Rewards", "Starting State", "Episode End", "Arguments",
+        "Version History"]

@@ -239,17 +239,21 @@ def test_rendezvous_is_a_success_with_the_bonus():
 def test_step_reward_terms():
     weights = RewardWeights(cost_weight=2.0, shaping_weight=3.0, shaping_vertical_weight=2.0, gamma=0.5,
                             success_bonus=7.0, precision_bonus=4.0, precision_scale=10.0, approach_bonus=6.0,
-                            approach_scale=100.0, failure_penalty=11.0).as_tuple()
+                            approach_scale=100.0, failure_penalty=11.0, speed_bonus=8.0, speed_scale=20.0).as_tuple()
+    graded = 4.0 * np.exp(-1.0) + 6.0 * np.exp(-0.1) + 8.0 * np.exp(-0.5)  # miss 10 m, speed 10 m/s
     assert shaping_potential(300.0, -200.0, weights) == pytest.approx(-3.0 * 0.5)  # sqrt(300^2 + 400^2) = 500 m
-    assert step_reward(0.1, -2.0, -1.0, False, False, False, 0.0, 1.0, weights) == pytest.approx(-0.2 - 0.5 + 2.0)
-    assert terminal_reward(True, True, 10.0, weights) == pytest.approx(7.0 + 4.0 * np.exp(-1.0) + 6.0 * np.exp(-0.1))
-    assert terminal_reward(True, False, 10.0, weights) == pytest.approx(4.0 * np.exp(-1.0) + 6.0 * np.exp(-0.1))
-    assert terminal_reward(False, False, 10.0, weights) == -11.0
+    assert step_reward(0.1, -2.0, -1.0, False, False, False, 0.0, 0.0, 1.0, weights) == pytest.approx(-0.2 - 0.5 + 2.0)
+    assert terminal_reward(True, True, 10.0, 10.0, weights) == pytest.approx(7.0 + graded)
+    assert terminal_reward(True, False, 10.0, 10.0, weights) == pytest.approx(graded)
+    assert terminal_reward(False, False, 10.0, 10.0, weights) == -11.0
     # A touchdown: its terminal terms, no charge for the time left.
-    assert step_reward(0.0, 0.0, 0.0, True, True, True, 10.0, 3.0, weights) == pytest.approx(
-        terminal_reward(True, True, 10.0, weights))
+    assert step_reward(0.0, 0.0, 0.0, True, True, True, 10.0, 10.0, 3.0, weights) == pytest.approx(
+        terminal_reward(True, True, 10.0, 10.0, weights))
     # Any other end: the penalty and the time cost of the time left to the limit.
-    assert step_reward(0.0, 0.0, 0.0, True, False, False, 500.0, 3.0, weights) == pytest.approx(-11.0 - 2.0 * 3.0)
+    assert step_reward(0.0, 0.0, 0.0, True, False, False, 500.0, 0.0, 3.0, weights) == pytest.approx(-11.0 - 2.0 * 3.0)
+    # The default weights leave the touchdown speed out (the fly-through task).
+    default = RewardWeights().as_tuple()
+    assert terminal_reward(True, True, 1.0, 80.0, default) == terminal_reward(True, True, 1.0, 0.0, default)
 
 
 @pytest.mark.parametrize("gamma", [1.0, 0.99])

@@ -1,6 +1,6 @@
-"""towcable_env: the towed cable-body model and the ``CableRendezvous-v0`` Gymnasium environment.
+"""towcable_env: the towed cable-body model and the ``CableRendezvous-v0`` and ``CableDelivery-v0`` Gymnasium environments.
 
-Importing the package registers the environment::
+Importing the package registers the environments::
 
     import gymnasium as gym
     import towcable_env
@@ -28,4 +28,10 @@ if "CableRendezvous-v0" not in registry:
         id="CableRendezvous-v0",
         entry_point="towcable_env.env:CableRendezvousEnv",
         vector_entry_point="towcable_env.vector_env:CableRendezvousVectorEnv",
+    )
+if "CableDelivery-v0" not in registry:  # the soft touchdown: the tip at most 5 m/s over the ground
+    register(
+        id="CableDelivery-v0",
+        entry_point="towcable_env.delivery_env:CableDeliveryEnv",
+        vector_entry_point="towcable_env.delivery_env:CableDeliveryVectorEnv",
     )

@@ -36,7 +36,8 @@ class EpisodeBatch:
         self.cost = np.zeros(n)
         self.scenarios: list[Scenario | None] = [None] * n
         self.limits = np.array([GROUND_HEIGHT, MIN_ALTITUDE, MAX_CLIMB_ACCELERATION, *CABLE_LENGTH_RANGE,
-                                config.capture_radius, config.time_limit])
+                                config.capture_radius, config.time_limit,
+                                np.inf if config.max_touchdown_speed is None else config.max_touchdown_speed])
         self.weights = config.reward_weights.as_tuple()
         # Outputs of the last step.
         self.observations = np.zeros((n, OBSERVATION_DIM), dtype=np.float32)
@@ -44,6 +45,7 @@ class EpisodeBatch:
         self.reasons = np.zeros(n, dtype=np.int64)
         self.successes = np.zeros(n, dtype=np.bool_)
         self.miss_distances = np.zeros(n)
+        self.touchdown_speeds = np.zeros(n)
         self.cost_increments = np.zeros(n)
         self.winds = np.zeros((n, 2))
         self.distances = np.zeros(n)
@@ -70,6 +72,7 @@ class EpisodeBatch:
         self.reasons[rows] = kernel.RUNNING
         self.successes[rows] = False
         self.miss_distances[rows] = 0.0
+        self.touchdown_speeds[rows] = 0.0
         self.rewards[rows] = 0.0
         kernel.start_rows(rows, self.states, self.targets, self.gust_rows, self.gust_codes, self.params, self.tips,
                           self.distances, self.winds, self.observations)
@@ -81,7 +84,8 @@ class EpisodeBatch:
         kernel.step_batch(
             self.states, self.tips, actions, start_times, self.targets, self.gust_rows, self.gust_codes,
             self.params, period, self.substeps, self.limits, self.weights, self.observations, self.rewards,
-            self.reasons, self.successes, self.miss_distances, self.cost_increments, self.distances, self.winds,
+            self.reasons, self.successes, self.miss_distances, self.touchdown_speeds, self.cost_increments,
+            self.distances, self.winds,
         )
         self.steps += 1
         self.times = self.steps * period
@@ -101,13 +105,16 @@ class EpisodeBatch:
         }
         if reason != kernel.RUNNING:
             info["miss_distance"] = float(self.miss_distances[i])
+        if reason == kernel.TOUCHDOWN:
+            info["touchdown_speed"] = float(self.touchdown_speeds[i])
         return info
 
     def infos(self) -> dict:
         """The ``info`` of every row, as arrays, laid out as ``SyncVectorEnv`` lays out single infos.
 
         Every key ``k`` comes with its mask ``_k`` (Gymnasium's convention);
-        ``miss_distance`` is present only where an episode ended, and absent when none did.
+        ``miss_distance`` is present only where an episode ended, and absent when none did;
+        ``touchdown_speed`` likewise where one touched down.
         """
         ended = self.reasons != kernel.RUNNING
         values = {
@@ -126,4 +133,8 @@ class EpisodeBatch:
         if ended.any():
             infos["miss_distance"] = np.where(ended, self.miss_distances, 0.0)
             infos["_miss_distance"] = ended
+        touched = self.reasons == kernel.TOUCHDOWN
+        if touched.any():
+            infos["touchdown_speed"] = np.where(touched, self.touchdown_speeds, 0.0)
+            infos["_touchdown_speed"] = touched
         return infos

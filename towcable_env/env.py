@@ -115,7 +115,8 @@ class CableRendezvousEnv(gym.Env):
 
     `info`: `time`, `tip_position`, `distance_to_target`, `is_success`, `cost_J` (the
     paper's cost so far, so that learned policies and the optimum compare on one number),
-    `wind`, `termination_reason`, and `miss_distance` once the episode has ended.
+    `wind`, `termination_reason`, `miss_distance` once the episode has ended, and
+    `touchdown_speed` (m/s, the tip's ground speed where it crosses the ground) at a touchdown.
 
     ## Starting State
 
@@ -137,7 +138,8 @@ class CableRendezvousEnv(gym.Env):
     `capture_radius` (5 m) of the target, measured where the tip's path crosses the
     ground inside the step (cubic Hermite interpolation: the tip moves about 6.5 m per
     step), with the aircraft still able to pull out (altitude minus `yd²/(2·7.5 m/s²)`
-    when descending at least 100 m). Also terminated when the aircraft falls below 100 m
+    when descending at least 100 m), and, where `max_touchdown_speed` is set (`CableDelivery-v0`),
+    the tip's ground speed there at most that. Also terminated when the aircraft falls below 100 m
     above the ground, when the upper link leaves [10 m, 3000 m], when the state stops being
     finite, or when an observation would leave the observation space;
     Terminated, too, at `time_limit` (60 s whatever the control period), with the penalty
@@ -161,6 +163,8 @@ class CableRendezvousEnv(gym.Env):
     | `time_limit` | 60.0 | s, whatever the control period (at most 600) |
     | `cost_weight`, `shaping_weight`, `shaping_vertical_weight`, `gamma` | 1, 10, 2.5, 0.999 | reward: cost and shaping (set `gamma` to the agent's discount) |
     | `success_bonus`, `precision_bonus`, `precision_scale`, `approach_bonus`, `approach_scale`, `failure_penalty` | 10, 10, 15 m, 5, 100 m, 5 | reward: the episode's end |
+    | `max_touchdown_speed` | `None` | m/s: a touchdown succeeds only at most this fast (the delivery task, `CableDelivery-v0`) |
+    | `speed_bonus`, `speed_scale` | 0 (10 with a `max_touchdown_speed`), 20 m/s | reward: `speed_bonus * exp(-speed / speed_scale)` at a touchdown |
     | `render_mode` | `None` | `"human"` or `"rgb_array"` (pygame, as Gymnasium's classic control) |
 
     Unknown keyword arguments and out-of-range values raise `ValueError` naming what is
@@ -178,7 +182,8 @@ class CableRendezvousEnv(gym.Env):
       last 100 m with shaping at the agent's discount, the time limit a terminal end with a
       penalty, observation entries 13-16; RK4 steps of at most 0.05 s at every control
       period, where 1 s periods took steps of 0.5 s; reset options and arguments checked
-      against the model's envelope; the episode's scenario public).
+      against the model's envelope; the episode's scenario public; `info["touchdown_speed"]`
+      and the optional `max_touchdown_speed`).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}

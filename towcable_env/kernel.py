@@ -8,7 +8,7 @@ environment with all its sub-environments, so both step identically.
 The touchdown is located inside the step: the tip moves about 6.5 m per 0.1 s
 step at flight speed, so the miss distance is measured where the cubic Hermite
 interpolant of the tip's path (positions and velocities at both ends of the
-step) crosses the ground.
+step) crosses the ground; the touchdown speed is that interpolant's rate there.
 """
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ RUNNING, TOUCHDOWN, AIRCRAFT_TOO_LOW, CABLE_TOO_SHORT, CABLE_TOO_LONG, NON_FINIT
 
 #: Limits of the episode, in the order of the ``limits`` vector the kernel takes.
 LIMIT_NAMES = ("ground_height", "min_altitude", "max_climb_acceleration", "min_cable_length", "max_cable_length",
-               "capture_radius", "time_limit")
+               "capture_radius", "time_limit", "max_touchdown_speed")
 
 
 _tip_kinematics = numba.njit(tip_kinematics_math)
@@ -98,7 +98,8 @@ def _write_observation(row, entries):
 
 @cached_njit()
 def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, params, period, substeps, limits,
-               weights, observations, rewards, reasons, successes, miss_distances, cost_increments, distances, winds):
+               weights, observations, rewards, reasons, successes, miss_distances, touchdown_speeds, cost_increments,
+               distances, winds):
     """Advance each episode by one control period; write the outputs in place.
 
     ``states`` (n, 10) and ``tips`` (n, 4, tip position and velocity, as
@@ -107,12 +108,14 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
     Outputs: ``observations`` (n, 17) float32, ``rewards``,
     ``reasons`` (code into :data:`TERMINATION_REASONS`, 0 while running),
     ``successes`` (touchdown within the capture radius, the aircraft able to pull out
-    at that instant), ``miss_distances`` (m, at touchdown or at any other end),
+    at that instant, the tip's ground speed at most ``max_touchdown_speed``),
+    ``miss_distances`` (m, at touchdown or at any other end), ``touchdown_speeds``
+    (m/s, the tip's ground speed at the crossing; 0 without a touchdown),
     ``cost_increments`` (the step's share of the paper's cost J), ``distances``
     (tip to target, m) and ``winds`` (n, 2) at the end of the step.
     """
-    ground, min_altitude, max_climb, min_length, max_length, capture_radius, time_limit = (
-        limits[0], limits[1], limits[2], limits[3], limits[4], limits[5], limits[6])
+    ground, min_altitude, max_climb, min_length, max_length, capture_radius, time_limit, max_speed = (
+        limits[0], limits[1], limits[2], limits[3], limits[4], limits[5], limits[6], limits[7])
     n = states.shape[0]
     controls = np.empty((n, 3))
     for i in range(n):
@@ -142,6 +145,7 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
         distance_after = math.sqrt((target[0] - x1) ** 2 + (target[1] - y1) ** 2)
         reason = RUNNING
         miss = distance_after
+        speed = 0.0
         step_end = times[i] + period
         end_time = step_end  # of the episode, if it ends here: the touchdown's instant replaces it
         # The aircraft's height and climb rate where the step ends, or where the tip crosses the ground.
@@ -154,6 +158,9 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
             miss_x = target[0] - _hermite(s, x0, vx0, x1, vx1, period)
             miss_y = target[1] - _hermite(s, y0, vy0, y1, vy1, period)
             miss = math.sqrt(miss_x * miss_x + miss_y * miss_y)
+            speed_x = _hermite_rate(s, x0, vx0, x1, vx1, period)
+            speed_y = _hermite_rate(s, y0, vy0, y1, vy1, period)
+            speed = math.sqrt(speed_x * speed_x + speed_y * speed_y)
             # Whether the aircraft can pull out is judged at the crossing too: its height
             # and climb rate there from the cubic through both ends of the step.
             aircraft_y = _hermite(s, before[i, 1], before[i, 6], state[1], state[6], period)
@@ -174,9 +181,10 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
 
         descent = min(aircraft_yd, 0.0)
         can_pull_out = aircraft_y - ground - descent * descent / (2.0 * max_climb) >= min_altitude
-        success = reason == TOUCHDOWN and miss <= capture_radius and can_pull_out
+        success = reason == TOUCHDOWN and miss <= capture_radius and can_pull_out and speed <= max_speed
         successes[i] = success
         miss_distances[i] = miss
+        touchdown_speeds[i] = speed
         distances[i] = distance_after
         wx, wy, _, _ = compiled_wind_and_rate(step_end, gust_rows[i], gust_codes[i], step_end)
         winds[i, 0], winds[i, 1] = wx, wy
@@ -184,5 +192,5 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
         potential_after = _shaping_potential(target[0] - x1, target[1] - y1, weights)
         remaining = max(time_limit - end_time, 0.0) / TIME_SCALE
         rewards[i] = _step_reward(cost_increments[i], potential_before, potential_after, reason != RUNNING,
-                                  reason == TOUCHDOWN, success, miss, remaining, weights)
+                                  reason == TOUCHDOWN, success, miss, speed, remaining, weights)
 

@@ -17,7 +17,9 @@ The episode's end decides the rest:
 
 * a touchdown earns ``success_bonus`` on a rendezvous, plus the graded terms
   ``precision_bonus * exp(-miss / precision_scale) + approach_bonus * exp(-miss / approach_scale)``
-  whatever the miss, so that 0 m > 4 m > 6 m > 50 m > 300 m by clear margins;
+  whatever the miss, so that 0 m > 4 m > 6 m > 50 m > 300 m by clear margins; and,
+  where the task is a delivery (``CableDelivery-v0``; 0 otherwise), the touchdown
+  speed graded the same way, ``speed_bonus * exp(-speed / speed_scale)``;
 * any other end (the time limit included: the elapsed time is observed, so the
   limit is part of the task) costs ``failure_penalty``, plus the time cost of the
   time left to the limit, ``cost_weight * remaining / TIME_SCALE``, so that ending
@@ -34,7 +36,7 @@ import numbers
 #: The reward weights, in the order of the vector the compiled kernel receives.
 REWARD_WEIGHT_NAMES = (
     "cost_weight", "shaping_weight", "shaping_vertical_weight", "gamma", "success_bonus", "precision_bonus",
-    "precision_scale", "approach_bonus", "approach_scale", "failure_penalty",
+    "precision_scale", "approach_bonus", "approach_scale", "failure_penalty", "speed_bonus", "speed_scale",
 )
 
 
@@ -43,7 +45,8 @@ class RewardWeights:
     """Weights of the reward terms (see the module docstring); every one has a default.
 
     ``gamma`` is the discount of the shaping: set it to the agent's. Distances
-    (``precision_scale``, ``approach_scale``) are in metres.
+    (``precision_scale``, ``approach_scale``) are in metres, ``speed_scale`` in m/s
+    (``speed_bonus`` 0: the touchdown speed does not count, the fly-through task).
     """
 
     cost_weight: float = 1.0
@@ -56,6 +59,8 @@ class RewardWeights:
     approach_bonus: float = 5.0
     approach_scale: float = 100.0
     failure_penalty: float = 5.0
+    speed_bonus: float = 0.0
+    speed_scale: float = 20.0
 
     def __post_init__(self) -> None:
         for name in REWARD_WEIGHT_NAMES:
@@ -65,9 +70,10 @@ class RewardWeights:
             object.__setattr__(self, name, float(value))
         if not 0.0 < self.gamma <= 1.0:
             raise ValueError(f"reward weight gamma must be in (0, 1], got {self.gamma!r}")
-        for name in ("precision_scale", "approach_scale"):
+        for name, unit in (("precision_scale", "a distance > 0 m"), ("approach_scale", "a distance > 0 m"),
+                           ("speed_scale", "a speed > 0 m/s")):
             if getattr(self, name) <= 0.0:
-                raise ValueError(f"reward weight {name} must be a distance > 0 m, got {getattr(self, name)!r}")
+                raise ValueError(f"reward weight {name} must be {unit}, got {getattr(self, name)!r}")
 
     def as_tuple(self) -> tuple[float, ...]:
         return tuple(float(getattr(self, name)) for name in REWARD_WEIGHT_NAMES)
@@ -79,13 +85,16 @@ def shaping_potential(dx: float, dy: float, weights: tuple[float, ...]) -> float
     return -shaping_weight * math.sqrt(dx * dx + (vertical_weight * dy) ** 2) / 1000.0
 
 
-def terminal_reward(touched_down: bool, success: bool, miss_distance: float, weights: tuple[float, ...]) -> float:
+def terminal_reward(touched_down: bool, success: bool, miss_distance: float, touchdown_speed: float,
+                    weights: tuple[float, ...]) -> float:
     """The end-of-episode terms of a touchdown (``>= 0``), or minus ``failure_penalty`` for any other end."""
     success_bonus, precision_bonus, precision_scale, approach_bonus, approach_scale, failure_penalty = weights[4:10]
+    speed_bonus, speed_scale = weights[10], weights[11]
     if not touched_down:
         return -failure_penalty
     reward = precision_bonus * math.exp(-miss_distance / precision_scale)
     reward += approach_bonus * math.exp(-miss_distance / approach_scale)
+    reward += speed_bonus * math.exp(-touchdown_speed / speed_scale)
     if success:
         reward += success_bonus
     return reward
@@ -99,6 +108,7 @@ def step_reward(
     touched_down: bool,
     success: bool,
     miss_distance: float,
+    touchdown_speed: float,
     remaining_time: float,
     weights: tuple[float, ...],
 ) -> float:
@@ -107,14 +117,15 @@ def step_reward(
     ``cost_increment`` is the step's share of the paper's cost J; the potentials
     are :func:`shaping_potential` before and after the step; ``ended`` whether
     the episode ends with this step (``touched_down`` and ``success`` say how);
-    ``miss_distance`` the tip-to-target distance at touchdown in metres;
+    ``miss_distance`` the tip-to-target distance at touchdown in metres,
+    ``touchdown_speed`` the tip's ground speed there (m/s);
     ``remaining_time`` the non-dimensional time left to the time limit;
     ``weights`` is ``RewardWeights.as_tuple()``.
     """
     cost_weight, gamma = weights[0], weights[3]
     reward = -cost_weight * cost_increment + gamma * potential_after - potential_before
     if ended:
-        reward += terminal_reward(touched_down, success, miss_distance, weights)
+        reward += terminal_reward(touched_down, success, miss_distance, touchdown_speed, weights)
         if not touched_down:
             reward -= cost_weight * remaining_time
     return reward

@@ -31,6 +31,9 @@ PHYSICS_RANGES = {"payload_mass_scale": (0.8, 1.2), "drag_scale": (0.8, 1.2), "a
 
 RESET_OPTIONS = ("initial_state", "target", "gusts")
 
+#: The reward's ``speed_bonus`` when a ``max_touchdown_speed`` is set and the bonus is not given.
+DELIVERY_SPEED_BONUS = 10.0
+
 
 #: Where each randomized quantity may lie at all (the model's operational limits).
 RANGE_LIMITS = {
@@ -124,12 +127,13 @@ class EnvConfig:
     control_period: float = 0.1
     time_limit: float = 60.0
     reward_weights: RewardWeights = RewardWeights()
+    max_touchdown_speed: float | None = None
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> "EnvConfig":
         allowed = ("gusts", "gust_shape", "gust_sampler", "capture_radius", "randomize_target",
                    "randomize_initial_state", "randomize_physics", "params", "control_period", "time_limit",
-                   *RewardWeights.__dataclass_fields__)
+                   "max_touchdown_speed", *RewardWeights.__dataclass_fields__)
         unknown = sorted(set(kwargs) - set(allowed))
         if unknown:
             raise ValueError(f"unknown keyword argument(s) {unknown}; allowed: {list(allowed)}")
@@ -155,7 +159,14 @@ class EnvConfig:
             params = CableParams(**_known_fields("params", params, CableParams))
         elif not isinstance(params, CableParams):
             raise ValueError(f"params must be a CableParams or a dict of its fields, got {params!r}")
-        weights = RewardWeights(**{k: kwargs[k] for k in RewardWeights.__dataclass_fields__ if k in kwargs})
+        max_touchdown_speed = kwargs.get("max_touchdown_speed")
+        if max_touchdown_speed is not None:
+            max_touchdown_speed = real_number(max_touchdown_speed, "max_touchdown_speed (m/s, or None: no limit)",
+                                              above=0.0)
+        weights = {k: kwargs[k] for k in RewardWeights.__dataclass_fields__ if k in kwargs}
+        if max_touchdown_speed is not None:  # a delivery grades its touchdown speed unless told otherwise
+            weights.setdefault("speed_bonus", DELIVERY_SPEED_BONUS)
+        weights = RewardWeights(**weights)
         return cls(
             gusts=gusts,
             gust_sampler=sampler,
@@ -168,6 +179,7 @@ class EnvConfig:
             control_period=control_period,
             time_limit=time_limit,
             reward_weights=weights,
+            max_touchdown_speed=max_touchdown_speed,
         )
 
     @property
