@@ -49,7 +49,6 @@ import numpy as np
 import scipy.linalg
 from scipy.integrate import solve_ivp
 
-from baselines import lgl
 from baselines.policies import BaselinePolicy
 from baselines.pseudospectral import RendezvousSolution
 from baselines.transcription import nondimensional_dynamics
@@ -125,6 +124,10 @@ class LQRTracker:
         the tracker aims the tip at the target rather than the whole state at the
         nominal. Default 0 (the paper's tracker). Under the default random gusts
         ``1e6`` cut the tracker's 95th-percentile miss from 19 m to 0.8 m.
+    terminal_tip_velocity_weight:
+        Finite-horizon mode: adds ``w C_v^T C_v``, ``C_v`` the Jacobian of the
+        non-dimensional tip velocity at ``t_f``: for a soft touchdown, whose nominal
+        ends with the tip nearly at rest over the ground. Default 0.
     mode:
         ``"finite-horizon"`` or ``"frozen-time"`` (module docstring).
     grid_step:
@@ -145,28 +148,33 @@ class LQRTracker:
     """
 
     def __init__(self, solution: RendezvousSolution, Q=None, R=None, mode: str = "finite-horizon",
-                 grid_step: float = 0.05, rtol: float = 1e-10, terminal_tip_weight: float = 0.0):
+                 grid_step: float = 0.05, rtol: float = 1e-10, terminal_tip_weight: float = 0.0,
+                 terminal_tip_velocity_weight: float = 0.0):
         if not isinstance(solution, RendezvousSolution):
             raise ValueError(f"solution must be a baselines.pseudospectral.RendezvousSolution, got {solution!r}")
-        if solution.initial_time != 0.0 or len(solution.segment_starts) != 1:
-            raise ValueError("the LQR tracker follows a nominal flight from an episode's start: one mesh segment "
-                             f"from 0 s, got {len(solution.segment_starts)} segment(s) from "
+        if solution.initial_time != 0.0:
+            raise ValueError("the LQR tracker follows a nominal flight from an episode's start (0 s), got one from "
                              f"{solution.initial_time:g} s")
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if mode == "frozen-time" and len(solution.segment_starts) != 1:
+            raise ValueError("mode='frozen-time' takes its gains at the nodes of a one-segment mesh, got "
+                             f"{len(solution.segment_starts)} segments (use mode='finite-horizon')")
         grid_step = real_number(grid_step, "grid_step (s)", above=0.0)
         rtol = real_number(rtol, "rtol", above=0.0, maximum=0.5)
         terminal_tip_weight = real_number(terminal_tip_weight, "terminal_tip_weight", minimum=0.0)
-        if terminal_tip_weight and mode != "finite-horizon":
-            raise ValueError("terminal_tip_weight applies to mode='finite-horizon' only")
+        terminal_tip_velocity_weight = real_number(terminal_tip_velocity_weight, "terminal_tip_velocity_weight",
+                                                   minimum=0.0)
+        if (terminal_tip_weight or terminal_tip_velocity_weight) and mode != "finite-horizon":
+            raise ValueError("terminal_tip_weight and terminal_tip_velocity_weight apply to mode='finite-horizon' only")
         self.solution = solution
         self.mode = mode
         self.terminal_tip_weight = float(terminal_tip_weight)
+        self.terminal_tip_velocity_weight = float(terminal_tip_velocity_weight)
         self.Q = _weight_matrix(DEFAULT_Q if Q is None else Q, "Q", model.STATE_DIM, definite=False)
         self.R = _weight_matrix(DEFAULT_R if R is None else R, "R", model.CONTROL_DIM, definite=True)
         self.final_time = float(solution.final_time)
         self._R_inverse = np.linalg.inv(self.R)
-        self._weights = lgl.barycentric_weights(solution.nodes)
         self._jacobians = self._jacobian_function(solution.params)
         self._dense = None
         if mode == "finite-horizon":
@@ -190,11 +198,9 @@ class LQRTracker:
 
     def _nominal_nd(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Nominal state and control at SI time ``t`` in [0, t_f], non-dimensional."""
-        solution = self.solution
-        tau = 2.0 * min(max(t, 0.0), self.final_time) / self.final_time - 1.0
-        state = lgl.interpolate(solution.nodes, solution.states, tau, self._weights)
-        control = lgl.interpolate(solution.nodes, solution.controls, tau, self._weights)
-        return state / model.STATE_SCALE, control / model.ACCELERATION_SCALE
+        t = min(max(t, 0.0), self.final_time)
+        return (self.solution.state_at(t) / model.STATE_SCALE,
+                self.solution.control_at(t) / model.ACCELERATION_SCALE)
 
     def _jacobians_at(self, state_nd, control_nd) -> tuple[np.ndarray, np.ndarray]:
         A, B = self._jacobians(state_nd, control_nd)
@@ -204,13 +210,15 @@ class LQRTracker:
         """``A(t)`` (10 x 10) and ``B(t)`` (10 x 3), non-dimensional, along the nominal (t clamped to [0, t_f])."""
         return self._jacobians_at(*self._nominal_nd(float(t)))
 
-    def _tip_jacobian(self) -> np.ndarray:
-        """``d tip_nd / d x_nd`` (2 x 10) at the nominal final state."""
+    def _tip_jacobians(self) -> tuple[np.ndarray, np.ndarray]:
+        """``d tip_nd / d x_nd`` and ``d tip_velocity_nd / d x_nd`` (2 x 10 each) at the nominal final state."""
         x = casadi.SX.sym("x", model.STATE_DIM)
         lower_link = self.solution.params.lower_link_length / model.LENGTH_SCALE
-        tip = casadi.vertcat(*model.tip_kinematics_casadi(x, lower_link)[:2])
-        jacobian = casadi.Function("tip_jacobian", [x], [casadi.jacobian(tip, x)])
-        return np.array(jacobian(self._nominal_nd(self.final_time)[0]))
+        kinematics = model.tip_kinematics_casadi(x, lower_link)
+        position, velocity = casadi.vertcat(*kinematics[:2]), casadi.vertcat(*kinematics[2:])
+        jacobians = casadi.Function("tip_jacobians", [x], [casadi.jacobian(position, x), casadi.jacobian(velocity, x)])
+        final = self._nominal_nd(self.final_time)[0]
+        return tuple(np.array(j) for j in jacobians(final))
 
     # -- the Riccati equations -------------------------------------------------
 
@@ -226,7 +234,9 @@ class LQRTracker:
             PB = P @ B
             return -(A.T @ P + P @ A - PB @ R_inverse @ PB.T + Q).ravel()
 
-        terminal = Q + self.terminal_tip_weight * self._tip_jacobian().T @ self._tip_jacobian()
+        position, velocity = self._tip_jacobians()
+        terminal = (Q + self.terminal_tip_weight * position.T @ position
+                    + self.terminal_tip_velocity_weight * velocity.T @ velocity)
         count = max(int(math.ceil(self.final_time / grid_step - 1e-9)), 1) + 1
         times = np.linspace(0.0, self.final_time, count)
         times_nd = times / time_scale

@@ -18,7 +18,14 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.pseudospectral import DEFAULT_SAFETY_MARGIN, RendezvousSolution, SolverError, solve_rendezvous
+from baselines.pseudospectral import (
+    DEFAULT_MAX_TOUCHDOWN_SPEED,
+    DEFAULT_SAFETY_MARGIN,
+    DEFAULT_SPEED_MARGIN,
+    RendezvousSolution,
+    SolverError,
+    solve_rendezvous,
+)
 from towcable_env import model
 from towcable_env.files import cache_root, write_atomically
 
@@ -27,6 +34,8 @@ __all__ = ["cache_directory", "solution_key", "cached_solution", "store_solution
 #: Final-time guesses (s) of a nominal solve: the first alone usually suffices, the rest if it fails.
 NOMINAL_GUESSES = ((35.0,), (25.0, 30.0, 40.0, 45.0))
 NOMINAL_NODE_COUNTS = (30, 50, 70, 90)
+#: A soft touchdown's final-time guesses (s), all solved: its local optima lie far apart (J 4.22 and 4.35 at 5 m/s).
+SOFT_GUESSES = (25.0, 30.0, 35.0, 40.0, 45.0)
 
 _MEMORY: dict[str, RendezvousSolution] = {}
 
@@ -102,7 +111,8 @@ def best_of_starts(attempts, *, stop_at_first: bool = False, **common) -> Rendez
 
 def nominal_optimum(initial_state=model.INITIAL_STATE, target=model.TARGET_POSITION,
                     params: model.CableParams | None = None,
-                    safety_margin: float = DEFAULT_SAFETY_MARGIN) -> RendezvousSolution:
+                    safety_margin: float = DEFAULT_SAFETY_MARGIN, *, touchdown: str = "fly-through",
+                    max_touchdown_speed: float | None = None, processes: int | None = None) -> RendezvousSolution:
     """The calm-air optimum from ``initial_state`` (at 0 s) to ``target``, solved once and kept.
 
     The default start and target: continuation N = 30 -> 90 from a 35 s guess (the shipped
@@ -110,22 +120,36 @@ def nominal_optimum(initial_state=model.INITIAL_STATE, target=model.TARGET_POSIT
     N = 90 warm from the default optimum, the continuation warm from it, and the 35 s
     zero-control continuation. A cold start alone lands in poor local optima for some
     starts (seed 2026 of the random starts: J 3.252, the upper link reeled in to its 10 m
-    bound, against 3.061 from the default optimum). Raises
+    bound, against 3.061 from the default optimum).
+
+    ``touchdown="soft"`` (with ``max_touchdown_speed``, m/s; default 5, ``math.inf``: the
+    rates free and the speed too) is the delivery of docs/model.md: its local optima differ
+    from the fly-through's, so it is solved from the five final-time guesses 25-45 s, cold
+    (``processes`` solve them side by side). Raises
     :class:`~baselines.pseudospectral.SolverError` if every start fails.
     """
     params = model.DEFAULT_PARAMS if params is None else params
     initial_state = np.asarray(initial_state, dtype=float)
     target = np.asarray(target, dtype=float)
     default = np.array_equal(initial_state, model.INITIAL_STATE) and np.array_equal(target, model.TARGET_POSITION)
-    key = solution_key("nominal", initial_state=initial_state, target=target, params=params,
-                       safety_margin=float(safety_margin), node_counts=NOMINAL_NODE_COUNTS,
-                       method="cold" if default else "best of three")
+    soft = touchdown == "soft"
+    if soft and max_touchdown_speed is None:
+        max_touchdown_speed = DEFAULT_MAX_TOUCHDOWN_SPEED
+    fields = dict(initial_state=initial_state, target=target, params=params, safety_margin=float(safety_margin),
+                  node_counts=NOMINAL_NODE_COUNTS, method="cold" if default or soft else "best of three")
+    if touchdown != "fly-through" or max_touchdown_speed is not None:  # the fly-through's keys stay as they were
+        fields.update(touchdown=touchdown, max_touchdown_speed=max_touchdown_speed, speed_margin=DEFAULT_SPEED_MARGIN)
+    key = solution_key("nominal", **fields)
     solution = cached_solution(key)
     if solution is not None:
         return solution
     common = dict(initial_state=initial_state, target=target, params=params, progress=False,
                   safety_margin=float(safety_margin))
-    if default:
+    if touchdown != "fly-through" or max_touchdown_speed is not None:
+        common.update(touchdown=touchdown, max_touchdown_speed=max_touchdown_speed)
+    if soft:
+        attempts = [dict(node_counts=NOMINAL_NODE_COUNTS, final_time_guesses=SOFT_GUESSES, processes=processes)]
+    elif default:
         attempts = [dict(node_counts=NOMINAL_NODE_COUNTS, final_time_guesses=guesses) for guesses in NOMINAL_GUESSES]
     else:
         neighbour = nominal_optimum(params=params, safety_margin=safety_margin)

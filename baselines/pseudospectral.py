@@ -43,6 +43,7 @@ from baselines.transcription import (
     PULL_OUT_ACCELERATION,
     SPEED_RANGE,
     TOUCHDOWNS,
+    free_fractions,
     Transcription,
     WindLayout,
     nondimensional_dynamics,
@@ -73,6 +74,8 @@ MAX_RESPLITS = 4
 # A soft touchdown's speed bound is tightened by this much (m/s) unless told otherwise:
 # the optimum rides it, and the environment checks the limit exactly at the crossing.
 DEFAULT_SPEED_MARGIN = 0.5
+# The delivery's limit (m/s) when touchdown="soft" is asked without one: CableDelivery-v0's.
+DEFAULT_MAX_TOUCHDOWN_SPEED = 5.0
 
 SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
@@ -143,13 +146,21 @@ def _transcription(segment_node_counts, constraints, params, ipopt_options, wind
     return _TRANSCRIPTIONS[key]
 
 
-def _segment_node_counts(layout: WindLayout | None, node_count: int, duration: float) -> tuple:
-    """``node_count`` shared among the segments of ``layout`` in proportion to their durations."""
-    if layout is None or not layout.edges:
+def _segment_node_counts(layout: WindLayout | None, node_count: int, duration: float,
+                         touchdown: str = "fly-through") -> tuple:
+    """``node_count`` shared among the segments in proportion to their durations (at least
+    MIN_SEGMENT_NODES each where there is more than one): those of ``layout`` and the parts
+    of the free one."""
+    fractions = free_fractions(touchdown)
+    if (layout is None or not layout.edges) and len(fractions) == 1:
         return (node_count,)
-    bounds = [layout.initial_time, *layout.edges, max(layout.initial_time + duration, layout.edges[-1] + 1.0)]
-    lengths = np.diff(bounds)
-    return tuple(max(MIN_SEGMENT_NODES, int(round(node_count * length / lengths.sum()))) for length in lengths)
+    start = 0.0 if layout is None else layout.initial_time
+    edges = [] if layout is None else list(layout.edges)
+    bounds = [start, *edges]
+    end = max(start + duration, bounds[-1] + 1.0)
+    lengths = [*np.diff(bounds), *(fraction * (end - bounds[-1]) for fraction in fractions)]
+    total = sum(lengths)
+    return tuple(max(MIN_SEGMENT_NODES, int(round(node_count * length / total))) for length in lengths)
 
 
 # ---------------------------------------------------------------------------
@@ -257,7 +268,7 @@ def _stage(problem: _Problem, node_count: int, start_from, duration: float, firs
         layout = None
         if problem.wind is not None:
             layout = WindLayout.of(problem.wind, problem.initial_time, problem.initial_time + duration)
-        counts = _segment_node_counts(layout, node_count, duration)
+        counts = _segment_node_counts(layout, node_count, duration, problem.touchdown)
         transcription, build_time = _transcription(counts, problem.constraints, problem.params, options, layout,
                                                    problem.touchdown)
         bounds = transcription.bounds(problem.initial_state, problem.target, problem.safety_margin,
@@ -365,19 +376,23 @@ def _validated_common(constraints, target, initial_state, params, ipopt_options,
 
 
 def _touchdown_bound(touchdown, max_touchdown_speed, speed_margin) -> float | None:
-    """The NLP's bound on the tip's speed at t_f (m/s), or None for the paper's fly-through."""
+    """The NLP's bound on the tip's speed at t_f (m/s; inf: unbounded), or None for the paper's fly-through."""
     if touchdown not in TOUCHDOWNS:
         raise ValueError(f"touchdown must be one of {TOUCHDOWNS}, got {touchdown!r}")
     if touchdown == "fly-through":
         if max_touchdown_speed is not None:
-            raise ValueError("max_touchdown_speed applies to touchdown='soft' only")
+            raise ValueError(f"max_touchdown_speed applies to touchdown='soft' only, got {max_touchdown_speed!r} "
+                             "with touchdown='fly-through'")
         return None
-    if max_touchdown_speed is None or not _finite_number(max_touchdown_speed) or max_touchdown_speed <= 0:
-        raise ValueError(f"max_touchdown_speed must be a finite speed > 0 m/s with touchdown='soft', "
-                         f"got {max_touchdown_speed!r}")
-    if not _finite_number(speed_margin) or not 0 <= speed_margin < max_touchdown_speed:
-        raise ValueError(f"speed_margin must be a finite speed in [0, max_touchdown_speed) m/s, got {speed_margin!r}")
-    return float(max_touchdown_speed) - float(speed_margin)
+    if max_touchdown_speed is None:
+        max_touchdown_speed = DEFAULT_MAX_TOUCHDOWN_SPEED
+    if isinstance(max_touchdown_speed, (int, float)) and max_touchdown_speed == math.inf:
+        return math.inf  # the rates free, the speed too: the environment's own ending
+    limit = real_number(max_touchdown_speed, "max_touchdown_speed (m/s, or math.inf)", above=0.0)
+    margin = real_number(speed_margin, "speed_margin (m/s)", minimum=0.0)
+    if margin >= limit:
+        raise ValueError(f"speed_margin must be below max_touchdown_speed ({limit:g} m/s), got {margin!r}")
+    return limit - margin
 
 
 def _validated(node_counts, constraints, target, initial_state, final_time_guesses, params, processes, progress,

@@ -38,6 +38,20 @@ CONSTRAINT_SETS = ("operational", "paper")
 #: crosses the ground at the aircraft's speed) or a delivery (tip on the target, its
 #: ground-frame speed bounded, the rates free).
 TOUCHDOWNS = ("fly-through", "soft")
+# A soft touchdown frees the link and reel rates, and the optimizer then uses the fast
+# short-upper-link and hanging-start dynamics: on one segment to t_f (N = 90) the
+# re-integration missed by 26-75 % of a state's range (the whip fell between nodes);
+# with the free segment split at these fractions of its duration (at least
+# MIN_SEGMENT_NODES each) it agrees to 0.0014 % (5 m/s), the first parts short for the
+# hanging cable's start, the last for the touchdown.
+SOFT_FREE_FRACTIONS = (0.05, 0.075) + (0.125,) * 6 + (0.095, 0.03)
+
+
+def free_fractions(touchdown: str) -> tuple:
+    """How the segment that ends at the free final time is split (fractions of its duration)."""
+    if touchdown not in TOUCHDOWNS:
+        raise ValueError(f"touchdown must be one of {TOUCHDOWNS}, got {touchdown!r}")
+    return SOFT_FREE_FRACTIONS if touchdown == "soft" else (1.0,)
 
 # docs/model.md's operational constraints (SI), defined with the model.
 MIN_ALTITUDE = model.MIN_ALTITUDE
@@ -173,9 +187,14 @@ class Transcription:
         n = self.n
         return z[: 10 * n].reshape(n, 10), z[10 * n : 13 * n].reshape(n, 3), float(z[-1])
 
+    @property
+    def free_fractions(self) -> tuple:
+        return free_fractions(self.touchdown)
+
     def segment_durations(self, duration: float) -> np.ndarray:
         """Every segment's duration (s) for a time to go of ``duration`` (s)."""
-        return np.array([*self.fixed_durations, duration - sum(self.fixed_durations)])
+        free = duration - sum(self.fixed_durations)
+        return np.array([*self.fixed_durations, *(fraction * free for fraction in self.free_fractions)])
 
     def local_times(self, duration: float) -> np.ndarray:
         """Every node's time (s) after the initial time, for a time to go of ``duration`` (s)."""
@@ -243,16 +262,16 @@ def transcribe(segment_node_counts, constraints: str, params: model.CableParams,
                wind: WindLayout | None = None, touchdown: str = "fly-through") -> Transcription:
     """Write the rendezvous NLP on LGL segments of ``segment_node_counts`` (one count per segment).
 
-    ``wind``: the layout of a known wind (its edges fix every segment but the last);
-    None: no wind (then only one segment). ``touchdown``: one of :data:`TOUCHDOWNS`.
+    ``wind``: the layout of a known wind (its edges fix every segment but the free one,
+    which ends at t_f); None: no wind. ``touchdown``: one of :data:`TOUCHDOWNS`; the free
+    segment is split at :func:`free_fractions` of its duration.
     """
-    if touchdown not in TOUCHDOWNS:
-        raise ValueError(f"touchdown must be one of {TOUCHDOWNS}, got {touchdown!r}")
     counts = tuple(int(c) for c in segment_node_counts)
-    if wind is None and len(counts) != 1:
-        raise ValueError(f"a mesh without wind has one segment, got node counts {counts}")
-    if wind is not None and len(counts) != len(wind.edges) + 1:
-        raise ValueError(f"{len(wind.edges)} wind edges need {len(wind.edges) + 1} segments, got node counts {counts}")
+    fractions = free_fractions(touchdown)
+    edge_count = 0 if wind is None else len(wind.edges)
+    if len(counts) != edge_count + len(fractions):
+        raise ValueError(f"{edge_count} wind edges and a free segment in {len(fractions)} parts need "
+                         f"{edge_count + len(fractions)} segments, got node counts {counts}")
     L, V, T = model.LENGTH_SCALE, model.SPEED_SCALE, model.TIME_SCALE
     lower_link = params.lower_link_length / L
     sizes = [c + 1 for c in counts]
@@ -277,13 +296,18 @@ def transcribe(segment_node_counts, constraints: str, params: model.CableParams,
     for k, ((nodes, weights), size) in enumerate(zip(meshes, sizes)):
         Xk, Uk = X[:, column: column + size], U[:, column: column + size]
         last = k == len(sizes) - 1
-        h = (t_f - sum(fixed_durations) / T) if last else fixed_durations[k] / T  # non-dimensional
+        if k < len(fixed_durations):
+            h = fixed_durations[k] / T  # non-dimensional
+        else:
+            h = fractions[k - len(fixed_durations)] * (t_f - sum(fixed_durations) / T)
         derivatives.append(casadi.vec(casadi.mtimes(Xk, lgl.differentiation_matrix(nodes).T)))
         if wind is None:
             dynamics.append(casadi.vec(h / 2 * f_plain.map(size)(Xk, Uk)))
         else:
-            times = bounds[k] + (casadi.DM(nodes).T + 1.0) * (h * T) / 2.0  # SI, 1 x size
-            w, wd = _segment_wind(times, wind.active[k])
+            start_time = bounds[k] if k < len(bounds) else bounds[-1] + sum(fractions[: k - len(fixed_durations)]) * (
+                t_f * T - sum(fixed_durations))
+            times = start_time + (casadi.DM(nodes).T + 1.0) * (h * T) / 2.0  # SI, 1 x size
+            w, wd = _segment_wind(times, wind.active[min(k, len(wind.active) - 1)])
             dynamics.append(casadi.vec(h / 2 * f_wind.map(size)(Xk, Uk, w, wd)))
         if not last:
             continuity.append(Xk[:, -1] - X[:, column + size])
