@@ -43,9 +43,10 @@ class Flight:
         return float(self.info.get("miss_distance", np.nan))
 
 
-def fly(policy, label: str, gusts="paper", env_kwargs: dict | None = None, seed: int = 0, options: dict | None = None) -> Flight:
-    """Fly ``policy`` for one episode of ``CableRendezvous-v0`` from the paper's start."""
-    env = gym.make("CableRendezvous-v0", gusts="none", **(env_kwargs or {}))
+def fly(policy, label: str, gusts="paper", env_kwargs: dict | None = None, seed: int = 0, options: dict | None = None,
+        env_id: str = "CableRendezvous-v0") -> Flight:
+    """Fly ``policy`` for one episode of ``env_id`` (``CableRendezvous-v0``; ``CableDelivery-v0``) from the paper's start."""
+    env = gym.make(env_id, gusts="none", **(env_kwargs or {}))
     observation, info = env.reset(seed=seed, options={"gusts": gusts, **(options or {})})
     unwrapped = env.unwrapped
     times, states, controls, tips = [0.0], [unwrapped.state], [], [info["tip_position"]]

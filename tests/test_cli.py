@@ -47,3 +47,24 @@ def test_help_and_bad_arguments():
     with pytest.raises(SystemExit) as exit_info:
         build_parser().parse_args(["solve", "--constraints", "bogus"])
     assert exit_info.value.code == 2
+
+
+SOFT_OPTIMUM = os.path.join(os.path.dirname(__file__), "..", "agents", "trained", "solution_soft5.npz")
+
+
+def test_track_soft_delivers_through_the_papers_gusts(tmp_path, capsys):
+    assert main(["track", "--touchdown", "soft", "--solution", SOFT_OPTIMUM, "--figures", str(tmp_path)]) == 0
+    lines = [line.strip() for line in capsys.readouterr().out.splitlines()]
+    assert any("CableDelivery-v0" in line for line in lines)
+    lqr = next(line for line in lines if line.startswith("LQR")).split()
+    miss, speed = float(lqr[1]), float(lqr[3])
+    assert miss < 0.05 and speed <= 5.0 and "(no success)" not in " ".join(lqr)
+
+
+def test_touchdown_arguments_that_do_not_fit_are_refused(tmp_path):
+    with pytest.raises(SystemExit, match="is a 'soft' optimum"):
+        main(["track", "--solution", SOFT_OPTIMUM, "--figures", str(tmp_path)])
+    with pytest.raises(ValueError, match="applies to touchdown='soft' only"):
+        main(["solve", "--max-touchdown-speed", "5", "--output", str(tmp_path / "s.npz")])
+    with pytest.raises(SystemExit, match="--limits must be speeds > 0"):
+        main(["delivery", "--limits", "5", "0", "--output-dir", str(tmp_path)])

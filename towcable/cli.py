@@ -5,6 +5,7 @@
     towcable track                the optimum through the paper's two gusts, open loop and LQR
     towcable train                PPO or SAC (stable-baselines3) from a zoo-style hyperparameter file
     towcable compare              every policy on one seeded scenario set: tables, CSV, paired statistics, plots
+    towcable delivery             the soft touchdown's price: the optimum against the touchdown-speed limit
     towcable warmup               compile the environment's kernels into the cache now (container images, workers)
 """
 from __future__ import annotations
@@ -18,8 +19,18 @@ from pathlib import Path
 def _solve(args) -> "RendezvousSolution":  # noqa: F821
     from baselines.pseudospectral import solve_rendezvous
 
+    soft = args.touchdown == "soft"
     return solve_rendezvous(node_counts=tuple(args.nodes), constraints=args.constraints,
-                            final_time_guesses=tuple(args.guesses), processes=args.processes, progress=True)
+                            final_time_guesses=tuple(args.guesses), processes=args.processes, progress=True,
+                            touchdown=args.touchdown,
+                            max_touchdown_speed=_limit(args) if soft else args.max_touchdown_speed)
+
+
+def _limit(args) -> float:
+    """``--max-touchdown-speed``, CableDelivery-v0's 5 m/s when not given."""
+    from towcable_env.delivery_env import DELIVERY_SPEED_LIMIT
+
+    return DELIVERY_SPEED_LIMIT if args.max_touchdown_speed is None else args.max_touchdown_speed
 
 
 def _load_or_solve(args):
@@ -73,7 +84,10 @@ def demo(args) -> int:
 
 
 def solve(args) -> int:
+    import numpy as np
+
     from baselines.experiment import PAPER, nominal_flight, plot_paper_figures
+    from towcable_env import model
 
     started = time.perf_counter()
     solution = _solve(args)
@@ -96,6 +110,8 @@ def solve(args) -> int:
     print(f"{'  time + effort':28}{solution.cost_time:7.4f} + {solution.cost_effort:.4f}")
     print(f"{'re-integration error (%)':28}{check['max_error_percent']:14.4f}{PAPER['verification_error_percent']:14.2f}")
     print(f"{'re-integrated tip miss (m)':28}{check['tip_miss']:14.2e}")
+    touchdown_speed = np.linalg.norm(model.tip_velocity(solution.states[-1], solution.params))
+    print(f"{'tip speed at touchdown (m/s)':28}{touchdown_speed:14.2f}  ({solution.touchdown})")
     print(f"{'lowest aircraft altitude (m)':28}{lowest:14.1f}")
     print(f"{'wall time (s)':28}{wall:14.2f}{PAPER['solve_seconds']:14.2f}")
     solution.save(args.output)
@@ -111,17 +127,54 @@ def track(args) -> int:
     from baselines.policies import OpenLoopPolicy
 
     solution = _load_or_solve(args)
-    print(f"optimum: t_f = {solution.final_time:.3f} s, J = {solution.cost:.7f} ({solution.constraints})")
+    if solution.touchdown != args.touchdown:
+        raise SystemExit(f"{args.solution} is a {solution.touchdown!r} optimum; pass --touchdown {solution.touchdown} "
+                         "or another --solution")
+    print(f"optimum: t_f = {solution.final_time:.3f} s, J = {solution.cost:.7f} ({solution.constraints}, "
+          f"{solution.touchdown})")
+    soft = solution.touchdown == "soft"
+    limited = soft and _limit(args) < float("inf")  # with the rates free and no limit the task is the rendezvous
+    env_id = "CableDelivery-v0" if limited else "CableRendezvous-v0"
+    env_kwargs = {"max_touchdown_speed": _limit(args)} if limited else {}
+    # The paper's tracker by default; a delivery's needs the terminal tip terms (it fails without them).
+    tip_weight = args.terminal_tip_weight if args.terminal_tip_weight is not None else (1e6 if soft else 0.0)
+    velocity_weight = (args.terminal_tip_velocity_weight if args.terminal_tip_velocity_weight is not None
+                       else (1e4 if soft else 0.0))
+    tracker = LQRPolicy(solution, mode=args.mode, terminal_tip_weight=tip_weight,
+                        terminal_tip_velocity_weight=velocity_weight)
     flights = [nominal_flight(solution)]
-    for label, policy in (("open loop", OpenLoopPolicy(solution)), ("LQR", LQRPolicy(solution, mode=args.mode))):
-        flights.append(fly(policy, label, gusts="paper"))
-    print(f"\nthe paper's two gusts, CableRendezvous-v0 ({args.mode} LQR, Q = 10 I, R = I):")
-    print(f"  {'':14}{'miss (m)':>10}{'paper (m)':>11}{'touchdown (s)':>15}{'cost J':>9}  end")
+    for label, policy in (("open loop", OpenLoopPolicy(solution)), ("LQR", tracker)):
+        flights.append(fly(policy, label, gusts="paper", env_id=env_id, env_kwargs=env_kwargs))
+    print(f"\nthe paper's two gusts, {env_id} ({args.mode} LQR, Q = 10 I, R = I, terminal tip weights "
+          f"{tip_weight:g} (position), {velocity_weight:g} (velocity)):")
+    print(f"  {'':14}{'miss (m)':>10}{'paper (m)':>11}{'speed (m/s)':>13}{'touchdown (s)':>15}{'cost J':>9}  end")
     for flight, paper in zip(flights[1:], (PAPER["open_loop_miss"], PAPER["lqr_miss"])):
         info = flight.info
-        print(f"  {flight.label:14}{flight.miss_distance:10.2f}{paper:11.2f}{info['time']:15.1f}"
-              f"{info['cost_J']:9.4f}  {info['termination_reason'] or 'time limit'}")
+        print(f"  {flight.label:14}{flight.miss_distance:10.2f}{paper:11.2f}"
+              f"{info.get('touchdown_speed', float('nan')):13.2f}{info['time']:15.1f}"
+              f"{info['cost_J']:9.4f}  {info['termination_reason'] or 'time limit'}"
+              f"{'' if info['is_success'] else ' (no success)'}")
     for path in plot_paper_figures(flights, args.figures, target=solution.target):
+        print(f"wrote {path}")
+    return 0
+
+
+def delivery(args) -> int:
+    from baselines.delivery import TRADEOFF_LIMITS, touchdown_tradeoff, write_tradeoff
+
+    limits = TRADEOFF_LIMITS if args.limits is None else tuple(args.limits)
+    bad = [limit for limit in limits if not limit > 0]  # NaN fails this too
+    if bad:
+        raise SystemExit(f"--limits must be speeds > 0 m/s (or inf), got {bad}")
+    rows, solutions = touchdown_tradeoff(limits, processes=args.processes)
+    print(f"  {'touchdown':12}{'limit (m/s)':>12}{'J':>10}{'t_f (s)':>9}{'speed (m/s)':>13}{'max l (m)':>11}"
+          f"{'climb (m)':>11}{'error %':>9}")
+    for row in rows:
+        limit = "" if row["limit_m_s"] == "" else f"{row['limit_m_s']:g}"
+        print(f"  {row['touchdown']:12}{limit:>12}{row['cost_J']:10.4f}{row['final_time_s']:9.2f}"
+              f"{row['touchdown_speed_m_s']:13.2f}{row['max_cable_m']:11.0f}{row['max_climb_m']:11.0f}"
+              f"{row['reintegration_error_percent']:9.4f}")
+    for path in write_tradeoff(rows, solutions, args.output_dir):
         print(f"wrote {path}")
     return 0
 
@@ -219,6 +272,11 @@ def build_parser() -> argparse.ArgumentParser:
                          help="final-time guesses, s")
         sub.add_argument("--processes", type=int, default=None, help="worker processes for the starts")
         sub.add_argument("--figures", default="figures", help="directory for the PNG figures (default: %(default)s)")
+        sub.add_argument("--touchdown", choices=("fly-through", "soft"), default="fly-through",
+                         help="the paper's ending (rates zero), or a delivery: the tip's ground speed bounded "
+                              "(default: %(default)s)")
+        sub.add_argument("--max-touchdown-speed", type=float, default=None, metavar="V",
+                         help="with --touchdown soft: the limit, m/s ('inf': the rates free; default 5)")
 
     solve_parser = commands.add_parser("solve", help="the LGL pseudospectral optimum, with the paper's figures")
     solver_options(solve_parser)
@@ -230,6 +288,10 @@ def build_parser() -> argparse.ArgumentParser:
     track_parser.add_argument("--solution", default="solution.npz",
                               help="solution file from `towcable solve` (solved afresh if absent)")
     track_parser.add_argument("--mode", choices=("finite-horizon", "frozen-time"), default="finite-horizon")
+    track_parser.add_argument("--terminal-tip-weight", type=float, default=None,
+                              help="LQR terminal weight on the tip position (default 0, the paper's; 1e6 for soft)")
+    track_parser.add_argument("--terminal-tip-velocity-weight", type=float, default=None,
+                              help="LQR terminal weight on the tip velocity (default 0; 1e4 for soft)")
     track_parser.set_defaults(run=track)
 
     train_parser = commands.add_parser("train", help="train PPO or SAC (plain; --residual: on the LQR tracker)")
@@ -273,6 +335,15 @@ def build_parser() -> argparse.ArgumentParser:
     compare_parser.add_argument("--output-dir", default="outputs/compare", help="CSV, Markdown and PNG (default: %(default)s)")
     compare_parser.add_argument("--no-progress-bar", action="store_true")
     compare_parser.set_defaults(run=compare, parser_error=compare_parser.error)
+
+    delivery_parser = commands.add_parser("delivery", help="the soft touchdown's price: optima against the speed "
+                                                           "limit, CSV and figure")
+    delivery_parser.add_argument("--limits", type=float, nargs="+", default=None, metavar="V",
+                                 help="touchdown-speed limits, m/s ('inf' allowed; default: 5 10 15 20 30 50 inf)")
+    delivery_parser.add_argument("--processes", type=positive_int, default=None,
+                                 help="worker processes for each optimum's starts")
+    delivery_parser.add_argument("--output-dir", default="outputs/delivery", help="CSV and PNG (default: %(default)s)")
+    delivery_parser.set_defaults(run=delivery)
 
     warmup_parser = commands.add_parser("warmup", help="compile the environment's kernels into the cache now "
                                                        "(TOWCABLE_CACHE_DIR chooses where)")
