@@ -7,8 +7,12 @@ ground-frame speed at touchdown instead (docs/model.md, "Soft delivery";
 calm-air optimum for a ladder of limits (cached by
 :func:`baselines.optimum_cache.nominal_optimum`), :func:`plot_tradeoff` draws J and
 t_f against the limit and the fly-through and 5 m/s manoeuvres side by side.
+:func:`delivery_baselines` flies the baselines about the 5 m/s optimum in
+``CableDelivery-v0`` on seeded episodes: open loop, the paper's LQR tracker, the LQR
+tracker with terminal tip weights, and soft NMPC.
 
     towcable delivery                      # the ladder, CSV and figure
+    towcable delivery --episodes 50        # and the baselines on seeds 1000..1049 and the paper's gusts
 """
 from __future__ import annotations
 
@@ -25,7 +29,14 @@ from baselines.solution import RendezvousSolution
 from towcable_env import model
 from towcable_env.files import write_text_atomically
 
-__all__ = ["TRADEOFF_LIMITS", "touchdown_tradeoff", "tradeoff_row", "tradeoff_csv", "plot_tradeoff", "write_tradeoff"]
+__all__ = ["TRADEOFF_LIMITS", "touchdown_tradeoff", "tradeoff_row", "tradeoff_csv", "plot_tradeoff", "write_tradeoff",
+           "delivery_policies", "fly_episode", "delivery_baselines", "summarize", "rows_csv"]
+
+#: The delivery task's env id and the first seed of its evaluation episodes (compare's test seeds).
+DELIVERY_ENV_ID = "CableDelivery-v0"
+FIRST_SEED = 1000
+#: The tuned tracker's terminal weights on the tip's position and velocity (non-dimensional).
+TUNED_TIP_WEIGHTS = (1e6, 1e4)
 
 #: The limits (m/s) of the issue's ladder; ``math.inf``: the rates free, the speed too.
 TRADEOFF_LIMITS = (5.0, 10.0, 15.0, 20.0, 30.0, 50.0, math.inf)
@@ -67,14 +78,19 @@ def touchdown_tradeoff(limits=TRADEOFF_LIMITS, processes: int | None = None, pro
     return rows, solutions
 
 
-def tradeoff_csv(rows) -> str:
-    """The rows as CSV text (``FIELDS``' order)."""
+def rows_csv(rows, fields) -> str:
+    """Dict rows as CSV text in ``fields``' order (floats to 7 significant digits)."""
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=FIELDS, lineterminator="\n")
+    writer = csv.DictWriter(buffer, fieldnames=fields, lineterminator="\n")
     writer.writeheader()
     for row in rows:
         writer.writerow({key: (f"{value:.7g}" if isinstance(value, float) else value) for key, value in row.items()})
     return buffer.getvalue()
+
+
+def tradeoff_csv(rows) -> str:
+    """The rows as CSV text (``FIELDS``' order)."""
+    return rows_csv(rows, FIELDS)
 
 
 def _sampled(solution: RendezvousSolution, samples: int = 600):
@@ -160,3 +176,99 @@ def write_tradeoff(rows, solutions, directory) -> list[Path]:
     csv_path = directory / "delivery_tradeoff.csv"
     write_text_atomically(csv_path, tradeoff_csv(rows))
     return [csv_path, plot_tradeoff(rows, solutions, directory / "delivery_tradeoff.png")]
+
+
+# ---------------------------------------------------------------------------
+# The baselines, flown in CableDelivery-v0
+
+
+def delivery_policies(solution: RendezvousSolution, nmpc: bool = True, max_touchdown_speed: float = 5.0) -> dict:
+    """Label -> policy about the soft ``solution``: open loop, the paper's LQR, the tuned LQR and (``nmpc``) soft NMPC."""
+    from baselines.lqr import LQRPolicy
+    from baselines.mpc import NMPCPolicy
+    from baselines.policies import OpenLoopPolicy
+
+    if solution.touchdown != "soft":
+        raise ValueError(f"delivery baselines fly a soft optimum, got a {solution.touchdown!r} one")
+    tip, velocity = TUNED_TIP_WEIGHTS
+    policies = {
+        "open loop": OpenLoopPolicy(solution),
+        "LQR (paper's Q, R)": LQRPolicy(solution),
+        "LQR, tip weights": LQRPolicy(solution, terminal_tip_weight=tip, terminal_tip_velocity_weight=velocity),
+    }
+    if nmpc:
+        policies["NMPC (soft)"] = NMPCPolicy(touchdown="soft", max_touchdown_speed=max_touchdown_speed,
+                                             nominal=solution)
+    return policies
+
+
+def fly_episode(policy, env, seed: int, options: dict | None = None) -> dict:
+    """One episode of ``policy`` (an SB3-style ``predict``; recurrent state passed on) in ``env``: its last info."""
+    observation, info = env.reset(seed=seed, options=options)
+    state, start, terminated = None, np.ones(1, dtype=bool), False
+    while not terminated:
+        action, state = policy.predict(observation[None], state=state, episode_start=start, deterministic=True)
+        start = np.zeros(1, dtype=bool)
+        observation, _, terminated, truncated, info = env.step(np.asarray(action).reshape(3))
+        terminated = terminated or truncated
+    return info
+
+
+def delivery_baselines(policies: dict, seeds, *, paper: bool = True, progress: bool = True, **env_kwargs) -> list[dict]:
+    """Every policy on the paper's gusts (seed -1 in the rows, if ``paper``) and on ``seeds`` of random gusts.
+
+    One row per policy and episode: success, miss (m), touchdown speed (m/s, NaN without a
+    touchdown), cost J, end time (s), how it ended, wall time (s).
+    """
+    import time
+
+    import gymnasium as gym
+
+    import towcable_env  # noqa: F401  (registers the ids)
+
+    env = gym.make(DELIVERY_ENV_ID, **env_kwargs)
+    episodes = [(-1, {"gusts": "paper"})] if paper else []
+    episodes += [(int(seed), None) for seed in seeds]
+    rows = []
+    bar = tqdm(total=len(policies) * len(episodes), desc="delivery episodes", disable=not progress)
+    for label, policy in policies.items():
+        for seed, options in episodes:
+            started = time.perf_counter()
+            info = fly_episode(policy, env, max(seed, 0), options)
+            rows.append({"policy": label, "seed": seed, "success": bool(info["is_success"]),
+                         "miss_m": float(info.get("miss_distance", math.nan)),
+                         "touchdown_speed_m_s": float(info.get("touchdown_speed", math.nan)),
+                         "cost_J": float(info["cost_J"]), "end_s": float(info["time"]),
+                         "end": info["termination_reason"], "wall_s": time.perf_counter() - started})
+            bar.update()
+    bar.close()
+    return rows
+
+
+def summarize(rows) -> list[dict]:
+    """Per policy, on the random-gust episodes: success rate with its 95 % Clopper-Pearson interval, miss and
+    touchdown-speed percentiles, mean J of the successes, mean wall time; and the paper-gust episode's figures."""
+    from scipy.stats import binomtest
+
+    summary = []
+    for label in dict.fromkeys(row["policy"] for row in rows):
+        mine = [row for row in rows if row["policy"] == label and row["seed"] >= 0]
+        paper = next((row for row in rows if row["policy"] == label and row["seed"] < 0), None)
+        successes = sum(row["success"] for row in mine)
+        entry = {"policy": label, "episodes": len(mine)}
+        if mine:
+            interval = binomtest(successes, len(mine)).proportion_ci(0.95)
+            speeds = np.array([row["touchdown_speed_m_s"] for row in mine])
+            entry.update(success_rate=successes / len(mine), success_low=interval.low, success_high=interval.high,
+                         median_miss_m=float(np.median([row["miss_m"] for row in mine])),
+                         p95_miss_m=float(np.percentile([row["miss_m"] for row in mine], 95)),
+                         median_speed_m_s=float(np.nanmedian(speeds)) if np.isfinite(speeds).any() else math.nan,
+                         p95_speed_m_s=float(np.nanpercentile(speeds, 95)) if np.isfinite(speeds).any() else math.nan,
+                         mean_J_successes=(float(np.mean([row["cost_J"] for row in mine if row["success"]]))
+                                           if successes else math.nan),
+                         wall_s_per_episode=float(np.mean([row["wall_s"] for row in mine])))
+        if paper is not None:
+            entry.update(paper_success=paper["success"], paper_miss_m=paper["miss_m"],
+                         paper_speed_m_s=paper["touchdown_speed_m_s"], paper_end=paper["end"])
+        summary.append(entry)
+    return summary

@@ -63,18 +63,33 @@ class NMPCPolicy(EpisodicPolicy):
     ``safety_margin`` (m) of the plans' altitude and pull-out floors (as
     :func:`~baselines.pseudospectral.solve_rendezvous`'s); ``min_horizon`` (s, default
     0.5): no re-solve closer than this to the plan's touchdown; ``control_period``: the
-    environment's (s).
+    environment's (s). ``touchdown="soft"`` with ``max_touchdown_speed`` (m/s, default 5):
+    the delivery of ``CableDelivery-v0``, every plan ending with the tip's speed bounded
+    (:func:`~baselines.pseudospectral.solve_rendezvous`'s arguments). ``nominal``: a solved
+    optimum to take as the first plan of every episode that starts from its initial state
+    and target (else :func:`~baselines.optimum_cache.nominal_optimum` solves one), e.g. the
+    shipped 5 m/s optimum, whose solve takes minutes.
     """
 
     def __init__(self, node_count: int = 30, *, resolve_period: float = 1.0, deadline: float | None = None,
                  safety_margin: float = DEFAULT_SAFETY_MARGIN, min_horizon: float = 0.5,
-                 control_period: float = 0.1):
+                 control_period: float = 0.1, touchdown: str = "fly-through",
+                 max_touchdown_speed: float | None = None, nominal: RendezvousSolution | None = None):
         self.resolve_period = real_number(resolve_period, "resolve_period (s)", above=0.0)
         self.deadline = self.resolve_period if deadline is None else real_number(deadline, "deadline (s)", above=0.0)
         self.min_horizon = real_number(min_horizon, "min_horizon (s)", above=0.0)
         self.safety_margin = float(safety_margin)
         self.problem = RendezvousProblem(node_count, safety_margin=safety_margin,
-                                         ipopt_options={"max_wall_time": self.deadline})
+                                         ipopt_options={"max_wall_time": self.deadline}, touchdown=touchdown,
+                                         max_touchdown_speed=max_touchdown_speed)
+        self.touchdown = touchdown
+        self.max_touchdown_speed = max_touchdown_speed
+        if nominal is not None:
+            if not isinstance(nominal, RendezvousSolution) or nominal.initial_time != 0.0:
+                raise ValueError(f"nominal must be a RendezvousSolution from 0 s, got {nominal!r}")
+            if nominal.touchdown != touchdown:
+                raise ValueError(f"nominal is a {nominal.touchdown!r} optimum, this NMPC's touchdown is {touchdown!r}")
+        self.nominal = nominal
         super().__init__(control_period)
 
     def reset(self) -> None:
@@ -91,7 +106,13 @@ class NMPCPolicy(EpisodicPolicy):
         N = 90, solved once and kept); later (a controller started mid-flight): one cold solve."""
         if time == 0.0:
             start, goal = snap_to_default_start(state, target)
-            return nominal_optimum(start, goal, safety_margin=self.safety_margin)
+            if (self.nominal is not None and np.array_equal(start, self.nominal.initial_state)
+                    and np.array_equal(goal, self.nominal.target)):
+                return self.nominal
+            if self.touchdown == "fly-through":
+                return nominal_optimum(start, goal, safety_margin=self.safety_margin)
+            return nominal_optimum(start, goal, safety_margin=self.safety_margin, touchdown=self.touchdown,
+                                   max_touchdown_speed=self.max_touchdown_speed)
         statuses = []
         for final_time_guess in COLD_FINAL_TIME_GUESSES:
             try:
@@ -137,5 +158,6 @@ class NMPCPolicy(EpisodicPolicy):
         }
 
     def __repr__(self) -> str:
+        soft = "" if self.touchdown == "fly-through" else f", touchdown='soft', max_touchdown_speed={self.max_touchdown_speed}"
         return (f"NMPCPolicy(node_count={self.problem.node_count}, resolve_period={self.resolve_period:g}, "
-                f"deadline={self.deadline:g}, safety_margin={self.safety_margin:g})")
+                f"deadline={self.deadline:g}, safety_margin={self.safety_margin:g}{soft})")

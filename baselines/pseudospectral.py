@@ -68,6 +68,10 @@ DEFAULT_SAFETY_MARGIN = 1.0
 # but at least this many: on the paper's gusts 10 or 14 nodes in the first 2.5 s (the hanging
 # cable's fast start) end in other, worse optima (J 3.173, 2.991); 20 and more agree to 1e-10.
 MIN_SEGMENT_NODES = 20
+# A re-solve's soft mesh (RendezvousProblem) gives each part of the free segment at least
+# this many nodes: warm from a plan, 6 per part re-solved the 5 m/s optimum from 10-50 s
+# in 0.15-0.3 s, within 0.008 % on re-integration (20 per part: 1.4-4 s).
+MIN_RESOLVE_PART_NODES = 6
 # How often a wind-split mesh is re-split when the optimum's final time moves past a gust edge.
 MAX_RESPLITS = 4
 
@@ -147,9 +151,9 @@ def _transcription(segment_node_counts, constraints, params, ipopt_options, wind
 
 
 def _segment_node_counts(layout: WindLayout | None, node_count: int, duration: float,
-                         touchdown: str = "fly-through") -> tuple:
+                         touchdown: str = "fly-through", minimum: int = MIN_SEGMENT_NODES) -> tuple:
     """``node_count`` shared among the segments in proportion to their durations (at least
-    MIN_SEGMENT_NODES each where there is more than one): those of ``layout`` and the parts
+    ``minimum`` each where there is more than one): those of ``layout`` and the parts
     of the free one."""
     fractions = free_fractions(touchdown)
     if (layout is None or not layout.edges) and len(fractions) == 1:
@@ -160,7 +164,7 @@ def _segment_node_counts(layout: WindLayout | None, node_count: int, duration: f
     end = max(start + duration, bounds[-1] + 1.0)
     lengths = [*np.diff(bounds), *(fraction * (end - bounds[-1]) for fraction in fractions)]
     total = sum(lengths)
-    return tuple(max(MIN_SEGMENT_NODES, int(round(node_count * length / total))) for length in lengths)
+    return tuple(max(minimum, int(round(node_count * length / total))) for length in lengths)
 
 
 # ---------------------------------------------------------------------------
@@ -533,15 +537,23 @@ class RendezvousProblem:
         >>> plan.stages[0]["iterations"], plan.stages[0]["solve_time"]       # doctest: +SKIP
 
     ``ipopt_options`` override the defaults (e.g. ``{"max_wall_time": 0.5}``: a solve
-    that runs past it fails with status ``Maximum_WallTime_Exceeded``).
+    that runs past it fails with status ``Maximum_WallTime_Exceeded``). ``touchdown``,
+    ``max_touchdown_speed`` and ``speed_margin`` as :func:`solve_rendezvous`'s (a soft
+    touchdown's mesh: the free segment in its parts, ``node_count`` shared among them,
+    at least ``MIN_RESOLVE_PART_NODES`` each).
     """
 
     def __init__(self, node_count: int = 30, *, constraints: str = "operational",
                  params: model.CableParams | None = None, safety_margin: float = DEFAULT_SAFETY_MARGIN,
-                 ipopt_options: dict[str, Any] | None = None):
+                 ipopt_options: dict[str, Any] | None = None, touchdown: str = "fly-through",
+                 max_touchdown_speed: float | None = None, speed_margin: float = DEFAULT_SPEED_MARGIN):
         node_count = integer(node_count, "node_count", minimum=3)
         constraints, _, _, params, ipopt_options = _validated_common(
             constraints, model.TARGET_POSITION, model.INITIAL_STATE, params, ipopt_options, safety_margin, 0.0, None)
+        self.speed_bound = _touchdown_bound(touchdown, max_touchdown_speed, speed_margin)
+        self.touchdown = touchdown
+        self.segment_node_counts = _segment_node_counts(None, int(node_count), 1.0, touchdown,
+                                                        minimum=MIN_RESOLVE_PART_NODES)
         self.node_count = int(node_count)
         self.constraints = constraints
         self.params = params
@@ -551,7 +563,8 @@ class RendezvousProblem:
 
     def _transcription(self, warm: bool) -> tuple[Transcription, float]:
         options = {**BASE_IPOPT_OPTIONS, **(WARM_IPOPT_OPTIONS if warm else {}), **self.ipopt_options}
-        return _transcription((self.node_count,), self.constraints, self.params, options)
+        return _transcription(self.segment_node_counts, self.constraints, self.params, options,
+                              touchdown=self.touchdown)
 
     def solve(self, initial_state, *, target=model.TARGET_POSITION, initial_time: float = 0.0,
               guess: RendezvousSolution | None = None, final_time_guess: float = 35.0) -> RendezvousSolution:
@@ -569,7 +582,7 @@ class RendezvousProblem:
         transcription, build_time = self._transcription(warm=guess is not None)
         duration = _guess_duration(guess, float(initial_time), final_time_guess)
         z0 = _guess_on(transcription, float(initial_time), initial_state, guess, duration, None)
-        bounds = transcription.bounds(initial_state, target, self.safety_margin)
+        bounds = transcription.bounds(initial_state, target, self.safety_margin, self.speed_bound)
         result, stats, solve_time = _solve_stage(transcription, bounds, z0)
         status = stats["return_status"]
         record = {"node_count": self.node_count, "status": status, "iterations": int(stats["iter_count"]),
@@ -578,8 +591,10 @@ class RendezvousProblem:
             raise SolverError(f"IPOPT failed at N={self.node_count} from t = {float(initial_time):g} s: {status}",
                               status=status, stage=self.node_count)
         return _solution_from(transcription, result, initial_time=float(initial_time), initial_state=initial_state,
-                              target=target, stages=[record], starts=[], wind=None)
+                              target=target, stages=[record], starts=[], wind=None,
+                              max_touchdown_speed=self.speed_bound)
 
     def __repr__(self) -> str:
+        soft = "" if self.touchdown == "fly-through" else f", touchdown='soft', speed bound {self.speed_bound:g} m/s"
         return (f"RendezvousProblem(node_count={self.node_count}, constraints={self.constraints!r}, "
-                f"safety_margin={self.safety_margin:g})")
+                f"safety_margin={self.safety_margin:g}{soft})")

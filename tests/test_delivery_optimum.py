@@ -84,3 +84,45 @@ def test_tracked_soft_optimum_delivers_through_the_paper_gusts(soft):
     info = _fly(policy, "paper")
     assert info["is_success"]
     assert info["miss_distance"] < 0.05 and info["touchdown_speed"] <= 5.0  # reached 0.00 m, 4.50 m/s
+
+
+def test_soft_nmpc_delivers_through_the_paper_gusts(soft):
+    from baselines.delivery import fly_episode
+    from baselines.mpc import NMPCPolicy
+
+    policy = NMPCPolicy(touchdown="soft", max_touchdown_speed=5.0, nominal=soft)
+    info = fly_episode(policy, gym.make("CableDelivery-v0"), 0, {"gusts": "paper"})
+    assert info["is_success"]
+    assert info["miss_distance"] < 0.01 and info["touchdown_speed"] <= 5.0  # reached 0.0002 m, 4.50 m/s
+    assert policy.solve_statistics()["solves"] >= 40  # it re-solved all the way down (51 here)
+
+
+def test_nmpc_refuses_a_nominal_of_the_other_touchdown(soft):
+    from baselines.mpc import NMPCPolicy
+
+    with pytest.raises(ValueError, match="nominal is a 'soft' optimum"):
+        NMPCPolicy(nominal=soft)
+
+
+def test_summary_counts_and_intervals():
+    from baselines.delivery import rows_csv, summarize
+
+    rows = [{"policy": "a", "seed": -1, "success": True, "miss_m": 0.5, "touchdown_speed_m_s": 4.0, "cost_J": 4.0,
+             "end_s": 50.0, "end": "touchdown", "wall_s": 1.0}]
+    rows += [{"policy": "a", "seed": seed, "success": seed < 3, "miss_m": float(seed), "touchdown_speed_m_s": 4.0 + seed,
+              "cost_J": 4.0 + seed, "end_s": 50.0, "end": "touchdown", "wall_s": 2.0} for seed in range(4)]
+    (entry,) = summarize(rows)
+    assert entry["episodes"] == 4 and entry["success_rate"] == 0.75
+    assert entry["success_low"] == pytest.approx(0.1941, abs=1e-4) and entry["success_high"] == pytest.approx(0.9937, abs=1e-4)
+    assert entry["mean_J_successes"] == pytest.approx(5.0) and entry["median_miss_m"] == pytest.approx(1.5)
+    assert entry["paper_success"] and entry["paper_miss_m"] == 0.5 and entry["wall_s_per_episode"] == 2.0
+    assert rows_csv(rows[:1], list(rows[0])).splitlines()[1] == "a,-1,True,0.5,4,4,50,touchdown,1"
+
+
+def test_tradeoff_row_of_the_shipped_soft_optimum(soft):
+    from baselines.delivery import tradeoff_row
+
+    row = tradeoff_row(soft, 5.0)
+    assert row["touchdown"] == "soft" and row["limit_m_s"] == 5.0
+    assert row["touchdown_speed_m_s"] == pytest.approx(4.5, abs=2e-5)
+    assert row["cost_J"] == soft.cost and row["max_cable_m"] > 1400.0  # it reels out to about 1500 m

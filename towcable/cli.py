@@ -176,7 +176,33 @@ def delivery(args) -> int:
               f"{row['reintegration_error_percent']:9.4f}")
     for path in write_tradeoff(rows, solutions, args.output_dir):
         print(f"wrote {path}")
+    if args.episodes:
+        _delivery_baselines(args, solutions[1] if limits[0] == 5.0 else None)
     return 0
+
+
+def _delivery_baselines(args, soft) -> None:
+    from baselines.delivery import FIRST_SEED, delivery_baselines, delivery_policies, rows_csv, summarize
+    from baselines.optimum_cache import nominal_optimum
+    from towcable_env.files import write_text_atomically
+
+    soft = soft if soft is not None else nominal_optimum(touchdown="soft", max_touchdown_speed=5.0)
+    seeds = range(FIRST_SEED, FIRST_SEED + args.episodes)
+    print(f"\nthe baselines about the 5 m/s optimum in CableDelivery-v0: the paper's gusts, then random gusts on "
+          f"seeds {seeds.start}..{seeds.stop - 1}")
+    rows = delivery_baselines(delivery_policies(soft, nmpc=not args.no_nmpc), seeds)
+    summary = summarize(rows)
+    print(f"  {'policy':22}{'success':>9}{'95 % CI':>15}{'p95 miss':>10}{'p95 speed':>11}{'J (succ.)':>11}"
+          f"{'s/episode':>11}   paper's gusts")
+    for entry in summary:
+        print(f"  {entry['policy']:22}{entry['success_rate']:9.0%}{entry['success_low']:8.0%}-{entry['success_high']:<6.0%}"
+              f"{entry['p95_miss_m']:10.2f}{entry['p95_speed_m_s']:11.2f}{entry['mean_J_successes']:11.4f}"
+              f"{entry['wall_s_per_episode']:11.1f}   {entry['paper_miss_m']:.2f} m, {entry['paper_speed_m_s']:.2f} m/s"
+              f"{'' if entry['paper_success'] else ' (' + entry['paper_end'] + ', no success)'}")
+    directory = Path(args.output_dir)
+    write_text_atomically(directory / "delivery_episodes.csv", rows_csv(rows, list(rows[0])))
+    write_text_atomically(directory / "delivery_baselines.csv", rows_csv(summary, list(summary[0])))
+    print(f"wrote {directory / 'delivery_episodes.csv'}\nwrote {directory / 'delivery_baselines.csv'}")
 
 
 def train(args) -> int:
@@ -343,6 +369,10 @@ def build_parser() -> argparse.ArgumentParser:
     delivery_parser.add_argument("--processes", type=positive_int, default=None,
                                  help="worker processes for each optimum's starts")
     delivery_parser.add_argument("--output-dir", default="outputs/delivery", help="CSV and PNG (default: %(default)s)")
+    delivery_parser.add_argument("--episodes", type=nonnegative_int, default=0,
+                                 help="also fly the baselines about the 5 m/s optimum in CableDelivery-v0 on this many "
+                                      "random-gust seeds from 1000, and the paper's gusts (default: %(default)s)")
+    delivery_parser.add_argument("--no-nmpc", action="store_true", help="leave soft NMPC out of the baselines")
     delivery_parser.set_defaults(run=delivery)
 
     warmup_parser = commands.add_parser("warmup", help="compile the environment's kernels into the cache now "
