@@ -47,6 +47,9 @@ def _check_scenario(scenario) -> Scenario:
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario must be a towcable_env.scenario.Scenario (env.unwrapped.scenario), got "
                          f"{type(scenario).__name__}")
+    if scenario.turbulence is not None:
+        raise ValueError("the clairvoyant optimum knows the gusts, not turbulence: this scenario has a Dryden "
+                         "realization (make the env without turbulence)")
     return scenario
 
 

@@ -4,7 +4,8 @@ Run by hand:  python benchmarks/bench_env.py  [--seconds 3]
 
 BLAS threads are pinned to one before NumPy loads (the machine is shared). The
 figures are ratios against Pendulum-v1 measured in the same run; the native
-vector env is reported at 64, 1024 and 4096 sub-environments (one core).
+vector env is reported at 64, 1024 and 4096 sub-environments (one core), and with
+moderate Dryden turbulence at 4096 against the calm one.
 """
 import os
 
@@ -41,8 +42,8 @@ def single_env_rate(env_id: str, seconds: float) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def vector_env_rate(num_envs: int, seconds: float) -> float:
-    envs = gym.make_vec("CableRendezvous-v0", num_envs=num_envs, vectorization_mode="vector_entry_point")
+def vector_env_rate(num_envs: int, seconds: float, env_id: str = "CableRendezvous-v0") -> float:
+    envs = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point")
     envs.reset(seed=0)
     actions = np.random.default_rng(0).uniform(-1, 1, (64, num_envs, 3)).astype(np.float32)
     envs.step(actions[0])
@@ -64,10 +65,15 @@ def main() -> None:
     rows = [("Pendulum-v1 (peer)", pendulum), ("CableRendezvous-v0 single", single_env_rate("CableRendezvous-v0", args.seconds))]
     for num_envs in (64, 1024, 4096):
         rows.append((f"CableRendezvous-v0 vector x{num_envs}", vector_env_rate(num_envs, args.seconds)))
-    print(f"{'environment':34s} {'steps/s':>12s} {'x Pendulum-v1':>14s}")
+    calm = rows[-1][1]
+    # Dryden turbulence (moderate, plus the random gusts): the same kernel, its knots interpolated at every stage.
+    turbulent = vector_env_rate(4096, args.seconds, "CableRendezvousTurbulent-v0")
+    rows.append(("CableRendezvousTurbulent-v0 vector x4096", turbulent))
+    print(f"{'environment':40s} {'steps/s':>12s} {'x Pendulum-v1':>14s}")
     for name, rate in rows:
-        print(f"{name:34s} {rate:12,.0f} {rate / pendulum:14.2f}")
-    print("bars: single >= 0.33 x Pendulum-v1; vector x4096 >= 1,000,000 steps/s")
+        print(f"{name:40s} {rate:12,.0f} {rate / pendulum:14.2f}")
+    print(f"turbulent / calm vector x4096: {turbulent / calm:.2f}")
+    print("bars: single >= 0.33 x Pendulum-v1; vector x4096 >= 1,000,000 steps/s; turbulent >= 0.70 x calm")
 
 
 if __name__ == "__main__":

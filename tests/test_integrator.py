@@ -9,19 +9,24 @@ from towcable_env.integrator import MAX_RK4_STEP, rk4_step_batch, rk4_substeps
 from towcable_env.model import CONTROL_BOUNDS, DEFAULT_PARAMS, INITIAL_STATE, STATE_SCALE, state_derivative, tip_position
 
 
-def reference_trajectory(initial_state, controls, schedule, period):
-    """solve_ivp at rtol 1e-10, one hold interval at a time, split at the gust edges."""
+def reference_trajectory(initial_state, controls, schedule, period, turbulence=None):
+    """solve_ivp at rtol 1e-10, one hold interval at a time, split at the gust edges (and at the
+    turbulence's knots, where its second derivative jumps)."""
     edges = sorted({edge for g in schedule.gusts for edge in (g.onset, g.onset + g.duration)})
     rows, codes = schedule.as_arrays()
     state = np.array(initial_state, dtype=float)
     states = [state]
     for k, control in enumerate(controls):
         start, end = k * period, (k + 1) * period
-        cuts = [start] + [e for e in edges if start < e < end] + [end]
+        knots = [] if turbulence is None else list(np.arange(0.0, end + 1e-9, turbulence.spacing))
+        cuts = sorted({start, end, *(e for e in edges + knots if start + 1e-12 < e < end - 1e-12)})
         for a, b in zip(cuts[:-1], cuts[1:]):
             # Within (a, b) no gust starts or ends: evaluate the side of the edges the piece lies on.
             def rhs(t, s, control=control, middle=0.5 * (a + b)):
                 wx, wy, rx, ry = wind_and_rate(t, rows, codes, middle)
+                if turbulence is not None:
+                    u, w, ru, rw = turbulence.wind_and_rate(t)
+                    wx, wy, rx, ry = wx + u, wy + w, rx + ru, ry + rw
                 return state_derivative(s, control, (wx, wy), (rx, ry))
 
             state = solve_ivp(rhs, (a, b), state, method="DOP853", rtol=1e-10, atol=1e-10).y[:, -1]
@@ -59,7 +64,8 @@ def test_stable_and_accurate_where_the_cable_is_shortest_and_longest(length, spe
     rows, codes = np.zeros((1, 1, 4)), np.zeros((1, 1), dtype=np.int64)
     params = DEFAULT_PARAMS.as_vector()[None]
     for k in range(600):
-        rk4_step_batch(state, np.zeros((1, 3)), np.array([0.1 * k]), rows, codes, params, 0.1, 2)
+        rk4_step_batch(state, np.zeros((1, 3)), np.array([0.1 * k]), rows, codes, np.zeros((1, 1, 2)), np.zeros(1),
+                       params, 0.1, 2)
     reference = solve_ivp(lambda t, s: state_derivative(s, np.zeros(3)), (0, 60), start,
                           method="DOP853", rtol=1e-11, atol=1e-11).y[:, -1]
     assert np.linalg.norm(tip_position(state[0]) - tip_position(reference)) < 0.05
@@ -83,3 +89,27 @@ def test_a_held_action_at_one_second_flies_as_at_a_twentieth():
         ends.append(env.unwrapped.state)
     # RK4 steps of 0.05 s against 0.025 s: 1.6e-6 of a scale reached (two steps of 0.5 s: 0.043)
     assert np.max(np.abs(ends[0] - ends[1]) / STATE_SCALE) < 1e-5
+
+
+@pytest.mark.parametrize("level", ["moderate", "severe"])
+def test_env_episode_in_turbulence_agrees_with_solve_ivp(level):
+    """30 s of random actions through the paper's gusts plus a Dryden realization: the same tip within 1e-3 m."""
+    rng = np.random.default_rng(4)
+    actions = np.clip(rng.normal(0.0, 0.3, (300, 3)), -1, 1)
+    env = CableRendezvousEnv(gusts="none", turbulence=level)
+    env.reset(seed=7, options={"gusts": "paper"})
+    realization = env.unwrapped.scenario.turbulence
+    tips, winds = [], []
+    for action in actions:
+        _, _, terminated, _, info = env.step(action.astype(np.float32))
+        assert not terminated
+        tips.append(info["tip_position"])
+        winds.append(info["wind"])
+    controls = actions.astype(np.float32).astype(float) * CONTROL_BOUNDS
+    reference = reference_trajectory(INITIAL_STATE, controls, GustSchedule.paper(), 0.1, realization)
+    error = np.linalg.norm(np.array(tips) - tip_position(reference[1:]), axis=1)
+    assert error.max() < 1e-3
+    # info["wind"] is the total: the gusts' plus the turbulence's
+    expected = GustSchedule.paper().wind(30.0) + realization.wind(30.0)
+    np.testing.assert_allclose(winds[-1], expected, atol=1e-12)
+    assert np.std(np.array(winds), axis=0).min() > 0.5  # the turbulence is there

@@ -29,6 +29,16 @@ if "CableRendezvous-v0" not in registry:
         entry_point="towcable_env.env:CableRendezvousEnv",
         vector_entry_point="towcable_env.vector_env:CableRendezvousVectorEnv",
     )
+# A ladder of difficulty: CableRendezvous-v0 (random gusts) plus Dryden turbulence (towcable_env.turbulence).
+for _id, _level in (("CableRendezvousLightTurbulence-v0", "light"), ("CableRendezvousTurbulent-v0", "moderate"),
+                    ("CableRendezvousSevereTurbulence-v0", "severe")):
+    if _id not in registry:
+        register(
+            id=_id,
+            entry_point="towcable_env.env:CableRendezvousEnv",
+            vector_entry_point="towcable_env.vector_env:CableRendezvousVectorEnv",
+            kwargs={"turbulence": _level},
+        )
 if "CableDelivery-v0" not in registry:  # the soft touchdown: the tip at most 5 m/s over the ground
     register(
         id="CableDelivery-v0",

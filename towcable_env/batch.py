@@ -13,7 +13,8 @@ from . import kernel
 from .integrator import rk4_substeps
 from .model import CABLE_LENGTH_RANGE, GROUND_HEIGHT, MAX_CLIMB_ACCELERATION, MIN_ALTITUDE
 from .observation import OBSERVATION_DIM
-from .scenario import EnvConfig, Scenario
+from .scenario import TURBULENCE_MARGIN, EnvConfig, Scenario
+from .turbulence import turbulence_knot_count
 
 _REASON_NAMES = np.array(kernel.TERMINATION_REASONS, dtype=object)
 
@@ -30,6 +31,10 @@ class EpisodeBatch:
         self.targets = np.zeros((n, 2))
         self.gust_rows = np.zeros((n, slots, 4))
         self.gust_codes = np.zeros((n, slots), dtype=np.int64)
+        # Turbulence knots (u, w) per row, to the time limit; spacing 0: none in that row.
+        knots = turbulence_knot_count(config.time_limit + TURBULENCE_MARGIN) if config.turbulence is not None else 1
+        self.turbulence = np.zeros((n, knots, 2))
+        self.turbulence_spacings = np.zeros(n)
         self.params = np.zeros((n, 7))
         self.steps = np.zeros(n, dtype=np.int64)
         self.times = np.zeros(n)
@@ -64,6 +69,16 @@ class EpisodeBatch:
             self.gust_rows[i, : len(gust_codes)] = gust_rows
             self.gust_codes[i, : len(gust_codes)] = gust_codes
             self.params[i] = scenario.params.as_vector()
+            self.turbulence[i] = 0.0
+            self.turbulence_spacings[i] = 0.0
+            if scenario.turbulence is not None:
+                knots = scenario.turbulence.knots
+                if knots.shape[0] > self.turbulence.shape[1]:
+                    raise ValueError(f"a turbulence realization of {knots.shape[0]} knots, more than the "
+                                     f"{self.turbulence.shape[1]} this environment's time limit holds")
+                self.turbulence[i, : knots.shape[0]] = knots
+                self.turbulence[i, knots.shape[0]:] = knots[-1]
+                self.turbulence_spacings[i] = scenario.turbulence.spacing
         if not np.all(np.isfinite(self.states[rows])):
             raise ValueError(f"initial state must be finite, got {self.states[rows]}")
         self.steps[rows] = 0
@@ -74,8 +89,9 @@ class EpisodeBatch:
         self.miss_distances[rows] = 0.0
         self.touchdown_speeds[rows] = 0.0
         self.rewards[rows] = 0.0
-        kernel.start_rows(rows, self.states, self.targets, self.gust_rows, self.gust_codes, self.params, self.tips,
-                          self.distances, self.winds, self.observations)
+        kernel.start_rows(rows, self.states, self.targets, self.gust_rows, self.gust_codes, self.turbulence,
+                          self.turbulence_spacings, self.params, self.tips, self.distances, self.winds,
+                          self.observations)
 
     def step(self, actions: np.ndarray) -> None:
         """Advance every row by one control period under ``actions`` (n, 3) in [-1, 1]."""
@@ -83,7 +99,7 @@ class EpisodeBatch:
         start_times = self.steps * period  # from the step count, so that time does not drift
         kernel.step_batch(
             self.states, self.tips, actions, start_times, self.targets, self.gust_rows, self.gust_codes,
-            self.params, period, self.substeps, self.limits, self.weights, self.observations, self.rewards,
+            self.turbulence, self.turbulence_spacings, self.params, period, self.substeps, self.limits, self.weights, self.observations, self.rewards,
             self.reasons, self.successes, self.miss_distances, self.touchdown_speeds, self.cost_increments,
             self.distances, self.winds,
         )

@@ -115,7 +115,7 @@ class CableRendezvousEnv(gym.Env):
 
     `info`: `time`, `tip_position`, `distance_to_target`, `is_success`, `cost_J` (the
     paper's cost so far, so that learned policies and the optimum compare on one number),
-    `wind`, `termination_reason`, `miss_distance` once the episode has ended, and
+    `wind` (the total: gusts and turbulence), `termination_reason`, `miss_distance` once the episode has ended, and
     `touchdown_speed` (m/s, the tip's ground speed where it crosses the ground) at a touchdown.
 
     ## Starting State
@@ -129,7 +129,8 @@ class CableRendezvousEnv(gym.Env):
 
     The episode drawn at reset is public as `env.unwrapped.scenario` (the vector env:
     `envs.scenarios[i]`), a `towcable_env.scenario.Scenario`: the initial state, the target,
-    the whole gust schedule and the physical parameters. A learner never sees it; a baseline
+    the whole gust schedule, the physical parameters and the turbulence realization (drawn
+    last, so that the other draws of a seed do not change with it). A learner never sees it; a baseline
     that knows the future does (`baselines.clairvoyant`).
 
     ## Episode End
@@ -156,6 +157,7 @@ class CableRendezvousEnv(gym.Env):
     | `gusts` | `"random"` | `"random"`, `"paper"` or `"none"` |
     | `gust_sampler` | `GustSampler()` | 0-3 gusts, each component of the amplitude in ±4 m/s (the paper's reach 3.75), onsets 0-30 s, durations 3-10 s; a `GustSampler` or a dict of its fields |
     | `gust_shape` | `"half-sine"` | also `"full-sine"` and `"one-minus-cosine"` |
+    | `turbulence` | `None` | Dryden turbulence added to the gusts: `"light"`, `"moderate"`, `"severe"`, or a dict of `level`, `sigma_u`, `sigma_w` (m/s), `length_u`, `length_w` (m) |
     | `capture_radius` | 5.0 | m |
     | `randomize_target`, `randomize_initial_state`, `randomize_physics` | `False` | `True` (the ranges above) or a dict of `(low, high)` ranges; physics scales the payload mass (0.8-1.2), both drag coefficients (0.8-1.2) and the air density (0.9-1.1) |
     | `params` | Table 1 | a `CableParams` or a dict of its fields |
@@ -176,6 +178,19 @@ class CableRendezvousEnv(gym.Env):
     the aircraft, which holds its air-relative acceleration. `GustSchedule.paper()` is the
     paper's pair: (-2.5, 3.75) m/s at 2.5 s for 7.5 s, (1.5, -3.0) m/s at 15 s for 5 s.
 
+    Turbulence (`towcable_env/turbulence.py`): the Dryden model of MIL-F-8785C /
+    MIL-HDBK-1797, longitudinal `u` along `x` and vertical `w` along `y`, frozen field
+    flown through at the start's airspeed, its scales and intensities those at the start's
+    altitude above the ground (at 1500 m: `L = 1750 ft`, `sigma` = 2.19, 3.18 and 7.07 m/s
+    for light, moderate and severe, the exceedance levels 1e-2, 1e-3 and 1e-5). It acts on
+    the whole system as one wind, as the gusts do, and adds to them. Each episode draws a
+    realization at reset: the filters' exact discretization at knots 0.25 s apart, C1 cubic
+    between them, so that the wind has the time derivative the model needs and RK4 keeps its
+    accuracy (within 1e-3 m of `solve_ivp` over 30 s, severe: tested; its spectrum within
+    10 % of Dryden's in bands from 0.005 to 0.6 Hz: tested). Registered:
+    `CableRendezvousLightTurbulence-v0`, `CableRendezvousTurbulent-v0` (moderate) and
+    `CableRendezvousSevereTurbulence-v0`, each with the random gusts.
+
     ## Version History
 
     * v0: Initial version (unreleased, so changed in place: the reward graded inside the
@@ -183,7 +198,7 @@ class CableRendezvousEnv(gym.Env):
       penalty, observation entries 13-16; RK4 steps of at most 0.05 s at every control
       period, where 1 s periods took steps of 0.5 s; reset options and arguments checked
       against the model's envelope; the episode's scenario public; `info["touchdown_speed"]`
-      and the optional `max_touchdown_speed`).
+      and the optional `max_touchdown_speed`; the optional Dryden `turbulence`).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}

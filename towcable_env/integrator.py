@@ -30,6 +30,7 @@ from .gusts import gust_shape, next_breakpoint, wind_and_rate
 from .jit import cached_njit, with_callees
 from .model import make_equations
 from .sincos import sincos
+from .turbulence import turbulence_and_rate
 
 _jit = numba.njit(error_model="numpy")  # IEEE division (inf/nan) instead of raising, which keeps loops vectorizable
 # Inlined at the Numba level, so that LLVM sees the whole loop body and vectorizes it.
@@ -38,14 +39,26 @@ _sincos = numba.njit(error_model="numpy", inline="always")(sincos)
 _gust_shape = _jit(gust_shape)
 # gusts.py's own function, its callee bound to the compiled shape.
 compiled_wind_and_rate = _jit(with_callees(wind_and_rate, gust_shape=_gust_shape))
+compiled_turbulence_and_rate = numba.njit(error_model="numpy", inline="always")(turbulence_and_rate)
 _next_breakpoint = _jit(next_breakpoint)
+
+
+@_jit
+def total_wind_and_rate(time, gust_rows, gust_codes, active_time, knots, row, spacing):
+    """The gusts' wind plus realization ``row`` of the turbulence ``knots`` (``spacing`` 0: none):
+    ``(wx, wy, dwx/dt, dwy/dt)``."""
+    wx, wy, rate_x, rate_y = compiled_wind_and_rate(time, gust_rows, gust_codes, active_time)
+    if spacing > 0.0:
+        u, w, rate_u, rate_w = compiled_turbulence_and_rate(time, knots, row, spacing)
+        wx, wy, rate_x, rate_y = wx + u, wy + w, rate_x + rate_u, rate_y + rate_w
+    return wx, wy, rate_x, rate_y
 
 BLOCK = 64  # rows per SIMD block
 
 
 @_jit
-def _derivative_into(out, state, control, time, active_time, gust_rows, gust_codes, params):
-    wx, wy, rate_x, rate_y = compiled_wind_and_rate(time, gust_rows, gust_codes, active_time)
+def _derivative_into(out, state, control, time, active_time, gust_rows, gust_codes, knots, row, spacing, params):
+    wx, wy, rate_x, rate_y = total_wind_and_rate(time, gust_rows, gust_codes, active_time, knots, row, spacing)
     sin1, cos1 = _sincos(state[2])
     sin2, cos2 = _sincos(state[3])
     derivative = _equations_given_trig(state, sin1, cos1, sin2, cos2, control, (wx, wy), (rate_x, rate_y), params)
@@ -54,18 +67,18 @@ def _derivative_into(out, state, control, time, active_time, gust_rows, gust_cod
 
 
 @_jit
-def _rk4_row(state, control, t, h, gust_rows, gust_codes, params, k1, k2, k3, k4, stage):
+def _rk4_row(state, control, t, h, gust_rows, gust_codes, knots, row, spacing, params, k1, k2, k3, k4, stage):
     middle = t + 0.5 * h
-    _derivative_into(k1, state, control, t, middle, gust_rows, gust_codes, params)
+    _derivative_into(k1, state, control, t, middle, gust_rows, gust_codes, knots, row, spacing, params)
     for j in range(10):
         stage[j] = state[j] + 0.5 * h * k1[j]
-    _derivative_into(k2, stage, control, middle, middle, gust_rows, gust_codes, params)
+    _derivative_into(k2, stage, control, middle, middle, gust_rows, gust_codes, knots, row, spacing, params)
     for j in range(10):
         stage[j] = state[j] + 0.5 * h * k2[j]
-    _derivative_into(k3, stage, control, middle, middle, gust_rows, gust_codes, params)
+    _derivative_into(k3, stage, control, middle, middle, gust_rows, gust_codes, knots, row, spacing, params)
     for j in range(10):
         stage[j] = state[j] + h * k3[j]
-    _derivative_into(k4, stage, control, t + h, middle, gust_rows, gust_codes, params)
+    _derivative_into(k4, stage, control, t + h, middle, gust_rows, gust_codes, knots, row, spacing, params)
     for j in range(10):
         state[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
 
@@ -81,7 +94,7 @@ def rk4_substeps(control_period: float) -> int:
 
 
 @_jit
-def _integrate_row(state, control, start, period, substeps, gust_rows, gust_codes, params):
+def _integrate_row(state, control, start, period, substeps, gust_rows, gust_codes, knots, row, spacing, params):
     """One row, each substep split at the gust edges inside it."""
     h = period / substeps
     k1, k2, k3, k4, stage = np.empty(10), np.empty(10), np.empty(10), np.empty(10), np.empty(10)
@@ -90,7 +103,7 @@ def _integrate_row(state, control, start, period, substeps, gust_rows, gust_code
         end = start + (step + 1) * h
         while True:
             split = _next_breakpoint(t, end, gust_rows)
-            _rk4_row(state, control, t, split - t, gust_rows, gust_codes, params, k1, k2, k3, k4, stage)
+            _rk4_row(state, control, t, split - t, gust_rows, gust_codes, knots, row, spacing, params, k1, k2, k3, k4, stage)
             if split >= end:
                 break
             t = split
@@ -122,11 +135,21 @@ def _block_derivative(out, stage, trig, controls, wind, params, count):
 
 
 @_jit
-def _block_wind(wind, times, offset, active_offset, rows, gust_rows, gust_codes, count):
+def _block_wind(wind, times, offset, active_offset, rows, gust_rows, gust_codes, turbulence, spacings, count):
     for b in range(count):
         i = rows[b]
         wx, wy, rate_x, rate_y = compiled_wind_and_rate(times[i] + offset, gust_rows[i], gust_codes[i], times[i] + active_offset)
         wind[b], wind[BLOCK + b], wind[2 * BLOCK + b], wind[3 * BLOCK + b] = wx, wy, rate_x, rate_y
+    # The turbulence in a loop of its own: calm rows then cost one comparison (a call in the loop
+    # above, with its array views, made the calm kernel three times slower).
+    for b in range(count):
+        i = rows[b]
+        if spacings[i] > 0.0:
+            u, w, rate_u, rate_w = compiled_turbulence_and_rate(times[i] + offset, turbulence, i, spacings[i])
+            wind[b] += u
+            wind[BLOCK + b] += w
+            wind[2 * BLOCK + b] += rate_u
+            wind[3 * BLOCK + b] += rate_w
 
 
 @_jit
@@ -138,14 +161,16 @@ def _block_update(out, state, slope, scale, count):
 
 
 @_jit
-def _integrate_block(states, controls, times, gust_rows, gust_codes, params, period, substeps, rows, count):
+def _integrate_block(states, controls, times, gust_rows, gust_codes, turbulence, spacings, params, period, substeps,
+                     rows, count):
     """Rows ``rows[:count]`` (no gust edge inside their period), component-major in SIMD lanes."""
     h = period / substeps
     state = np.empty(10 * BLOCK)
     stage = np.empty(10 * BLOCK)
     k1, k2, k3, k4 = np.empty(10 * BLOCK), np.empty(10 * BLOCK), np.empty(10 * BLOCK), np.empty(10 * BLOCK)
     trig = np.empty(4 * BLOCK)
-    wind = np.empty(4 * BLOCK)
+    wind = np.empty(4 * BLOCK)  # at a substep's start, then at its end (= the next one's start)
+    wind_middle = np.empty(4 * BLOCK)
     block_controls = np.empty(3 * BLOCK)
     block_params = np.empty(7 * BLOCK)
     for b in range(count):
@@ -156,18 +181,20 @@ def _integrate_block(states, controls, times, gust_rows, gust_codes, params, per
             block_controls[j * BLOCK + b] = controls[i, j]
         for j in range(7):
             block_params[j * BLOCK + b] = params[i, j]
+    # No gust edge inside the period, so the wind at a substep's end is the next one's start (the
+    # gusts blowing are the same at both): evaluated once.
+    _block_wind(wind, times, 0.0, 0.5 * h, rows, gust_rows, gust_codes, turbulence, spacings, count)
     for step in range(substeps):
         t = step * h
         middle = t + 0.5 * h
-        _block_wind(wind, times, t, middle, rows, gust_rows, gust_codes, count)
         _block_derivative(k1, state, trig, block_controls, wind, block_params, count)
         _block_update(stage, state, k1, 0.5 * h, count)
-        _block_wind(wind, times, middle, middle, rows, gust_rows, gust_codes, count)
-        _block_derivative(k2, stage, trig, block_controls, wind, block_params, count)
+        _block_wind(wind_middle, times, middle, middle, rows, gust_rows, gust_codes, turbulence, spacings, count)
+        _block_derivative(k2, stage, trig, block_controls, wind_middle, block_params, count)
         _block_update(stage, state, k2, 0.5 * h, count)
-        _block_derivative(k3, stage, trig, block_controls, wind, block_params, count)
+        _block_derivative(k3, stage, trig, block_controls, wind_middle, block_params, count)
         _block_update(stage, state, k3, h, count)
-        _block_wind(wind, times, t + h, middle, rows, gust_rows, gust_codes, count)
+        _block_wind(wind, times, t + h, middle, rows, gust_rows, gust_codes, turbulence, spacings, count)
         _block_derivative(k4, stage, trig, block_controls, wind, block_params, count)
         for j in range(10):
             for b in range(count):
@@ -179,25 +206,30 @@ def _integrate_block(states, controls, times, gust_rows, gust_codes, params, per
 
 
 @cached_njit(error_model="numpy")
-def rk4_step_batch(states, controls, times, gust_rows, gust_codes, params, period, substeps):
+def rk4_step_batch(states, controls, times, gust_rows, gust_codes, turbulence, spacings, params, period, substeps):
     """Advance every row of ``states`` (n, 10) in place by ``period`` seconds.
 
     ``controls`` (n, 3) are held (SI); ``times`` (n,) the rows' times at the
     start; ``gust_rows`` (n, G, 4) and ``gust_codes`` (n, G) their gusts
-    (:func:`towcable_env.gusts.wind_and_rate`); ``params`` (n, 7) their parameter
-    vectors (``CableParams.as_vector``).
+    (:func:`towcable_env.gusts.wind_and_rate`); ``turbulence`` (n, M, 2) and
+    ``spacings`` (n,) their turbulence knots and spacing (s; 0: none,
+    :func:`towcable_env.turbulence.turbulence_and_rate`); ``params`` (n, 7) their
+    parameter vectors (``CableParams.as_vector``).
     """
     rows = np.empty(BLOCK, dtype=np.int64)
     count = 0
     for i in range(states.shape[0]):
         end = times[i] + period
         if _next_breakpoint(times[i], end, gust_rows[i]) < end:
-            _integrate_row(states[i], controls[i], times[i], period, substeps, gust_rows[i], gust_codes[i], params[i])
+            _integrate_row(states[i], controls[i], times[i], period, substeps, gust_rows[i], gust_codes[i],
+                           turbulence, i, spacings[i], params[i])
             continue
         rows[count] = i
         count += 1
         if count == BLOCK:
-            _integrate_block(states, controls, times, gust_rows, gust_codes, params, period, substeps, rows, count)
+            _integrate_block(states, controls, times, gust_rows, gust_codes, turbulence, spacings, params, period,
+                             substeps, rows, count)
             count = 0
     if count > 0:
-        _integrate_block(states, controls, times, gust_rows, gust_codes, params, period, substeps, rows, count)
+        _integrate_block(states, controls, times, gust_rows, gust_codes, turbulence, spacings, params, period,
+                         substeps, rows, count)

@@ -30,7 +30,7 @@ from .files import cache_root
 
 #: The files whose functions the kernels compile or inline.
 KERNEL_SOURCES = ("gusts.py", "integrator.py", "jit.py", "kernel.py", "model.py", "observation.py", "reward.py",
-                  "sincos.py")
+                  "sincos.py", "turbulence.py")
 
 
 def _cache_directory() -> Path:

@@ -17,7 +17,7 @@ import math
 import numba
 import numpy as np
 
-from .integrator import compiled_wind_and_rate, rk4_step_batch
+from .integrator import rk4_step_batch, total_wind_and_rate
 from .jit import cached_njit, with_callees
 from .model import ACCELERATION_SCALE, CONTROL_BOUNDS, TIME_SCALE, tip_kinematics_math
 from .observation import FEATURE_START, OBSERVATION_DIM, OBSERVATION_HIGH, OBSERVATION_LOW, impact_prediction, observation_entries
@@ -72,13 +72,14 @@ def _hermite_rate(s, p0, v0, p1, v1, period):
 
 
 @cached_njit()
-def start_rows(rows, states, targets, gust_rows, gust_codes, params, tips, distances, winds, observations):
+def start_rows(rows, states, targets, gust_rows, gust_codes, turbulence, spacings, params, tips, distances, winds,
+               observations):
     """Tip, distance, wind and observation at time 0 of the episodes ``rows`` (just loaded)."""
     for i in rows:
         x, y, vx, vy = _tip_kinematics(states[i], params[i, 3])
         tips[i, 0], tips[i, 1], tips[i, 2], tips[i, 3] = x, y, vx, vy
         distances[i] = math.sqrt((targets[i, 0] - x) ** 2 + (targets[i, 1] - y) ** 2)
-        wx, wy, _, _ = compiled_wind_and_rate(0.0, gust_rows[i], gust_codes[i], 0.0)
+        wx, wy, _, _ = total_wind_and_rate(0.0, gust_rows[i], gust_codes[i], 0.0, turbulence, i, spacings[i])
         winds[i, 0], winds[i, 1] = wx, wy
         _write_observation(observations[i], _observation_entries(states[i], 0.0, (x, y, vx, vy), targets[i]))
 
@@ -97,7 +98,8 @@ def _write_observation(row, entries):
 
 
 @cached_njit()
-def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, params, period, substeps, limits,
+def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, turbulence, spacings, params, period,
+               substeps, limits,
                weights, observations, rewards, reasons, successes, miss_distances, touchdown_speeds, cost_increments,
                distances, winds):
     """Advance each episode by one control period; write the outputs in place.
@@ -122,7 +124,7 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
         for j in range(3):
             controls[i, j] = min(max(actions[i, j], -1.0), 1.0) * CONTROL_BOUNDS[j]
     before = states.copy()
-    rk4_step_batch(states, controls, times, gust_rows, gust_codes, params, period, substeps)
+    rk4_step_batch(states, controls, times, gust_rows, gust_codes, turbulence, spacings, params, period, substeps)
     for i in range(n):
         state = states[i]
         l2 = params[i, 3]
@@ -186,7 +188,7 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, par
         miss_distances[i] = miss
         touchdown_speeds[i] = speed
         distances[i] = distance_after
-        wx, wy, _, _ = compiled_wind_and_rate(step_end, gust_rows[i], gust_codes[i], step_end)
+        wx, wy, _, _ = total_wind_and_rate(step_end, gust_rows[i], gust_codes[i], step_end, turbulence, i, spacings[i])
         winds[i, 0], winds[i, 1] = wx, wy
         reasons[i] = reason
         potential_after = _shaping_potential(target[0] - x1, target[1] - y1, weights)

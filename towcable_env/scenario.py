@@ -20,6 +20,7 @@ from .model import (CABLE_LENGTH_RANGE, DEFAULT_PARAMS, GROUND_HEIGHT, INITIAL_S
 from .observation import (FEATURE_START, OBSERVATION_HIGH, OBSERVATION_LOW, OBSERVATION_NAMES,
                           observation_from_state)
 from .reward import RewardWeights
+from .turbulence import TurbulenceRealization, sample_turbulence, turbulence_spec
 from .validation import real_number, real_pair
 
 GUST_MODES = ("random", "paper", "none")
@@ -30,6 +31,9 @@ INITIAL_STATE_RANGES = {"speed": (55.0, 75.0), "length": (400.0, 600.0), "theta"
 PHYSICS_RANGES = {"payload_mass_scale": (0.8, 1.2), "drag_scale": (0.8, 1.2), "air_density_scale": (0.9, 1.1)}
 
 RESET_OPTIONS = ("initial_state", "target", "gusts")
+
+#: Seconds of turbulence beyond the time limit (the last step's stages reach past it).
+TURBULENCE_MARGIN = 1.0
 
 #: The reward's ``speed_bonus`` when a ``max_touchdown_speed`` is set and the bonus is not given.
 DELIVERY_SPEED_BONUS = 10.0
@@ -128,12 +132,13 @@ class EnvConfig:
     time_limit: float = 60.0
     reward_weights: RewardWeights = RewardWeights()
     max_touchdown_speed: float | None = None
+    turbulence: Any = None  # None, a level or a dict (towcable_env.turbulence.turbulence_spec)
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> "EnvConfig":
         allowed = ("gusts", "gust_shape", "gust_sampler", "capture_radius", "randomize_target",
                    "randomize_initial_state", "randomize_physics", "params", "control_period", "time_limit",
-                   "max_touchdown_speed", *RewardWeights.__dataclass_fields__)
+                   "max_touchdown_speed", "turbulence", *RewardWeights.__dataclass_fields__)
         unknown = sorted(set(kwargs) - set(allowed))
         if unknown:
             raise ValueError(f"unknown keyword argument(s) {unknown}; allowed: {list(allowed)}")
@@ -167,6 +172,11 @@ class EnvConfig:
         if max_touchdown_speed is not None:  # a delivery grades its touchdown speed unless told otherwise
             weights.setdefault("speed_bonus", DELIVERY_SPEED_BONUS)
         weights = RewardWeights(**weights)
+        turbulence = kwargs.get("turbulence")
+        if isinstance(turbulence, Mapping):
+            turbulence = dict(turbulence)
+        # Checked now, at the default start; each episode's parameters come from its own start.
+        turbulence_spec(turbulence, INITIAL_STATE[1] - GROUND_HEIGHT, float(np.hypot(*INITIAL_STATE[5:7])))
         return cls(
             gusts=gusts,
             gust_sampler=sampler,
@@ -180,6 +190,7 @@ class EnvConfig:
             time_limit=time_limit,
             reward_weights=weights,
             max_touchdown_speed=max_touchdown_speed,
+            turbulence=turbulence,
         )
 
     @property
@@ -194,7 +205,8 @@ class Scenario:
 
     ``initial_state`` (10, SI, docs/model.md's order) at time 0, ``target`` (x, y) in m
     on the ground, ``gusts`` the episode's whole :class:`~towcable_env.gusts.GustSchedule`,
-    ``params`` its :class:`~towcable_env.model.CableParams` (randomized physics included).
+    ``params`` its :class:`~towcable_env.model.CableParams` (randomized physics included),
+    ``turbulence`` its :class:`~towcable_env.turbulence.TurbulenceRealization` (None without).
     Public as ``env.unwrapped.scenario`` and ``envs.scenarios[i]``: what a baseline that
     knows the future (``baselines.clairvoyant``) needs, and what a learner never sees.
     """
@@ -203,6 +215,7 @@ class Scenario:
     target: np.ndarray
     gusts: GustSchedule
     params: CableParams
+    turbulence: TurbulenceRealization | None = None
 
 
 def _gust_schedule(value: Any, shape: str) -> GustSchedule:
@@ -222,7 +235,8 @@ def sample_scenario(rng: np.random.Generator, config: EnvConfig, options: Mappin
 
     Draws, in this order and only where enabled and not fixed by ``options``: the
     gusts (``gusts="random"``), the target's ``x``, the initial speed, upper-link
-    length and both link angles, and the physical-parameter scales.
+    length and both link angles, the physical-parameter scales, and the turbulence
+    (its parameters at the start's altitude and airspeed, knots to the time limit).
     """
     options = dict(options or {})
     unknown = sorted(set(options) - set(RESET_OPTIONS))
@@ -264,4 +278,9 @@ def sample_scenario(rng: np.random.Generator, config: EnvConfig, options: Mappin
             payload_drag_coefficient=params.payload_drag_coefficient * drag,
             air_density=params.air_density * density,
         )
-    return Scenario(initial_state, target, gusts, params)
+    turbulence = None
+    parameters = turbulence_spec(config.turbulence, initial_state[1] - GROUND_HEIGHT,
+                                 float(np.hypot(initial_state[5], initial_state[6])))
+    if parameters is not None:
+        turbulence = sample_turbulence(rng, parameters, config.time_limit + TURBULENCE_MARGIN)
+    return Scenario(initial_state, target, gusts, params, turbulence)
