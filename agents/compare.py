@@ -93,6 +93,7 @@ class EpisodeResults:
     cost_J_touchdown: np.ndarray | None = None  # J to the instant the tip crossed the ground (NaN: no touchdown)
     scenarios: list | None = None  # each episode's towcable_env.scenario.Scenario
     cost_J_star: np.ndarray | None = None  # the episode's clairvoyant optimum (NaN: not solved)
+    touchdown_speed: np.ndarray | None = None  # the tip's ground speed at the crossing, m/s (NaN: no touchdown)
 
     @property
     def regret(self) -> np.ndarray:
@@ -149,8 +150,9 @@ class EpisodeResults:
 
 
 def run_episodes(policy, seeds, options=None, env_kwargs=None, label="policy", scenario="random",
-                 record_tips=False, progress=None) -> EpisodeResults:
-    """Run one episode per seed, all in one native vector env; ``policy.predict`` on the running batch.
+                 record_tips=False, progress=None, env_id: str = "CableRendezvous-v0") -> EpisodeResults:
+    """Run one episode per seed, all in one native vector env of ``env_id`` (:data:`agents.env_ids.ENV_IDS`);
+    ``policy.predict`` on the running batch.
 
     An episode ends when it is terminated or truncated, whichever the env reports (the
     env's own ``time_limit``, an env keyword argument, ends every episode).
@@ -163,10 +165,10 @@ def run_episodes(policy, seeds, options=None, env_kwargs=None, label="policy", s
     crossing (the step's cost times the fraction of it flown, from the tip's height
     interpolated linearly over the step), like with like against an optimum that ends there.
     """
-    from towcable_env.vector_env import CableRendezvousVectorEnv
+    from agents.env_ids import make_vector_env
 
     n = len(seeds)
-    env = CableRendezvousVectorEnv(num_envs=n, **dict(env_kwargs or {}))
+    env = make_vector_env(env_id, n, **dict(env_kwargs or {}))
     obs, info = env.reset(seed=[int(s) for s in seeds], options=options)
     scenarios = env.scenarios
     dt = env.config.control_period
@@ -184,6 +186,7 @@ def run_episodes(policy, seeds, options=None, env_kwargs=None, label="policy", s
     decision_seconds, decisions = 0.0, 0
     actions = np.zeros((n, action_size), dtype=np.float64)
     cost_touchdown = np.full(n, np.nan)
+    touchdown_speed = np.full(n, np.nan)
     previous_cost = np.zeros(n)
     previous_height = info["tip_position"][:, 1].copy()
     policy_state, episode_start = None, np.ones(n, dtype=bool)
@@ -216,6 +219,8 @@ def run_episodes(policy, seeds, options=None, env_kwargs=None, label="policy", s
             reasons[i] = str(info["termination_reason"][i]) or ("time limit" if truncated[i] else "terminated")
             touchdown[i] = reasons[i] == "touchdown"
             cost[i] = float(info["cost_J"][i])
+            if touchdown[i] and info.get("_touchdown_speed", np.ones(n, dtype=bool))[i] and "touchdown_speed" in info:
+                touchdown_speed[i] = float(info["touchdown_speed"][i])
             if touchdown[i]:  # the share of the last step flown before the crossing (tip height, linear)
                 above, below = previous_height[i] - ground, previous_height[i] - info["tip_position"][i, 1]
                 flown = min(max(above / below, 0.0), 1.0) if below > 0 else 1.0
@@ -229,7 +234,7 @@ def run_episodes(policy, seeds, options=None, env_kwargs=None, label="policy", s
     return EpisodeResults(label, scenario, success, miss, end_time, touchdown, effort, cost, decision_seconds,
                           decisions, reasons, [np.array(t) for t in tips] if record_tips else None,
                           seeds=np.array([int(s) for s in seeds]), cost_J_touchdown=cost_touchdown,
-                          scenarios=scenarios)
+                          scenarios=scenarios, touchdown_speed=touchdown_speed)
 
 
 def default_policies(models=(), include_shipped=True, include_margin_lqr=None,

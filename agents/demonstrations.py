@@ -29,7 +29,13 @@ class DemonstrationConfig:
     """How a model is pretrained from an expert (the ``demonstrations`` section of a YAML).
 
     ``expert``: ``"lqr"`` (the LQR tracker, :func:`agents.residual.lqr_policy`) with
-    ``safety_margin`` (m) and ``terminal_tip_weight``. ``episodes`` per round,
+    ``safety_margin`` (m) and ``terminal_tip_weight``, about the optimum of ``touchdown``:
+    ``"fly-through"`` (the paper's, CableRendezvous-v0's) or ``"soft"`` (the delivery's,
+    the tip at most 5 m/s over the ground: CableDelivery-v0's; shipped for the default
+    ``safety_margin: 1.0`` as ``agents/trained/solution_soft5.npz``, any other margin is
+    solved once, in minutes, and cached), with ``terminal_tip_velocity_weight`` on the
+    tip's terminal velocity (the tuned soft expert: ``terminal_tip_weight: 1e6``,
+    ``terminal_tip_velocity_weight: 1e4``). ``episodes`` per round,
     ``dagger_rounds`` after the first, ``action_noise`` (std of the noise added to the
     expert's actions in the first round), ``epochs``, ``batch_size`` and
     ``learning_rate`` of each fit (Adam, the rate decaying geometrically to
@@ -49,10 +55,17 @@ class DemonstrationConfig:
     learning_rate: float = 1e-3
     final_learning_rate: float = 2e-5
     log_std: float = -2.5
+    touchdown: str = "fly-through"
+    terminal_tip_velocity_weight: float = 0.0
 
     def __post_init__(self) -> None:
+        from agents.residual import TOUCHDOWNS
+
         if self.expert != "lqr":
             raise ValueError(f"demonstrations.expert must be 'lqr', got {self.expert!r}")
+        if self.touchdown not in TOUCHDOWNS:
+            raise ValueError(f"demonstrations.touchdown must be one of {list(TOUCHDOWNS)} (the expert's optimum: "
+                             f"the paper's rendezvous or the soft delivery), got {self.touchdown!r}")
         for name in ("episodes", "epochs", "batch_size"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
@@ -61,36 +74,42 @@ class DemonstrationConfig:
                 or self.dagger_rounds < 0:
             raise ValueError(f"demonstrations.dagger_rounds must be an integer >= 0, got {self.dagger_rounds!r}")
         for name in ("safety_margin", "terminal_tip_weight", "action_noise", "learning_rate", "final_learning_rate",
-                     "log_std"):
+                     "log_std", "terminal_tip_velocity_weight"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not np.isfinite(value):
                 raise ValueError(f"demonstrations.{name} must be a finite number, got {value!r}")
         if (self.action_noise < 0 or self.learning_rate <= 0 or self.final_learning_rate <= 0
-                or self.safety_margin < 0 or self.terminal_tip_weight < 0):
-            raise ValueError("demonstrations: action_noise, safety_margin and terminal_tip_weight must be >= 0, "
-                             f"learning_rate and final_learning_rate > 0; got {self}")
+                or self.safety_margin < 0 or self.terminal_tip_weight < 0 or self.terminal_tip_velocity_weight < 0):
+            raise ValueError("demonstrations: action_noise, safety_margin, terminal_tip_weight and "
+                             "terminal_tip_velocity_weight must be >= 0, learning_rate and final_learning_rate > 0; "
+                             f"got {self}")
 
     def make_expert(self):
         from agents.residual import lqr_policy
 
-        return lqr_policy(self.safety_margin, self.terminal_tip_weight)
+        if self.touchdown == "fly-through" and not self.terminal_tip_velocity_weight:
+            return lqr_policy(self.safety_margin, self.terminal_tip_weight)  # as before the soft delivery
+        return lqr_policy(self.safety_margin, self.terminal_tip_weight, touchdown=self.touchdown,
+                          terminal_tip_velocity_weight=self.terminal_tip_velocity_weight)
 
 
 def collect(expert, episodes: int, seed: int, env_kwargs: dict | None = None, learner=None,
-            action_noise: float = 0.0, batch: int = 256) -> tuple[np.ndarray, np.ndarray, dict]:
-    """Fly ``episodes`` episodes (seeds ``seed + i``) and label every observation with ``expert``'s action.
+            action_noise: float = 0.0, batch: int = 256,
+            env_id: str = "CableRendezvous-v0") -> tuple[np.ndarray, np.ndarray, dict]:
+    """Fly ``episodes`` episodes of ``env_id`` (seeds ``seed + i``) and label every observation with
+    ``expert``'s action.
 
     The flying policy is ``learner`` (anything with SB3's batched ``predict``) or,
     if None, the expert, with ``N(0, action_noise^2)`` added to its actions. Returns
     (observations (k, d), expert actions (k, 3), statistics of the flown episodes).
     """
-    from towcable_env.vector_env import CableRendezvousVectorEnv
+    from agents.env_ids import make_vector_env
 
     rng = np.random.default_rng(seed)
     observations, labels, successes, misses = [], [], [], []
     for first in range(0, episodes, batch):
         n = min(batch, episodes - first)
-        env = CableRendezvousVectorEnv(num_envs=n, **(env_kwargs or {}))
+        env = make_vector_env(env_id, n, **(env_kwargs or {}))
         obs, _ = env.reset(seed=[seed + first + i for i in range(n)])
         active = np.ones(n, dtype=bool)
         actions = np.zeros((n, 3))
@@ -190,8 +209,9 @@ def fit_policy(model, observations: np.ndarray, labels: np.ndarray, epochs: int,
 
 
 def pretrain(model, config: DemonstrationConfig, seed: int, env_kwargs: dict | None = None, log=print,
-             progress: bool = False) -> list[dict]:
-    """Behaviour cloning, then ``config.dagger_rounds`` rounds of DAgger, on ``model``; one record per round.
+             progress: bool = False, env_id: str = "CableRendezvous-v0") -> list[dict]:
+    """Behaviour cloning, then ``config.dagger_rounds`` rounds of DAgger, on ``model``, in ``env_id``'s episodes;
+    one record per round.
 
     Episodes are seeded from ``seed`` on (``config.episodes`` fresh seeds per round): keep
     them apart from the evaluation and test seeds.
@@ -199,7 +219,8 @@ def pretrain(model, config: DemonstrationConfig, seed: int, env_kwargs: dict | N
     expert = config.make_expert()
     history = []
     started = time.perf_counter()
-    observations, labels, stats = collect(expert, config.episodes, seed, env_kwargs, action_noise=config.action_noise)
+    observations, labels, stats = collect(expert, config.episodes, seed, env_kwargs, action_noise=config.action_noise,
+                                          env_id=env_id)
     data = [(observations, labels)]
     for round_index in range(config.dagger_rounds + 1):
         all_obs = np.concatenate([o for o, _ in data])
@@ -209,7 +230,8 @@ def pretrain(model, config: DemonstrationConfig, seed: int, env_kwargs: dict | N
                           progress=progress)
         # The learner flies new episodes (fresh seeds every round); the expert labels what it sees.
         round_seed = seed + (round_index + 1) * config.episodes
-        observations, labels, flown = collect(expert, config.episodes, round_seed, env_kwargs, learner=model)
+        observations, labels, flown = collect(expert, config.episodes, round_seed, env_kwargs, learner=model,
+                                              env_id=env_id)
         data.append((observations, labels))
         record = {"round": round_index, "samples": int(len(all_obs)), "loss": loss,
                   "learner_success_rate": flown["success_rate"], "learner_miss_median_m": flown["miss_median_m"],

@@ -6,7 +6,9 @@ A model file is stable-baselines3's archive (``model.save``) with two members of
   ``algo`` ("ppo" or "sac"), ``residual`` (bool) and, for a residual on the LQR tracker
   (:mod:`agents.residual`), ``residual_scale``, ``lqr_safety_margin`` and
   ``lqr_terminal_tip_weight``; ``observation_normalization``: the name of the statistics
-  member or null; then the run record (seed, budget, hyperparameters, figures);
+  member or null; ``env_id``, the environment it was trained on (one of
+  :data:`agents.env_ids.ENV_IDS`; absent in older files: CableRendezvous-v0), then the run
+  record (seed, budget, hyperparameters, figures);
 * ``towcable_vecnormalize.npz`` (:data:`NORMALIZATION_MEMBER`): ``VecNormalize``'s
   statistics as arrays (``np.savez``, read with ``allow_pickle=False``).
 
@@ -43,7 +45,7 @@ NORMALIZATION_MEMBER = "towcable_vecnormalize.npz"
 FORMAT = "towcable-agent"
 FORMAT_VERSION = 1
 ALGORITHMS = ("ppo", "sac")
-ENV_ID = "CableRendezvous-v0"
+ENV_ID = "CableRendezvous-v0"  # what a model without an env_id was trained on
 
 
 def algorithm_class(algo: str):
@@ -136,6 +138,12 @@ def _check_settings(metadata, where) -> dict:
     if not isinstance(residual, bool):
         raise ValueError(f"{where}: {METADATA_MEMBER} 'residual' must be true or false, got {residual!r}")
     settings = {"algo": algo, "residual": residual}
+    from agents.env_ids import ENV_IDS
+
+    env_id = metadata.get("env_id", ENV_ID)
+    if env_id not in ENV_IDS:
+        raise ValueError(f"{where}: {METADATA_MEMBER} 'env_id' must be one of {list(ENV_IDS)}, got {env_id!r}")
+    settings["env_id"] = env_id
     if residual:
         for key, low, strict in (("residual_scale", 0.0, True), ("lqr_safety_margin", 0.0, False),
                                  ("lqr_terminal_tip_weight", 0.0, False)):
@@ -276,8 +284,11 @@ def embed_sidecars(path, remove: bool = False) -> dict:
 
 def _zoo_config_marks(path: Path) -> list[str]:
     """What a zoo run's ``config.yml`` beside ``path`` sets that acting needs (env_wrapper, normalize)."""
-    config = path.parent / ENV_ID / "config.yml"
-    if not config.is_file():
+    from agents.env_ids import ENV_IDS
+
+    config = next((path.parent / env_id / "config.yml" for env_id in ENV_IDS
+                   if (path.parent / env_id / "config.yml").is_file()), None)
+    if config is None:
         return []
     import yaml
 

@@ -26,50 +26,76 @@ __all__ = ["SOLUTION_PATH", "load_solution", "lqr_policy", "residual_action", "R
 
 #: The cached pseudospectral optimum (paper's start and target, operational constraints).
 SOLUTION_PATH = Path(__file__).resolve().parent / "trained" / "solution.npz"
+#: The soft-touchdown optimum (CableDelivery-v0's task: the tip at most 5 m/s over the ground; 1 m margin).
+SOFT_SOLUTION_PATH = SOLUTION_PATH.with_name("solution_soft5.npz")
+#: The touchdown speed limit (m/s) of the shipped soft optimum, CableDelivery-v0's.
+SOFT_TOUCHDOWN_SPEED = 5.0
+#: The optimum's terminal conditions: the paper's fly-through, or the soft delivery.
+TOUCHDOWNS = ("fly-through", "soft")
 
 
 #: The default safety margin of ``solve_rendezvous`` (m above docs/model.md's altitude and pull-out floors).
 DEFAULT_MARGIN = DEFAULT_SAFETY_MARGIN
 
 
-def solution_path(safety_margin: float = DEFAULT_MARGIN) -> Path:
-    """Where the optimum solved with ``safety_margin`` is cached (``solution.npz`` for the default 1 m)."""
+def _check_touchdown(touchdown) -> str:
+    if touchdown not in TOUCHDOWNS:
+        raise ValueError(f"touchdown must be one of {list(TOUCHDOWNS)}, got {touchdown!r}")
+    return touchdown
+
+
+def solution_path(safety_margin: float = DEFAULT_MARGIN, touchdown: str = "fly-through") -> Path:
+    """Where the optimum solved with ``safety_margin`` is cached (``solution.npz`` for the default 1 m;
+    ``touchdown="soft"``: ``solution_soft5.npz``, the 5 m/s delivery, ``solution_soft5_margin<M>.npz``)."""
+    soft = _check_touchdown(touchdown) == "soft"
+    stem = f"solution_soft{SOFT_TOUCHDOWN_SPEED:g}" if soft else "solution"
     if float(safety_margin) == DEFAULT_MARGIN:
-        return SOLUTION_PATH
-    return SOLUTION_PATH.with_name(f"solution_margin{float(safety_margin):g}.npz")
+        return SOLUTION_PATH.with_name(f"{stem}.npz")
+    return SOLUTION_PATH.with_name(f"{stem}{'_' if soft else ''}margin{float(safety_margin):g}.npz")
 
 
-def load_solution(safety_margin: float = DEFAULT_MARGIN, solve_if_missing: bool = True):
+def load_solution(safety_margin: float = DEFAULT_MARGIN, solve_if_missing: bool = True,
+                  touchdown: str = "fly-through"):
     """The optimum solved with ``safety_margin`` (m): the shipped file where there is one, else the user
-    cache's (:func:`baselines.optimum_cache.nominal_optimum`: solved in 2-20 s and kept there, atomically;
-    never written into the package)."""
+    cache's (:func:`baselines.optimum_cache.nominal_optimum`: solved in 2-20 s, the soft one in minutes,
+    and kept there, atomically; never written into the package). ``touchdown="soft"``: the delivery's
+    optimum, the tip at most :data:`SOFT_TOUCHDOWN_SPEED` m/s over the ground at touchdown."""
     from baselines.optimum_cache import nominal_optimum
     from baselines.pseudospectral import RendezvousSolution
 
-    path = solution_path(safety_margin)
+    path = solution_path(safety_margin, touchdown)
     if path.exists():
         return RendezvousSolution.load(path)
     if not solve_if_missing:
         raise FileNotFoundError(f"no pseudospectral solution at {path}")
+    if touchdown == "soft":
+        return nominal_optimum(safety_margin=float(safety_margin), touchdown="soft",
+                               max_touchdown_speed=SOFT_TOUCHDOWN_SPEED)
     return nominal_optimum(safety_margin=float(safety_margin))
 
 
 _LQR_CACHE: dict = {}
 
 
-def lqr_policy(safety_margin: float = DEFAULT_MARGIN, terminal_tip_weight: float = 0.0):
+def lqr_policy(safety_margin: float = DEFAULT_MARGIN, terminal_tip_weight: float = 0.0,
+               touchdown: str = "fly-through", terminal_tip_velocity_weight: float = 0.0):
     """The LQR tracker (:class:`baselines.lqr.LQRPolicy`) on the cached optimum (built once per process).
 
     The optimum rides the pull-out bound; a larger ``safety_margin`` (e.g. 15 m) keeps the
     aircraft above it under gusts, at the price of a slightly later touchdown.
     ``terminal_tip_weight`` (:class:`baselines.lqr.LQRTracker`) aims the tracker at the
-    target with the tip rather than at the nominal state.
+    target with the tip rather than at the nominal state. ``touchdown="soft"`` tracks the
+    delivery's optimum (``solution_soft5.npz``, CableDelivery-v0's task), where
+    ``terminal_tip_velocity_weight`` weighs the tip's terminal velocity too (the tuned soft
+    expert: tip weight 1e6, velocity weight 1e4).
     """
     from baselines.lqr import LQRPolicy
 
-    key = (float(safety_margin), float(terminal_tip_weight))
+    key = (float(safety_margin), float(terminal_tip_weight), _check_touchdown(touchdown),
+           float(terminal_tip_velocity_weight))
     if key not in _LQR_CACHE:
-        _LQR_CACHE[key] = LQRPolicy(load_solution(key[0]), terminal_tip_weight=key[1])
+        options = {"terminal_tip_velocity_weight": key[3]} if key[3] else {}  # the fly-through's call as before
+        _LQR_CACHE[key] = LQRPolicy(load_solution(key[0], touchdown=key[2]), terminal_tip_weight=key[1], **options)
     return _LQR_CACHE[key]
 
 

@@ -1,4 +1,4 @@
-"""Train PPO or SAC on CableRendezvous-v0 from an rl-baselines3-zoo hyperparameter file.
+"""Train PPO or SAC on CableRendezvous-v0 or CableDelivery-v0 from an rl-baselines3-zoo hyperparameter file.
 
     towcable train --algo ppo|sac [--residual] [--seed 0] [--n-timesteps N] [--hyperparams FILE] [--log-dir runs/]
 
@@ -6,7 +6,10 @@ The file (default ``agents/hyperparams/<algo>.yml``, a plain policy; ``--residua
 ``<algo>_residual.yml``, a residual on the LQR tracker) is the zoo's layout plus a
 top-level ``towcable:`` section of ours (``eval_freq``, ``n_eval_episodes``,
 ``checkpoint_freq``) that the zoo ignores; :mod:`agents.zoo_config` validates it before
-anything is built. Collection runs on :class:`agents.vec_env.SB3CableVecEnv` (the native
+anything is built. The file's top-level key is the env id (the zoo's layout; one of
+:data:`agents.env_ids.ENV_IDS`): training, the evaluations, the demonstrations, the final
+figures on the test seeds, ``run.json`` and every saved model's metadata (``env_id``) use
+it. Collection runs on :class:`agents.vec_env.SB3CableVecEnv` (the native
 vector env, same-step autoreset), the residual (``env_wrapper:
 agents.residual.ResidualActionWrapper``) applied on the batch.
 
@@ -38,10 +41,12 @@ from towcable_env.files import write_text_atomically
 from agents.curves import EVAL_SEED, plot_learning_curves
 from agents.loading import ALGORITHMS, algorithm_class, load_agent, save_agent, update_metadata
 from agents.zoo_config import (ENV_ID, HYPERPARAMS_DIR, RESIDUAL_WRAPPER, ConfigError, TrainConfig,  # noqa: F401
-                               algorithm_kwargs, check_policy_kwargs, default_path, load_config, read_yaml)
+                               algorithm_kwargs, check_policy_kwargs, default_path, env_id_of, load_config,
+                               read_yaml)
 
-__all__ = ["EVAL_SEED", "TEST_SEED", "load_hyperparams", "build_env", "evaluate_agent", "plot_learning_curves",
-           "train", "main", "load_agent"]  # load_agent: re-exported for agents.train.load_agent's old users
+__all__ = ["EVAL_SEED", "TEST_SEED", "load_hyperparams", "build_env", "agent_env_id", "evaluate_agent",
+           "plot_learning_curves", "train", "main",
+           "load_agent"]  # load_agent: re-exported for agents.train.load_agent's old users
 
 #: The final evaluation's test seeds start here (compare's 1000..1199), apart from the evaluation
 #: during training (``EVAL_SEED`` = 5000..) and the demonstrations.
@@ -50,32 +55,59 @@ TEST_SEED = 1000
 DEMONSTRATION_SEED = 100_000
 
 
-def load_hyperparams(path, env_id: str = ENV_ID) -> dict:
-    """The block of ``env_id`` in a zoo-style YAML file, as written (a copy; not validated)."""
+def load_hyperparams(path, env_id: str | None = None) -> dict:
+    """The block of ``env_id`` (default: the file's env id, :func:`agents.zoo_config.env_id_of`) in a zoo-style
+    YAML file, as written (a copy; not validated)."""
     data = read_yaml(path)
+    if env_id is None:
+        env_id = env_id_of(data, str(path))
     if not isinstance(data, dict) or not isinstance(data.get(env_id), dict):
         raise ValueError(f"{path} has no top-level key {env_id!r} (zoo layout: env id, then its hyperparameters)")
     return dict(data[env_id])
 
 
 def build_env(config: TrainConfig, n_envs: int, seed: int):
-    """The SB3 VecEnv of a run (``VecMonitor`` over :class:`~agents.vec_env.SB3CableVecEnv`, residual if set)."""
+    """The SB3 VecEnv of a run in its env id (``VecMonitor`` over :class:`~agents.vec_env.SB3CableVecEnv`,
+    residual if set)."""
     from agents.residual import lqr_policy
     from agents.vec_env import make_sb3_vec_env
 
     residual = config.residual
     base = lqr_policy(residual.safety_margin, residual.terminal_tip_weight) if residual else None
     return make_sb3_vec_env(n_envs, config.env_kwargs, seed=seed, base_policy=base,
-                            residual_scale=residual.scale if residual else 0.2)
+                            residual_scale=residual.scale if residual else 0.2, env_id=config.env_id)
 
 
 # -- evaluation on raw observations -----------------------------------------------------------------------------
-def evaluate_agent(policy, episodes: int = 100, seed: int = TEST_SEED, env_kwargs: dict | None = None) -> dict:
-    """Success rate, miss and touchdown time of ``policy`` on ``episodes`` random-gust episodes (seeds seed+i)."""
+def agent_env_id(policy) -> str:
+    """The env id a loaded agent was trained on: its metadata's ``env_id`` (models from before it: the rendezvous)."""
+    from agents.env_ids import check_env_id
+
+    metadata = getattr(policy, "metadata", None) or {}
+    return check_env_id(metadata.get("env_id", ENV_ID), "the model's env_id")
+
+
+def evaluate_agent(policy, episodes: int = 100, seed: int = TEST_SEED, env_kwargs: dict | None = None,
+                   env_id: str | None = None) -> dict:
+    """Success rate, miss and touchdown time of ``policy`` on ``episodes`` random-gust episodes (seeds seed+i)
+    of ``env_id`` (default: the one the agent's metadata names, :func:`agent_env_id`).
+
+    Where any episode touched down, also the tip's ground speed at touchdown (m/s, over the
+    touchdowns): ``touchdown_speed_mean``, ``touchdown_speed_median``, ``touchdown_speed_p95``.
+    """
     from agents.compare import run_episodes
 
-    result = run_episodes(policy, seeds=list(range(seed, seed + episodes)), options=None, env_kwargs=env_kwargs)
-    return {k: v for k, v in result.summary().items() if k != "policy"}
+    env_id = agent_env_id(policy) if env_id is None else env_id
+    result = run_episodes(policy, seeds=list(range(seed, seed + episodes)), options=None, env_kwargs=env_kwargs,
+                          env_id=env_id)
+    figures = {"env_id": env_id, **{k: v for k, v in result.summary().items() if k != "policy"}}
+    speeds = result.touchdown_speed[np.isfinite(result.touchdown_speed)] if result.touchdown_speed is not None \
+        else np.array([])
+    if speeds.size:
+        figures.update({"touchdown_speed_mean": float(speeds.mean()),
+                        "touchdown_speed_median": float(np.median(speeds)),
+                        "touchdown_speed_p95": float(np.percentile(speeds, 95))})
+    return figures
 
 
 # -- the run ---------------------------------------------------------------------------------------------------
@@ -196,7 +228,7 @@ def _run(config: TrainConfig, cls, algo_kwargs: dict, seed: int, run_dir: Path, 
         "lqr_safety_margin": residual.safety_margin if residual else None,
         "lqr_terminal_tip_weight": residual.terminal_tip_weight if residual else None,
         "normalize": config.normalize, "env_kwargs": config.env_kwargs, "hyperparams_file": str(config.path),
-        "hyperparams": config.zoo_block, "towcable": config.project, "env_id": ENV_ID, "eval_seed": EVAL_SEED,
+        "hyperparams": config.zoo_block, "towcable": config.project, "env_id": config.env_id, "eval_seed": EVAL_SEED,
         "eval_freq": config.eval_freq, "n_eval_episodes": config.n_eval_episodes, "max_minutes": max_minutes,
     }
     def save(path: Path, extra: dict):
@@ -209,7 +241,7 @@ def _run(config: TrainConfig, cls, algo_kwargs: dict, seed: int, run_dir: Path, 
 
             rounds = pretrain(model, config.demonstrations, seed=DEMONSTRATION_SEED * (1 + seed),
                               env_kwargs=config.env_kwargs, progress=progress_bar,
-                              log=print if verbose else (lambda *_: None))
+                              log=print if verbose else (lambda *_: None), env_id=config.env_id)
             record["demonstrations"] = {**dataclasses.asdict(config.demonstrations), "rounds": rounds,
                                         "first_seed": DEMONSTRATION_SEED * (1 + seed),
                                         "wall_time_s": time.perf_counter() - started}
@@ -224,7 +256,8 @@ def _run(config: TrainConfig, cls, algo_kwargs: dict, seed: int, run_dir: Path, 
         for name in ("pretrained_model.zip", "model.zip", "best_model.zip"):
             path = run_dir / name
             if path.exists() and final_eval_episodes > 0:
-                figures = evaluate_agent(load_agent(path), episodes=final_eval_episodes, env_kwargs=config.env_kwargs)
+                figures = evaluate_agent(load_agent(path), episodes=final_eval_episodes, env_kwargs=config.env_kwargs,
+                                         env_id=config.env_id)
                 update_metadata(path, {"final_eval": {
                     "seeds": f"{TEST_SEED}..{TEST_SEED + final_eval_episodes - 1}", **figures}})
                 record[f"final_eval_{path.stem}"] = figures

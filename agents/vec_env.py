@@ -1,4 +1,5 @@
-"""An SB3 ``VecEnv`` over the native vector environment (:class:`CableRendezvousVectorEnv`).
+"""An SB3 ``VecEnv`` over the native vector environment (:class:`CableRendezvousVectorEnv`, or another
+towcable id's, :func:`agents.env_ids.make_vector_env`).
 
 Gymnasium's native vector env autoresets ``NEXT_STEP`` (the step after an episode
 ends resets it and ignores its action) and returns ``info`` as a dict of arrays.
@@ -24,21 +25,23 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 import towcable_env  # noqa: F401  (registers the ids)
-from towcable_env.vector_env import CableRendezvousVectorEnv
+from agents.env_ids import DEFAULT_ENV_ID, make_vector_env
 
 __all__ = ["SB3CableVecEnv", "make_sb3_vec_env"]
 
 
 class SB3CableVecEnv(VecEnv):
-    """SB3 ``VecEnv`` of ``num_envs`` CableRendezvous-v0 episodes stepped in one batch.
+    """SB3 ``VecEnv`` of ``num_envs`` episodes of ``env_id`` (CableRendezvous-v0 by default) stepped in one batch.
 
-    ``env_kwargs`` go to :class:`CableRendezvousVectorEnv`; ``base_policy`` and
+    ``env_kwargs`` go to the id's native vector env (:class:`CableRendezvousVectorEnv`,
+    :class:`~towcable_env.delivery_env.CableDeliveryVectorEnv`); ``base_policy`` and
     ``residual_scale`` turn the agent's action into a residual on the base policy.
     """
 
     def __init__(self, num_envs: int = 8, env_kwargs: dict | None = None, base_policy=None,
-                 residual_scale: float = 0.2):
-        self.venv = CableRendezvousVectorEnv(num_envs=num_envs, **(env_kwargs or {}))
+                 residual_scale: float = 0.2, env_id: str = DEFAULT_ENV_ID):
+        self.env_id = env_id
+        self.venv = make_vector_env(env_id, num_envs, **(env_kwargs or {}))
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self.env_kwargs = dict(env_kwargs or {})
         self.base_policy = base_policy
@@ -131,11 +134,12 @@ def _item(value):
 
 
 def make_sb3_vec_env(n_envs: int, env_kwargs: dict | None = None, seed: int | None = None, base_policy=None,
-                     residual_scale: float = 0.2, monitor: bool = True):
-    """An :class:`SB3CableVecEnv` seeded ``seed`` (sub-environment i: ``seed + i``), wrapped in ``VecMonitor``."""
+                     residual_scale: float = 0.2, monitor: bool = True, env_id: str = DEFAULT_ENV_ID):
+    """An :class:`SB3CableVecEnv` of ``env_id`` seeded ``seed`` (sub-environment i: ``seed + i``), wrapped in
+    ``VecMonitor``."""
     from stable_baselines3.common.vec_env import VecMonitor
 
-    env = SB3CableVecEnv(n_envs, env_kwargs, base_policy=base_policy, residual_scale=residual_scale)
+    env = SB3CableVecEnv(n_envs, env_kwargs, base_policy=base_policy, residual_scale=residual_scale, env_id=env_id)
     if seed is not None:
         env.seed(seed)
     return VecMonitor(env, info_keywords=("is_success",)) if monitor else env

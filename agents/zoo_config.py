@@ -17,7 +17,10 @@ A file (``agents/hyperparams/<algo>.yml``; residual variants ``<algo>_residual.y
       checkpoint_freq: 100000    # env steps between checkpoints (<= 0: none)
 
 So ``python -m rl_zoo3.train --algo sac --env CableRendezvous-v0 --gym-packages towcable_env
--conf agents/hyperparams/sac.yml`` reads it unchanged. :func:`load_config` checks it before
+-conf agents/hyperparams/sac.yml`` reads it unchanged. The top-level key is the env id (the zoo's
+layout): one of :data:`agents.env_ids.ENV_IDS` (``CableRendezvous-v0``, ``CableDelivery-v0``,
+e.g. ``agents/hyperparams/sac_delivery.yml``), exactly one env block beside ``towcable:``; the
+run trains, evaluates and records in that environment. :func:`load_config` checks it before
 anything is built: every key of the env block must be a zoo key that ``towcable train``
 supports or an argument of the SB3 class's ``__init__`` (names and types read from the
 installed SB3's source, without importing torch, so an error comes within a second); a
@@ -35,9 +38,11 @@ import re
 from pathlib import Path
 from typing import Any
 
+from agents.env_ids import DEFAULT_ENV_ID, ENV_IDS
 from agents.sb3_signatures import class_dict_keys, init_parameters, matches
 
-ENV_ID = "CableRendezvous-v0"
+#: The default env id (the rendezvous); a file's top-level key may name any of :data:`ENV_IDS`.
+ENV_ID = DEFAULT_ENV_ID
 PROJECT_SECTION = "towcable"
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 RESIDUAL_WRAPPER = "agents.residual.ResidualActionWrapper"
@@ -52,7 +57,7 @@ ZOO_KEYS = {
     "normalize": "true/false, or VecNormalize's arguments as a mapping or a 'dict(...)' string",
     "env_wrapper": f"{RESIDUAL_WRAPPER} (its name, or {{name: {{{', '.join(RESIDUAL_WRAPPER_KWARGS)}}}}}, "
                    "or a list of one of these)",
-    "env_kwargs": f"a mapping of {ENV_ID}'s keyword arguments",
+    "env_kwargs": "a mapping of the environment's keyword arguments (those of the file's env id)",
     "policy_kwargs": "the policy's arguments as a mapping or a 'dict(...)' string",
 }
 #: Zoo keys that ``towcable train`` does not implement.
@@ -112,6 +117,7 @@ class TrainConfig:
     demonstrations: Any  # agents.demonstrations.DemonstrationConfig, or None: no pretraining
     zoo_block: dict  # the env block as read (with overrides), for the run record
     project: dict  # the towcable section as read
+    env_id: str = ENV_ID  # the file's top-level key: the environment trained and evaluated on
 
     def replace(self, **changes) -> "TrainConfig":
         return dataclasses.replace(self, **changes)
@@ -218,7 +224,7 @@ def _check_env_wrapper(value, problems) -> Residual | None:
     return Residual(values.get("scale", 0.2), values["safety_margin"], values.get("terminal_tip_weight", 0.0))
 
 
-def _check_env_kwargs(value, problems) -> dict:
+def _check_env_kwargs(value, problems, env_id: str = ENV_ID) -> dict:
     if value is None:
         return {}
     if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
@@ -233,10 +239,30 @@ def _check_env_kwargs(value, problems) -> dict:
             check = None
         if check is not None:
             try:
-                check(**value)
+                check(**{**_env_defaults(env_id), **value})
             except (TypeError, ValueError) as error:
                 problems.append(f"env_kwargs: {error}")
     return dict(value)
+
+
+def _env_defaults(env_id: str) -> dict:
+    """The keyword arguments an env id sets over CableRendezvous-v0's defaults (checked with the file's): its
+    registered ones, and the delivery's class defaults."""
+    from agents.env_ids import env_spec_kwargs
+
+    defaults = env_spec_kwargs(env_id)
+    if env_id == "CableDelivery-v0":
+        from towcable_env.delivery_env import DELIVERY_SPEED_LIMIT, DELIVERY_TIME_LIMIT
+
+        defaults = {"max_touchdown_speed": DELIVERY_SPEED_LIMIT, "time_limit": DELIVERY_TIME_LIMIT, **defaults}
+    return defaults
+
+
+def _check_delivery_kwargs(env_id: str, env_kwargs: dict, problems) -> None:
+    if env_id == "CableDelivery-v0" and "max_touchdown_speed" in env_kwargs and \
+            env_kwargs["max_touchdown_speed"] is None:
+        problems.append("env_kwargs: max_touchdown_speed: CableDelivery-v0 needs a limit (m/s, > 0); for no limit "
+                        "use the top-level key CableRendezvous-v0")
 
 
 def _check_algorithm_key(algo, key, value, parameters, problems):
@@ -264,10 +290,10 @@ def _check_algorithm_key(algo, key, value, parameters, problems):
                         f"{parameter.describe()}")
 
 
-def _unknown_key_message(algo, key, parameters) -> str:
+def _unknown_key_message(algo, key, parameters, env_id: str = ENV_ID) -> str:
     if key in PROJECT_KEYS:
         return (f"{key}: a towcable key, not the zoo's: put it under the top-level '{PROJECT_SECTION}:' section "
-                f"(the zoo passes every key of the {ENV_ID} block on to {ALGORITHM_SOURCES[algo][1]})")
+                f"(the zoo passes every key of the {env_id} block on to {ALGORITHM_SOURCES[algo][1]})")
     if key in REMOVED_KEYS:
         return f"{key}: {REMOVED_KEYS[key]}"
     if key in ZOO_ONLY_KEYS:
@@ -325,24 +351,56 @@ def _check_demonstrations(value, problems):
         return None
 
 
+def _allowed_top_level() -> str:
+    return (f"exactly one env id of {', '.join(ENV_IDS)} (the zoo's block: the env id, then its hyperparameters) "
+            f"and {PROJECT_SECTION} (towcable train's own settings)")
+
+
+def _unknown_top_level(data) -> list[str]:
+    """A problem per top-level key that is neither a towcable env id nor ``towcable:``."""
+    return [f"{key}: unknown top-level key (not a towcable environment); allowed: {_allowed_top_level()}"
+            for key in data if key != PROJECT_SECTION and key not in ENV_IDS]
+
+
+def env_id_of(data, where="hyperparameters") -> str:
+    """The env id of a parsed file: its one top-level key among :data:`ENV_IDS` (the zoo's layout).
+
+    ``ConfigError`` naming the keys and the allowed ids where there is none or several, or where
+    the env block is not a mapping; other unknown top-level keys are :func:`validate`'s to report.
+    """
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: must be a mapping with the top-level keys: {_allowed_top_level()}; got "
+                          f"{_type_name(data)}")
+    keys = [key for key in data if key in ENV_IDS]
+    if len(keys) != 1:
+        found = f"{len(keys)} ({', '.join(keys)})" if keys else "none"
+        unknown = [str(key) for key in data if key != PROJECT_SECTION and key not in ENV_IDS]
+        also = f"; unknown top-level key(s): {', '.join(unknown)}" if unknown else ""
+        raise ConfigError(f"{where}: needs exactly one env block, found {found}{also}; allowed: "
+                          f"{_allowed_top_level()}")
+    env_id = keys[0]
+    if not isinstance(data[env_id], dict):
+        raise ConfigError(f"{where}: the top-level key {env_id!r} must hold its hyperparameters as a mapping, got "
+                          f"{_type_name(data[env_id])} (the zoo's layout)")
+    return env_id
+
+
 def validate(data, algo: str, where="hyperparameters") -> TrainConfig:
-    """A :class:`TrainConfig` from a parsed file (``{env id: block, 'towcable': section}``), or ``ValueError``."""
+    """A :class:`TrainConfig` from a parsed file (``{env id: block, 'towcable': section}``), or ``ValueError``.
+
+    The env id is the file's one top-level key besides ``towcable:`` (:func:`env_id_of`).
+    """
     if algo not in ALGORITHM_SOURCES:
         raise ConfigError(f"algo must be one of {sorted(ALGORITHM_SOURCES)}, got {algo!r}")
-    if not isinstance(data, dict) or not isinstance(data.get(ENV_ID), dict):
-        raise ConfigError(f"{where}: needs a top-level key {ENV_ID!r} holding its hyperparameters (the zoo's layout)")
-    problems: list[str] = []
-    for key in data:
-        if key not in (ENV_ID, PROJECT_SECTION):
-            problems.append(f"{key}: unknown top-level key; allowed: {ENV_ID} (the zoo's block), "
-                            f"{PROJECT_SECTION} (towcable train's own settings)")
-    block = dict(data[ENV_ID])
+    env_id = env_id_of(data, where)
+    problems: list[str] = _unknown_top_level(data)
+    block = dict(data[env_id])
     parameters = {k: p for k, p in init_parameters(*ALGORITHM_SOURCES[algo]).items() if k not in ("policy", "env")}
     for key in block:
         if key in ZOO_KEYS:
             continue
         if key not in parameters or key in RESERVED_KEYS:
-            problems.append(_unknown_key_message(algo, key, parameters))
+            problems.append(_unknown_key_message(algo, key, parameters, env_id))
         else:
             _check_algorithm_key(algo, key, block[key], parameters, problems)
     n_envs = block.get("n_envs", 1)
@@ -368,7 +426,8 @@ def validate(data, algo: str, where="hyperparameters") -> TrainConfig:
         policy_kwargs = None
     normalize = _check_normalize(block.get("normalize", False), problems)
     residual = _check_env_wrapper(block.get("env_wrapper"), problems)
-    env_kwargs = _check_env_kwargs(block.get("env_kwargs"), problems)
+    env_kwargs = _check_env_kwargs(block.get("env_kwargs"), problems, env_id)
+    _check_delivery_kwargs(env_id, env_kwargs, problems)
     project = _check_project(data.get(PROJECT_SECTION), problems)
     if project["demonstrations"] is not None and normalize is not None:
         problems.append(f"{PROJECT_SECTION}.demonstrations: needs normalize: false (the policy is fitted on raw "
@@ -381,7 +440,7 @@ def validate(data, algo: str, where="hyperparameters") -> TrainConfig:
                        algo_kwargs=algo_kwargs, eval_freq=project["eval_freq"],
                        n_eval_episodes=project["n_eval_episodes"], checkpoint_freq=project["checkpoint_freq"],
                        actor_warmup_steps=project["actor_warmup_steps"], demonstrations=project["demonstrations"],
-                       zoo_block=block, project=dict(data.get(PROJECT_SECTION) or {}))
+                       zoo_block=block, project=dict(data.get(PROJECT_SECTION) or {}), env_id=env_id)
 
 
 def read_yaml(path) -> dict:
@@ -407,8 +466,9 @@ def load_config(path, algo: str, overrides: dict | None = None, project_override
     """The validated :class:`TrainConfig` of a file; ``overrides`` replace keys of its env block first,
     ``project_overrides`` keys of its ``towcable:`` section."""
     data = read_yaml(path)
-    if overrides and isinstance(data, dict) and isinstance(data.get(ENV_ID), dict):
-        data = {**data, ENV_ID: {**data[ENV_ID], **overrides}}
+    if overrides:
+        env_id = env_id_of(data, str(path))
+        data = {**data, env_id: {**data[env_id], **overrides}}
     if project_overrides and isinstance(data, dict):
         data = {**data, PROJECT_SECTION: {**(data.get(PROJECT_SECTION) or {}), **project_overrides}}
     return validate(data, algo, where=str(path))

@@ -15,7 +15,11 @@ from agents.zoo_config import (ENV_ID, HYPERPARAMS_DIR, PROJECT_KEYS, PROJECT_SE
 
 REPO = Path(__file__).resolve().parents[1]
 SHIPPED = {"ppo.yml": "ppo", "sac.yml": "sac", "ppo_residual.yml": "ppo", "sac_residual.yml": "sac",
-           "ppo_paper_expert.yml": "ppo"}
+           "ppo_paper_expert.yml": "ppo", "ppo_delivery.yml": "ppo", "sac_delivery.yml": "sac",
+           "ppo_turbulent.yml": "ppo", "sac_turbulent.yml": "sac"}
+#: Each file's env id, its top-level key (the zoo's layout); the others train on ENV_ID.
+ENV_OF = {"ppo_delivery.yml": "CableDelivery-v0", "sac_delivery.yml": "CableDelivery-v0",
+          "ppo_turbulent.yml": "CableRendezvousTurbulent-v0", "sac_turbulent.yml": "CableRendezvousTurbulent-v0"}
 
 
 def test_the_shipped_files_are_the_ones_we_test():
@@ -26,12 +30,13 @@ def test_the_shipped_files_are_the_ones_we_test():
 def test_shipped_files_validate_and_keep_our_keys_out_of_the_zoo_block(name):
     config = load_config(HYPERPARAMS_DIR / name, SHIPPED[name])
     data = yaml.safe_load((HYPERPARAMS_DIR / name).read_text())
-    assert set(data) == {ENV_ID, PROJECT_SECTION}
-    assert not set(data[ENV_ID]) & (set(PROJECT_KEYS) | {"terminal_miss_weight"})
+    env_id = ENV_OF.get(name, ENV_ID)
+    assert set(data) == {env_id, PROJECT_SECTION} and config.env_id == env_id
+    assert not set(data[env_id]) & (set(PROJECT_KEYS) | {"terminal_miss_weight"})
     if "residual" in name:
-        assert config.residual is not None and "env_wrapper" in data[ENV_ID]
+        assert config.residual is not None and "env_wrapper" in data[env_id]
     else:
-        assert config.residual is None and "env_wrapper" not in data[ENV_ID]
+        assert config.residual is None and "env_wrapper" not in data[env_id]
 
 
 def test_residual_wrapper_arguments_match_the_wrapper():
@@ -148,8 +153,8 @@ ZOO_FAST = {"ppo": ["n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1"], "s
 @pytest.mark.parametrize("name", sorted(SHIPPED))
 def test_rl_zoo_trains_from_the_shipped_file(name, tmp_path):
     pytest.importorskip("rl_zoo3")
-    algo = SHIPPED[name]
-    command = [sys.executable, "-m", "rl_zoo3.train", "--algo", algo, "--env", ENV_ID, "--gym-packages",
+    algo, env_id = SHIPPED[name], ENV_OF.get(name, ENV_ID)
+    command = [sys.executable, "-m", "rl_zoo3.train", "--algo", algo, "--env", env_id, "--gym-packages",
                "towcable_env", "-conf", str(HYPERPARAMS_DIR / name), "-n", "300", "--eval-freq", "-1",
                "-f", str(tmp_path / "logs"), "--seed", "0", "--device", "cpu", "--num-threads", "1",
                "--hyperparams", *ZOO_FAST[algo]]
@@ -157,7 +162,7 @@ def test_rl_zoo_trains_from_the_shipped_file(name, tmp_path):
            "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     result = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
-    run = tmp_path / "logs" / algo / f"{ENV_ID}_1"
-    assert (run / f"{ENV_ID}.zip").is_file(), sorted(p.name for p in run.iterdir())
-    config = (run / ENV_ID / "config.yml").read_text()
+    run = tmp_path / "logs" / algo / f"{env_id}_1"
+    assert (run / f"{env_id}.zip").is_file(), sorted(p.name for p in run.iterdir())
+    config = (run / env_id / "config.yml").read_text()
     assert ("ResidualActionWrapper" in config) == ("residual" in name)
