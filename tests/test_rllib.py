@@ -12,12 +12,27 @@ from ray.rllib.algorithms.ppo import PPOConfig
 from agents.rllib import ENV_ID, TowcableMetrics, register
 
 
+def _warm_kernel_cache() -> None:
+    """Compile the env's kernels here, into the disk cache, before Ray's workers start: each would
+    otherwise compile them itself (15-30 s apiece, longer on a busy machine)."""
+    import gymnasium as gym
+    import numpy as np
+
+    import towcable_env  # noqa: F401  (registers the ids)
+
+    envs = gym.make_vec(ENV_ID, num_envs=1, vectorization_mode="vector_entry_point")
+    envs.reset(seed=0)
+    envs.step(np.zeros((1, 3)))
+
+
 def _one_iteration(environment: str, batch: int, **env_runners) -> dict:
     """One PPO iteration on 5-s episodes; its ``env_runners`` results."""
+    _warm_kernel_cache()
     ray.init(num_cpus=3, include_dashboard=False, log_to_driver=False)
     try:
+        # sample_timeout_s: RLlib's 60 s default ran out on a loaded 2-core machine (no samples, no result).
         config = (PPOConfig().environment(environment, env_config={"time_limit": 5.0})
-                  .env_runners(**env_runners)
+                  .env_runners(sample_timeout_s=600.0, **env_runners)
                   .training(train_batch_size_per_learner=batch, minibatch_size=batch // 4, num_epochs=1)
                   .callbacks(TowcableMetrics))
         algorithm = config.build_algo()

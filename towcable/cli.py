@@ -6,6 +6,7 @@
     towcable train                PPO or SAC (stable-baselines3) from a zoo-style hyperparameter file
     towcable compare              every policy on one seeded scenario set: tables, CSV, paired statistics, plots
     towcable delivery             the soft touchdown's price: the optimum against the touchdown-speed limit
+    towcable robustness           Monte-Carlo study of every policy from calm air to severe turbulence
     towcable warmup               compile the environment's kernels into the cache now (container images, workers)
 """
 from __future__ import annotations
@@ -205,6 +206,12 @@ def _delivery_baselines(args, soft) -> None:
     print(f"wrote {directory / 'delivery_episodes.csv'}\nwrote {directory / 'delivery_baselines.csv'}")
 
 
+def robustness(args) -> int:
+    from agents.robustness import main as robustness_main
+
+    return robustness_main(args)
+
+
 def train(args) -> int:
     from agents.train import main as train_main
 
@@ -374,6 +381,26 @@ def build_parser() -> argparse.ArgumentParser:
                                       "random-gust seeds from 1000, and the paper's gusts (default: %(default)s)")
     delivery_parser.add_argument("--no-nmpc", action="store_true", help="leave soft NMPC out of the baselines")
     delivery_parser.set_defaults(run=delivery)
+
+    robustness_parser = commands.add_parser(
+        "robustness", help="Monte-Carlo study: every policy from calm air to severe Dryden turbulence, physics "
+                           "randomization off and on")
+    robustness_parser.add_argument("--episodes", type=positive_int, default=200, help="per cell (default: %(default)s)")
+    robustness_parser.add_argument("--seed", type=nonnegative_int, default=3000,
+                                   help="first seed (default: %(default)s; no training or selection used these)")
+    robustness_parser.add_argument("--levels", nargs="+", choices=("none", "light", "moderate", "severe"),
+                                   default=["none", "light", "moderate", "severe"])
+    robustness_parser.add_argument("--physics", nargs="+", choices=("off", "on"), default=["off", "on"],
+                                   help="physics randomization off, on or both (default: both)")
+    robustness_parser.add_argument("--processes", type=positive_int, default=None,
+                                   help="worker processes (default: the CPU count)")
+    robustness_parser.add_argument("--no-nmpc", action="store_true", help="leave NMPC out (about 2 s an episode)")
+    robustness_parser.add_argument("--no-shipped", action="store_true", help="leave out agents/trained/ppo.zip, sac.zip")
+    robustness_parser.add_argument("--model", nargs="*", default=[], help="more SB3 model files (.zip)")
+    robustness_parser.add_argument("--output-dir", default="outputs/robustness",
+                                   help="CSV, Markdown, PNG and the finished cells (default: %(default)s)")
+    robustness_parser.add_argument("--no-progress-bar", action="store_true")
+    robustness_parser.set_defaults(run=robustness)
 
     warmup_parser = commands.add_parser("warmup", help="compile the environment's kernels into the cache now "
                                                        "(TOWCABLE_CACHE_DIR chooses where)")
