@@ -261,7 +261,7 @@ def plot_success(summary, path) -> Path:
         ax.set_title(f"physics randomization {setting}")
         ax.grid(alpha=0.3)
     axes[0, 0].set_ylabel("success rate (%), 95 % Wilson interval")
-    axes[0, -1].legend(fontsize=8, loc="lower left")
+    axes[0, 0].legend(fontsize=8, loc="upper right")
     figure.tight_layout()
     path = Path(path)
     figure.savefig(path, dpi=110)
