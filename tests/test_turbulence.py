@@ -103,6 +103,14 @@ def test_turbulence_off_leaves_the_scenarios_as_they_were():
     calm.reset(seed=5)
     assert plain.unwrapped.scenario.gusts == calm.unwrapped.scenario.gusts
     assert calm.unwrapped.scenario.turbulence is None
+    # The turbulence is drawn last: the same seed with it draws the same gusts and physics.
+    turbulent = gym.make("CableRendezvous-v0", turbulence="severe", randomize_physics=True)
+    physical = gym.make("CableRendezvous-v0", randomize_physics=True)
+    turbulent.reset(seed=5)
+    physical.reset(seed=5)
+    assert turbulent.unwrapped.scenario.gusts == physical.unwrapped.scenario.gusts
+    assert turbulent.unwrapped.scenario.params == physical.unwrapped.scenario.params
+    assert len(turbulent.unwrapped.scenario.gusts.gusts) > 0  # seed 5 has gusts to compare
 
 
 def test_explicit_sigmas_and_registered_ladder():
