@@ -44,6 +44,7 @@ import functools
 import math
 from typing import Any, Mapping
 
+import numba
 import numpy as np
 import scipy.linalg
 
@@ -113,6 +114,13 @@ def _high_altitude(altitude_ft: float, level: str) -> tuple[float, float, float,
 
 def dryden_parameters(altitude: float, level: str, airspeed: float = 65.0) -> DrydenParameters:
     """MIL-HDBK-1797's Dryden intensities and scales at ``altitude`` (m above the ground) for ``level``."""
+    if isinstance(level, str) and isinstance(altitude, float) and isinstance(airspeed, float):
+        return _dryden_parameters(altitude, level, airspeed)  # every reset asks: kept per start
+    return _dryden_parameters.__wrapped__(altitude, level, airspeed)
+
+
+@functools.lru_cache(maxsize=1024)
+def _dryden_parameters(altitude, level, airspeed) -> DrydenParameters:
     if level not in TURBULENCE_LEVELS:
         raise ValueError(f"turbulence level must be one of {TURBULENCE_LEVELS}, got {level!r}")
     altitude_ft = real_number(altitude, "altitude above the ground (m)", minimum=0.0) / FOOT
@@ -170,28 +178,37 @@ def _discretized(parameters: DrydenParameters, step: float) -> tuple:
     return tuple(components)
 
 
-@cached_njit()
-def _component_samples(draws, transition, noise_factor, stationary_factor, output):
-    """The filter's output at ``len(draws)`` knots from standard normal ``draws`` (count, n): the state
-    drawn from the stationary law, then ``x_k = Phi x_(k-1) + L_q n_k``; ``y_k = C x_k``."""
-    count, n = draws.shape
+@numba.njit(inline="always")
+def _filter_output(out, column, draws, first, transition, noise_factor, stationary_factor, output):
+    """One filter's output at every knot into ``out[:, column]``, from standard normal ``draws[:, first:first+n]``:
+    the state drawn from the stationary law, then ``x_k = Phi x_(k-1) + L_q n_k``; ``y_k = C x_k``."""
+    count, n = draws.shape[0], transition.shape[0]
     state = np.zeros(n)
     fresh = np.zeros(n)
-    out = np.empty(count)
     for i in range(n):
         for j in range(n):
-            state[i] += stationary_factor[i, j] * draws[0, j]
+            state[i] += stationary_factor[i, j] * draws[0, first + j]
     for k in range(count):
         if k > 0:
             for i in range(n):
                 fresh[i] = 0.0
                 for j in range(n):
-                    fresh[i] += transition[i, j] * state[j] + noise_factor[i, j] * draws[k, j]
-            state[:] = fresh
+                    fresh[i] += transition[i, j] * state[j] + noise_factor[i, j] * draws[k, first + j]
+            for i in range(n):
+                state[i] = fresh[i]
         value = 0.0
         for i in range(n):
             value += output[0, i] * state[i]
-        out[k] = value
+        out[k, column] = value
+
+
+@cached_njit()
+def _realization(draws, u_transition, u_noise, u_stationary, u_output, w_transition, w_noise, w_stationary,
+                 w_output):
+    """The knots ``(u, w)`` from ``draws`` (count, 3): ``u``'s filter takes column 0, ``w``'s columns 1-2."""
+    out = np.empty((draws.shape[0], 2))
+    _filter_output(out, 0, draws, 0, u_transition, u_noise, u_stationary, u_output)
+    _filter_output(out, 1, draws, 1, w_transition, w_noise, w_stationary, w_output)
     return out
 
 
@@ -224,10 +241,8 @@ def sample_turbulence(rng: np.random.Generator, parameters: DrydenParameters, du
                       spacing: float = KNOT_SPACING) -> TurbulenceRealization:
     """Draw a realization lasting at least ``duration`` s: ``u`` first, then ``w``, from ``rng``."""
     count = turbulence_knot_count(duration, spacing)
-    knots = np.empty((count, 2))
-    for j, (transition, noise, stationary, c) in enumerate(_discretized(parameters, float(spacing))):
-        knots[:, j] = _component_samples(rng.standard_normal((count, transition.shape[0])), transition, noise,
-                                         stationary, c)
+    u, w = _discretized(parameters, float(spacing))
+    knots = _realization(rng.standard_normal((count, 3)), *u, *w)  # one draw of every knot's noise
     knots.flags.writeable = False
     return TurbulenceRealization(knots, parameters, spacing)
 
