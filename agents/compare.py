@@ -41,7 +41,6 @@ the output directory too.
 """
 from __future__ import annotations
 
-import csv
 import dataclasses
 import itertools
 import time
@@ -53,6 +52,7 @@ import towcable_env  # noqa: F401
 from agents.statistics import mcnemar_exact, paired_difference, wilson_interval
 from baselines.experiment import decorate_side_view
 from towcable_env import model as cable_model
+from towcable_env.files import write_rows_atomically
 
 TRAINED_DIR = Path(__file__).resolve().parent / "trained"
 # The residual agents' base tracker: the optimum solved 30 m above the pull-out floor,
@@ -453,10 +453,7 @@ def paired_comparisons(results, reference: str | None = None) -> list[dict]:
 
 
 def write_csv(rows, path, columns=COLUMNS) -> None:
-    with open(path, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=columns)
-        writer.writeheader()
-        writer.writerows(rows)
+    write_rows_atomically(path, rows, columns, float_format=str)
 
 
 def _percent_interval(low: float, high: float) -> str:

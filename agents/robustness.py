@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import concurrent.futures
 import csv
-import io
 import math
 import multiprocessing
 import os
@@ -38,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.statistics import wilson_interval
-from towcable_env.files import write_text_atomically
+from towcable_env.files import write_rows_atomically, write_text_atomically
 
 __all__ = ["LEVELS", "PHYSICS", "DEFAULT_EPISODES", "DEFAULT_SEED", "cell_name", "policy_labels", "run_job",
            "robustness_study", "summarize", "markdown_table", "plot_success", "main"]
@@ -111,15 +110,6 @@ def _worker_start() -> None:
     torch.set_num_threads(1)
 
 
-def _csv_text(rows, columns) -> str:
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in row.items()})  # round-trips
-    return buffer.getvalue()
-
-
 def _read_cell(path: Path) -> list[dict]:
     with path.open(newline="") as handle:
         rows = list(csv.DictReader(handle))
@@ -167,7 +157,7 @@ def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPI
     bar = tqdm(total=sum(len(job[3]) for job in jobs), desc="robustness episodes", unit="ep", disable=not progress)
 
     def keep(job, job_rows):
-        write_text_atomically(job[4], _csv_text(job_rows, EPISODE_COLUMNS))
+        write_rows_atomically(job[4], job_rows, EPISODE_COLUMNS)  # floats by repr: the resumed run reads them exactly
         rows.extend(job_rows)
         bar.update(len(job[3]))
 
@@ -279,8 +269,8 @@ def main(args) -> int:
                             progress=not args.no_progress_bar)
     summary = summarize(rows)
     directory = Path(args.output_dir)
-    write_text_atomically(directory / "episodes.csv", _csv_text(rows, EPISODE_COLUMNS))
-    write_text_atomically(directory / "robustness.csv", _csv_text(summary, SUMMARY_COLUMNS))
+    write_rows_atomically(directory / "episodes.csv", rows, EPISODE_COLUMNS)
+    write_rows_atomically(directory / "robustness.csv", summary, SUMMARY_COLUMNS)
     table = markdown_table(summary)
     write_text_atomically(directory / "robustness.md", table)
     figure = plot_success(summary, directory / "robustness.png")

@@ -16,8 +16,6 @@ tracker with terminal tip weights, and soft NMPC.
 """
 from __future__ import annotations
 
-import csv
-import io
 import math
 from pathlib import Path
 
@@ -27,7 +25,7 @@ from tqdm.auto import tqdm
 from baselines.optimum_cache import nominal_optimum
 from baselines.solution import RendezvousSolution
 from towcable_env import model
-from towcable_env.files import write_text_atomically
+from towcable_env.files import csv_text, write_text_atomically
 
 __all__ = ["TRADEOFF_LIMITS", "touchdown_tradeoff", "tradeoff_row", "tradeoff_csv", "plot_tradeoff", "write_tradeoff",
            "delivery_policies", "fly_episode", "delivery_baselines", "summarize", "rows_csv"]
@@ -79,13 +77,8 @@ def touchdown_tradeoff(limits=TRADEOFF_LIMITS, processes: int | None = None, pro
 
 
 def rows_csv(rows, fields) -> str:
-    """Dict rows as CSV text in ``fields``' order (floats to 7 significant digits)."""
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=fields, lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({key: (f"{value:.7g}" if isinstance(value, float) else value) for key, value in row.items()})
-    return buffer.getvalue()
+    """Dict rows as CSV text in ``fields``' order, floats to 7 significant digits (the README's tables)."""
+    return csv_text(rows, fields, float_format="{:.7g}".format)
 
 
 def tradeoff_csv(rows) -> str:

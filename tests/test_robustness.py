@@ -5,6 +5,7 @@ import pytest
 
 from agents import robustness
 from agents.robustness import markdown_table, robustness_study, summarize
+from towcable_env.files import csv_text
 
 
 def _row(policy, level, physics, seed, success, speed=5.0):
@@ -51,4 +52,4 @@ def test_study_flies_every_policy_and_resumes_from_its_kept_cells(tmp_path, monk
     monkeypatch.setattr(robustness, "run_job", must_not_run)
     again = robustness_study(**kwargs)
     columns = robustness.EPISODE_COLUMNS
-    assert robustness._csv_text(again, columns) == robustness._csv_text(rows, columns)  # NaN speeds compare too
+    assert csv_text(again, columns) == csv_text(rows, columns)  # NaN speeds compare too

@@ -7,12 +7,15 @@ then ``os.replace`` onto the target; the temporary file never stays behind.
 """
 from __future__ import annotations
 
+import csv
+import io
 import os
 import shutil
 import uuid
 from pathlib import Path
 
-__all__ = ["write_atomically", "write_text_atomically", "copy_atomically", "cache_root"]
+__all__ = ["write_atomically", "write_text_atomically", "copy_atomically", "cache_root", "csv_text",
+           "write_rows_atomically"]
 
 
 def cache_root() -> Path:
@@ -47,3 +50,19 @@ def write_text_atomically(path, text: str) -> None:
 
 def copy_atomically(source, path) -> None:
     write_atomically(path, lambda temporary: shutil.copyfile(source, temporary))
+
+
+def csv_text(rows, columns, float_format=repr) -> str:
+    """Dict ``rows`` as CSV text, ``columns`` in order (a key outside them raises ``ValueError``), one
+    ``\n`` per line; floats through ``float_format`` (default ``repr``: they read back exactly)."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({key: (float_format(value) if isinstance(value, float) else value) for key, value in row.items()})
+    return buffer.getvalue()
+
+
+def write_rows_atomically(path, rows, columns, float_format=repr) -> None:
+    """:func:`csv_text` of the rows, written atomically to ``path``."""
+    write_text_atomically(path, csv_text(rows, columns, float_format))
