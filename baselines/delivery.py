@@ -28,7 +28,7 @@ from towcable_env import model
 from towcable_env.files import csv_text, write_text_atomically
 
 __all__ = ["TRADEOFF_LIMITS", "touchdown_tradeoff", "tradeoff_row", "tradeoff_csv", "plot_tradeoff", "write_tradeoff",
-           "delivery_policies", "fly_episode", "delivery_baselines", "summarize", "rows_csv"]
+           "delivery_policies", "delivery_baselines", "summarize", "rows_csv"]
 
 #: The delivery task's env id and the first seed of its evaluation episodes (compare's test seeds).
 DELIVERY_ENV_ID = "CableDelivery-v0"
@@ -120,11 +120,11 @@ def plot_tradeoff(rows, solutions, path, compared: int = 1) -> Path:
     ax.legend(loc="upper right", fontsize=8)
     ax.set_title("the price of a gentle touchdown")
 
-    pair = ((solutions[0], "fly-through", "black"),
-            (solutions[compared], f"soft, {rows[compared]['limit_m_s']:g} m/s", "tab:blue"))
+    # The two flights, each sampled once for the three panels: (times, states, tips, tip velocities).
+    pair = ((_sampled(solutions[0]), "fly-through", "black"),
+            (_sampled(solutions[compared]), f"soft, {rows[compared]['limit_m_s']:g} m/s", "tab:blue"))
     ax = axes[0, 1]
-    for solution, label, color in pair:
-        _, states, tips, _ = _sampled(solution)
+    for (_, states, tips, _), label, color in pair:
         ax.plot(states[:, 0], states[:, 1] - model.GROUND_HEIGHT, color=color, label=f"{label}: aircraft")
         ax.plot(tips[:, 0], tips[:, 1] - model.GROUND_HEIGHT, color=color, ls="--", label=f"{label}: tip")
         for k in np.linspace(0, len(states) - 1, 7).astype(int):  # the cable at a few instants
@@ -137,8 +137,7 @@ def plot_tradeoff(rows, solutions, path, compared: int = 1) -> Path:
     ax.set_title("the two manoeuvres (cable drawn at seven instants)")
 
     ax = axes[1, 0]
-    for solution, label, color in pair:
-        times, states, _, tip_velocity = _sampled(solution)
+    for (times, states, _, tip_velocity), label, color in pair:
         ax.plot(times, np.hypot(states[:, 5], states[:, 6]), color=color, label=f"{label}: aircraft")
         ax.plot(times, np.linalg.norm(tip_velocity, axis=1), color=color, ls="--", label=f"{label}: tip")
     ax.set_xlabel("t (s)")
@@ -147,8 +146,7 @@ def plot_tradeoff(rows, solutions, path, compared: int = 1) -> Path:
     ax.set_title("speeds")
 
     ax = axes[1, 1]
-    for solution, label, color in pair:
-        times, states, _, _ = _sampled(solution)
+    for (times, states, _, _), label, color in pair:
         ax.plot(times, states[:, 4], color=color, label=f"{label}: upper link l")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("upper link length l (m)")
@@ -195,18 +193,6 @@ def delivery_policies(solution: RendezvousSolution, nmpc: bool = True, max_touch
     return policies
 
 
-def fly_episode(policy, env, seed: int, options: dict | None = None) -> dict:
-    """One episode of ``policy`` (an SB3-style ``predict``; recurrent state passed on) in ``env``: its last info."""
-    observation, info = env.reset(seed=seed, options=options)
-    state, start, terminated = None, np.ones(1, dtype=bool), False
-    while not terminated:
-        action, state = policy.predict(observation[None], state=state, episode_start=start, deterministic=True)
-        start = np.zeros(1, dtype=bool)
-        observation, _, terminated, truncated, info = env.step(np.asarray(action).reshape(3))
-        terminated = terminated or truncated
-    return info
-
-
 def delivery_baselines(policies: dict, seeds, *, paper: bool = True, progress: bool = True, **env_kwargs) -> list[dict]:
     """Every policy on the paper's gusts (seed -1 in the rows, if ``paper``) and on ``seeds`` of random gusts.
 
@@ -215,19 +201,18 @@ def delivery_baselines(policies: dict, seeds, *, paper: bool = True, progress: b
     """
     import time
 
-    import gymnasium as gym
+    from baselines.experiment import fly
 
-    import towcable_env  # noqa: F401  (registers the ids)
-
-    env = gym.make(DELIVERY_ENV_ID, **env_kwargs)
-    episodes = [(-1, {"gusts": "paper"})] if paper else []
+    env_kwargs = {"gusts": "random", **env_kwargs}  # CableDelivery-v0's own gusts, the paper's by reset option
+    episodes = [(-1, "paper")] if paper else []
     episodes += [(int(seed), None) for seed in seeds]
     rows = []
     bar = tqdm(total=len(policies) * len(episodes), desc="delivery episodes", disable=not progress)
     for label, policy in policies.items():
-        for seed, options in episodes:
+        for seed, gusts in episodes:
             started = time.perf_counter()
-            info = fly_episode(policy, env, max(seed, 0), options)
+            info = fly(policy, label, gusts=gusts, env_kwargs=env_kwargs, seed=max(seed, 0),
+                       env_id=DELIVERY_ENV_ID).info
             rows.append({"policy": label, "seed": seed, "success": bool(info["is_success"]),
                          "miss_m": float(info.get("miss_distance", math.nan)),
                          "touchdown_speed_m_s": float(info.get("touchdown_speed", math.nan)),

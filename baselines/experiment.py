@@ -45,13 +45,23 @@ class Flight:
 
 def fly(policy, label: str, gusts="paper", env_kwargs: dict | None = None, seed: int = 0, options: dict | None = None,
         env_id: str = "CableRendezvous-v0") -> Flight:
-    """Fly ``policy`` for one episode of ``env_id`` (``CableRendezvous-v0``; ``CableDelivery-v0``) from the paper's start."""
-    env = gym.make(env_id, gusts="none", **(env_kwargs or {}))
-    observation, info = env.reset(seed=seed, options={"gusts": gusts, **(options or {})})
+    """Fly ``policy`` for one episode of ``env_id`` (``CableRendezvous-v0``; ``CableDelivery-v0``) from the paper's start.
+
+    ``gusts``: the reset option (``"paper"``, ``"none"``, a schedule), or None for the env's own
+    (``env_kwargs``' ``gusts``; calm air unless given). ``predict`` is called as SB3 calls a recurrent
+    policy, on a batch of one with ``state`` and ``episode_start``, so that the baselines that plan
+    per episode (:class:`baselines.episodic.EpisodicPolicy`) start a controller for it.
+    """
+    env = gym.make(env_id, **{"gusts": "none", **(env_kwargs or {})})
+    observation, info = env.reset(seed=seed, options={**({} if gusts is None else {"gusts": gusts}), **(options or {})})
     unwrapped = env.unwrapped
     times, states, controls, tips = [0.0], [unwrapped.state], [], [info["tip_position"]]
+    policy_state, episode_start = None, np.ones(1, dtype=bool)
     while True:
-        action, _ = policy.predict(observation, deterministic=True)
+        action, policy_state = policy.predict(observation[None], state=policy_state, episode_start=episode_start,
+                                              deterministic=True)
+        episode_start[:] = False
+        action = np.asarray(action).reshape(3)
         observation, _, terminated, truncated, info = env.step(action)
         controls.append(np.clip(action, -1, 1) * model.CONTROL_BOUNDS)
         times.append(info["time"])

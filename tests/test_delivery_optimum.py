@@ -2,11 +2,11 @@
 import math
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
 import towcable_env  # noqa: F401  (registers the ids)
+from baselines.experiment import fly
 from baselines.lqr import LQRPolicy
 from baselines.pseudospectral import RendezvousSolution, solve_rendezvous
 from baselines.transcription import SOFT_FREE_FRACTIONS
@@ -25,13 +25,7 @@ def _tip_speed(state):
 
 
 def _fly(policy, gusts):
-    env = gym.make("CableDelivery-v0", gusts=gusts)
-    observation, info = env.reset(seed=0)
-    terminated = False
-    while not terminated:
-        action, _ = policy.predict(observation)
-        observation, _, terminated, _, info = env.step(action)
-    return info
+    return fly(policy, "policy", gusts=gusts, env_id="CableDelivery-v0").info
 
 
 @pytest.mark.parametrize("kwargs, match", [
@@ -87,11 +81,10 @@ def test_tracked_soft_optimum_delivers_through_the_paper_gusts(soft):
 
 
 def test_soft_nmpc_delivers_through_the_paper_gusts(soft):
-    from baselines.delivery import fly_episode
     from baselines.mpc import NMPCPolicy
 
     policy = NMPCPolicy(touchdown="soft", max_touchdown_speed=5.0, nominal=soft)
-    info = fly_episode(policy, gym.make("CableDelivery-v0"), 0, {"gusts": "paper"})
+    info = _fly(policy, "paper")
     assert info["is_success"]
     assert info["miss_distance"] < 0.01 and info["touchdown_speed"] <= 5.0  # reached 0.0002 m, 4.50 m/s
     assert policy.solve_statistics()["solves"] >= 40  # it re-solved all the way down (51 here)

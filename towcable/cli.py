@@ -178,16 +178,16 @@ def delivery(args) -> int:
     for path in write_tradeoff(rows, solutions, args.output_dir):
         print(f"wrote {path}")
     if args.episodes:
-        _delivery_baselines(args, solutions[1] if limits[0] == 5.0 else None)
+        _delivery_baselines(args)
     return 0
 
 
-def _delivery_baselines(args, soft) -> None:
+def _delivery_baselines(args) -> None:
     from baselines.delivery import FIRST_SEED, delivery_baselines, delivery_policies, rows_csv, summarize
     from baselines.optimum_cache import nominal_optimum
     from towcable_env.files import write_text_atomically
 
-    soft = soft if soft is not None else nominal_optimum(touchdown="soft", max_touchdown_speed=5.0)
+    soft = nominal_optimum(touchdown="soft", max_touchdown_speed=5.0)  # kept: the ladder above solved it
     seeds = range(FIRST_SEED, FIRST_SEED + args.episodes)
     print(f"\nthe baselines about the 5 m/s optimum in CableDelivery-v0: the paper's gusts, then random gusts on "
           f"seeds {seeds.start}..{seeds.stop - 1}")
