@@ -104,9 +104,12 @@ def run_job(label: str, level: str, physics: str, seeds, models=(), include_ship
 
 
 def _worker_start() -> None:
-    os.environ["OPENBLAS_NUM_THREADS"] = os.environ["OMP_NUM_THREADS"] = "1"
+    """A study worker's start: the solver workers' (one BLAS thread), and one torch thread for the agents."""
     import torch
 
+    from baselines.pseudospectral import worker_initializer
+
+    worker_initializer()
     torch.set_num_threads(1)
 
 

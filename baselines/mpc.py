@@ -109,8 +109,6 @@ class NMPCPolicy(EpisodicPolicy):
             if (self.nominal is not None and np.array_equal(start, self.nominal.initial_state)
                     and np.array_equal(goal, self.nominal.target)):
                 return self.nominal
-            if self.touchdown == "fly-through":
-                return nominal_optimum(start, goal, safety_margin=self.safety_margin)
             return nominal_optimum(start, goal, safety_margin=self.safety_margin, touchdown=self.touchdown,
                                    max_touchdown_speed=self.max_touchdown_speed)
         statuses = []

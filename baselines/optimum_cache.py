@@ -135,18 +135,18 @@ def nominal_optimum(initial_state=model.INITIAL_STATE, target=model.TARGET_POSIT
     soft = touchdown == "soft"
     if soft and max_touchdown_speed is None:
         max_touchdown_speed = DEFAULT_MAX_TOUCHDOWN_SPEED
-    fields = dict(initial_state=initial_state, target=target, params=params, safety_margin=float(safety_margin),
-                  node_counts=NOMINAL_NODE_COUNTS, method="cold" if default or soft else "best of three")
-    if touchdown != "fly-through" or max_touchdown_speed is not None:  # the fly-through's keys stay as they were
-        fields.update(touchdown=touchdown, max_touchdown_speed=max_touchdown_speed, speed_margin=DEFAULT_SPEED_MARGIN)
-    key = solution_key("nominal", **fields)
+    # The ending's arguments, none for the paper's (so that its keys and calls stay as they were).
+    ending = ({} if touchdown == "fly-through" and max_touchdown_speed is None
+              else dict(touchdown=touchdown, max_touchdown_speed=max_touchdown_speed))
+    key = solution_key("nominal", initial_state=initial_state, target=target, params=params,
+                       safety_margin=float(safety_margin), node_counts=NOMINAL_NODE_COUNTS,
+                       method="cold" if default or soft else "best of three",
+                       **({**ending, "speed_margin": DEFAULT_SPEED_MARGIN} if ending else {}))
     solution = cached_solution(key)
     if solution is not None:
         return solution
     common = dict(initial_state=initial_state, target=target, params=params, progress=False,
-                  safety_margin=float(safety_margin))
-    if touchdown != "fly-through" or max_touchdown_speed is not None:
-        common.update(touchdown=touchdown, max_touchdown_speed=max_touchdown_speed)
+                  safety_margin=float(safety_margin), **ending)
     if soft:
         attempts = [dict(node_counts=NOMINAL_NODE_COUNTS, final_time_guesses=SOFT_GUESSES, processes=processes)]
     elif default:

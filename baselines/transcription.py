@@ -293,20 +293,22 @@ def transcribe(segment_node_counts, constraints: str, params: model.CableParams,
     column = 0
     f_plain = nondimensional_dynamics(params)
     f_wind = nondimensional_dynamics(params, wind=True) if wind is not None else None
+    # Each segment's start (SI) and length (non-dimensional): the fixed ones between the wind's
+    # edges, then the parts of the free one, which ends at t_f.
+    free = t_f - sum(fixed_durations) / T
+    starts, lengths = list(bounds[:len(fixed_durations)]), [d / T for d in fixed_durations]
+    for j, fraction in enumerate(fractions):
+        starts.append(bounds[-1] + sum(fractions[:j]) * free * T)
+        lengths.append(fraction * free)
     for k, ((nodes, weights), size) in enumerate(zip(meshes, sizes)):
         Xk, Uk = X[:, column: column + size], U[:, column: column + size]
         last = k == len(sizes) - 1
-        if k < len(fixed_durations):
-            h = fixed_durations[k] / T  # non-dimensional
-        else:
-            h = fractions[k - len(fixed_durations)] * (t_f - sum(fixed_durations) / T)
+        h = lengths[k]
         derivatives.append(casadi.vec(casadi.mtimes(Xk, lgl.differentiation_matrix(nodes).T)))
         if wind is None:
             dynamics.append(casadi.vec(h / 2 * f_plain.map(size)(Xk, Uk)))
         else:
-            start_time = bounds[k] if k < len(bounds) else bounds[-1] + sum(fractions[: k - len(fixed_durations)]) * (
-                t_f * T - sum(fixed_durations))
-            times = start_time + (casadi.DM(nodes).T + 1.0) * (h * T) / 2.0  # SI, 1 x size
+            times = starts[k] + (casadi.DM(nodes).T + 1.0) * (h * T) / 2.0  # SI, 1 x size
             w, wd = _segment_wind(times, wind.active[min(k, len(wind.active) - 1)])
             dynamics.append(casadi.vec(h / 2 * f_wind.map(size)(Xk, Uk, w, wd)))
         if not last:

@@ -114,16 +114,16 @@ def _high_altitude(altitude_ft: float, level: str) -> tuple[float, float, float,
 
 def dryden_parameters(altitude: float, level: str, airspeed: float = 65.0) -> DrydenParameters:
     """MIL-HDBK-1797's Dryden intensities and scales at ``altitude`` (m above the ground) for ``level``."""
-    if isinstance(level, str) and isinstance(altitude, float) and isinstance(airspeed, float):
-        return _dryden_parameters(altitude, level, airspeed)  # every reset asks: kept per start
-    return _dryden_parameters.__wrapped__(altitude, level, airspeed)
+    if level not in TURBULENCE_LEVELS:
+        raise ValueError(f"turbulence level must be one of {TURBULENCE_LEVELS}, got {level!r}")
+    altitude = real_number(altitude, "altitude above the ground (m)", minimum=0.0)
+    airspeed = real_number(airspeed, "turbulence airspeed (m/s)", above=0.0)
+    return _dryden_parameters(altitude, level, airspeed)  # every reset asks: kept per start
 
 
 @functools.lru_cache(maxsize=1024)
-def _dryden_parameters(altitude, level, airspeed) -> DrydenParameters:
-    if level not in TURBULENCE_LEVELS:
-        raise ValueError(f"turbulence level must be one of {TURBULENCE_LEVELS}, got {level!r}")
-    altitude_ft = real_number(altitude, "altitude above the ground (m)", minimum=0.0) / FOOT
+def _dryden_parameters(altitude: float, level: str, airspeed: float) -> DrydenParameters:
+    altitude_ft = altitude / FOOT
     if altitude_ft <= LOW_ALTITUDE_FT:
         values = _low_altitude(altitude_ft, level)
     elif altitude_ft >= HIGH_ALTITUDE_FT:
