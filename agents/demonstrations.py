@@ -59,7 +59,7 @@ class DemonstrationConfig:
     terminal_tip_velocity_weight: float = 0.0
 
     def __post_init__(self) -> None:
-        from agents.residual import TOUCHDOWNS
+        from baselines.transcription import TOUCHDOWNS
 
         if self.expert != "lqr":
             raise ValueError(f"demonstrations.expert must be 'lqr', got {self.expert!r}")

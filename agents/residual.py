@@ -20,6 +20,8 @@ import gymnasium as gym
 import numpy as np
 
 from baselines.pseudospectral import DEFAULT_SAFETY_MARGIN
+from baselines.transcription import TOUCHDOWNS  # the optimum's terminal conditions: fly-through or soft
+from towcable_env.delivery_env import DELIVERY_SPEED_LIMIT
 
 __all__ = ["SOLUTION_PATH", "load_solution", "lqr_policy", "residual_action", "ResidualActionWrapper",
            "ResidualAgentPolicy"]
@@ -29,9 +31,7 @@ SOLUTION_PATH = Path(__file__).resolve().parent / "trained" / "solution.npz"
 #: The soft-touchdown optimum (CableDelivery-v0's task: the tip at most 5 m/s over the ground; 1 m margin).
 SOFT_SOLUTION_PATH = SOLUTION_PATH.with_name("solution_soft5.npz")
 #: The touchdown speed limit (m/s) of the shipped soft optimum, CableDelivery-v0's.
-SOFT_TOUCHDOWN_SPEED = 5.0
-#: The optimum's terminal conditions: the paper's fly-through, or the soft delivery.
-TOUCHDOWNS = ("fly-through", "soft")
+SOFT_TOUCHDOWN_SPEED = DELIVERY_SPEED_LIMIT
 
 
 #: The default safety margin of ``solve_rendezvous`` (m above docs/model.md's altitude and pull-out floors).
@@ -68,10 +68,8 @@ def load_solution(safety_margin: float = DEFAULT_MARGIN, solve_if_missing: bool 
         return RendezvousSolution.load(path)
     if not solve_if_missing:
         raise FileNotFoundError(f"no pseudospectral solution at {path}")
-    if touchdown == "soft":
-        return nominal_optimum(safety_margin=float(safety_margin), touchdown="soft",
-                               max_touchdown_speed=SOFT_TOUCHDOWN_SPEED)
-    return nominal_optimum(safety_margin=float(safety_margin))
+    return nominal_optimum(safety_margin=float(safety_margin), touchdown=touchdown,
+                           max_touchdown_speed=SOFT_TOUCHDOWN_SPEED if touchdown == "soft" else None)
 
 
 _LQR_CACHE: dict = {}

@@ -50,6 +50,7 @@ from baselines.transcription import (
     transcribe,
 )
 from towcable_env import model
+from towcable_env.delivery_env import DELIVERY_SPEED_LIMIT
 from towcable_env.gusts import GustSchedule
 from towcable_env.validation import integer, real_number
 
@@ -79,7 +80,7 @@ MAX_RESPLITS = 4
 # the optimum rides it, and the environment checks the limit exactly at the crossing.
 DEFAULT_SPEED_MARGIN = 0.5
 # The delivery's limit (m/s) when touchdown="soft" is asked without one: CableDelivery-v0's.
-DEFAULT_MAX_TOUCHDOWN_SPEED = 5.0
+DEFAULT_MAX_TOUCHDOWN_SPEED = DELIVERY_SPEED_LIMIT
 
 SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 

@@ -138,9 +138,12 @@ def track(args) -> int:
     env_id = "CableDelivery-v0" if limited else "CableRendezvous-v0"
     env_kwargs = {"max_touchdown_speed": _limit(args)} if limited else {}
     # The paper's tracker by default; a delivery's needs the terminal tip terms (it fails without them).
-    tip_weight = args.terminal_tip_weight if args.terminal_tip_weight is not None else (1e6 if soft else 0.0)
+    from baselines.delivery import TUNED_TIP_WEIGHTS
+
+    tip_weight = (args.terminal_tip_weight if args.terminal_tip_weight is not None
+                  else (TUNED_TIP_WEIGHTS[0] if soft else 0.0))
     velocity_weight = (args.terminal_tip_velocity_weight if args.terminal_tip_velocity_weight is not None
-                       else (1e4 if soft else 0.0))
+                       else (TUNED_TIP_WEIGHTS[1] if soft else 0.0))
     tracker = LQRPolicy(solution, mode=args.mode, terminal_tip_weight=tip_weight,
                         terminal_tip_velocity_weight=velocity_weight)
     flights = [nominal_flight(solution)]
