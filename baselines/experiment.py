@@ -16,6 +16,8 @@ import numpy as np
 import towcable_env  # noqa: F401  (registers the environment)
 from towcable_env import model
 
+#: The paper's aircraft: pushed by the gusts instantly (docs/model.md), as its experiment is reproduced.
+PAPER_AIRCRAFT_LAG = (0.0, 0.0)
 #: The paper's published figures (Sgarioto and Trivailo, IFAC 2005).
 PAPER = {
     "final_time": 32.78,

@@ -28,7 +28,7 @@ import numpy as np
 
 from baselines import lgl
 from towcable_env import model
-from towcable_env.gusts import GUST_SHAPES, GustSchedule, gust_shape
+from towcable_env.gusts import GUST_SHAPES, GustSchedule, gust_response, gust_response_after
 from towcable_env.jit import with_callees
 
 __all__ = ["nondimensional_dynamics", "WindLayout", "Transcription", "transcribe", "CONSTRAINT_SETS", "TOUCHDOWNS"]
@@ -67,9 +67,11 @@ MIN_LAST_SEGMENT = 0.05
 # A wind-split mesh starts with a segment this long (s), see WindLayout.of.
 INITIAL_LAYER = 2.5
 
-# The gust pulse of towcable_env.gusts, on CasADi symbols (its `math.` calls redirected).
-_casadi_math = types.SimpleNamespace(sin=casadi.sin, cos=casadi.cos, pi=math.pi)
-_gust_shape_casadi = with_callees(gust_shape, math=_casadi_math)
+# The gusts and the aircraft's response to them, as towcable_env.gusts writes them, on CasADi symbols
+# (their `math.` calls redirected).
+_casadi_math = types.SimpleNamespace(sin=casadi.sin, cos=casadi.cos, exp=casadi.exp, pi=math.pi)
+_gust_response_casadi = with_callees(gust_response, math=_casadi_math)
+_gust_response_after_casadi = with_callees(gust_response_after, math=_casadi_math)
 
 
 def nondimensional_dynamics(params: model.CableParams, wind: bool = False) -> casadi.Function:
@@ -103,12 +105,15 @@ class WindLayout:
     ``edges``: the gust onsets and ends strictly after ``initial_time`` and before the
     expected final time, and ``initial_time + INITIAL_LAYER`` (absolute, ascending); segment ``k`` runs from edge ``k-1``
     (or ``initial_time``) to edge ``k`` (or the free final time). ``active[k]``: the
-    gust rows ``(Wx, Wy, onset, duration, shape code)`` blowing throughout segment ``k``.
+    gust rows ``(Wx, Wy, onset, duration, shape code, ended)`` acting throughout segment ``k``:
+    blowing (``ended`` 0) or, with an aircraft lag, ended but still accelerating the
+    aircraft while its lagged wind relaxes (``ended`` 1). ``aircraft_lag``: the wind's.
     """
 
     initial_time: float
     edges: tuple
     active: tuple
+    aircraft_lag: tuple = (0.0, 0.0)
 
     @classmethod
     def of(cls, wind: GustSchedule, initial_time: float, final_time: float) -> "WindLayout":
@@ -121,28 +126,37 @@ class WindLayout:
             candidates.add(initial_time + INITIAL_LAYER)
         edges = sorted(edge for edge in candidates if initial_time + margin < edge < final_time - MIN_LAST_SEGMENT)
         bounds = [initial_time, *edges, max(final_time, (edges[-1] if edges else initial_time) + 1.0)]
+        lagged = any(lag > 0.0 for lag in wind.aircraft_lag)
         active = []
         for start, end in zip(bounds[:-1], bounds[1:]):
             middle = 0.5 * (start + end)
             active.append(tuple(
-                (*gust.amplitude, gust.onset, gust.duration, GUST_SHAPES.index(gust.shape))
-                for gust in wind.gusts if gust.onset <= middle <= gust.onset + gust.duration))
-        return cls(float(initial_time), tuple(float(e) for e in edges), tuple(active))
+                (*gust.amplitude, gust.onset, gust.duration, GUST_SHAPES.index(gust.shape),
+                 int(middle > gust.onset + gust.duration))
+                for gust in wind.gusts
+                if gust.onset <= middle and (lagged or middle <= gust.onset + gust.duration)))
+        return cls(float(initial_time), tuple(float(e) for e in edges), tuple(active), tuple(wind.aircraft_lag))
 
     def matches(self, wind: GustSchedule, final_time: float) -> bool:
         """Whether ``final_time`` leaves the same edges inside the horizon (else re-split and re-solve)."""
         return self == WindLayout.of(wind, self.initial_time, final_time)
 
 
-def _segment_wind(times, rows):
-    """Wind (2 x k, units of 65 m/s) and its rate (2 x k, units of V0^2/L) at SI ``times`` (1 x k)."""
+def _segment_wind(times, rows, aircraft_lag):
+    """Wind (2 x k, units of 65 m/s) and the acceleration it gives the aircraft (2 x k, units of V0^2/L)
+    at SI ``times`` (1 x k), the gust ``rows`` of a :class:`WindLayout` segment."""
     wind = [casadi.DM.zeros(1, times.shape[1]) for _ in range(2)]
-    rate = [casadi.DM.zeros(1, times.shape[1]) for _ in range(2)]
-    for wx, wy, onset, duration, code in rows:
-        value, slope = _gust_shape_casadi(int(code), (times - onset) / duration)
-        wind = [wind[0] + wx * value, wind[1] + wy * value]
-        rate = [rate[0] + wx * slope / duration, rate[1] + wy * slope / duration]
-    return (casadi.vertcat(*wind) / model.SPEED_SCALE, casadi.vertcat(*rate) / model.ACCELERATION_SCALE)
+    push = [casadi.DM.zeros(1, times.shape[1]) for _ in range(2)]
+    for wx, wy, onset, duration, code, ended in rows:
+        for axis, amplitude in enumerate((wx, wy)):
+            if ended:
+                push[axis] = push[axis] + amplitude * _gust_response_after_casadi(
+                    int(code), times - onset, duration, aircraft_lag[axis])
+                continue
+            value, acceleration = _gust_response_casadi(int(code), times - onset, duration, aircraft_lag[axis])
+            wind[axis] = wind[axis] + amplitude * value
+            push[axis] = push[axis] + amplitude * acceleration
+    return (casadi.vertcat(*wind) / model.SPEED_SCALE, casadi.vertcat(*push) / model.ACCELERATION_SCALE)
 
 
 @dataclasses.dataclass
@@ -309,7 +323,7 @@ def transcribe(segment_node_counts, constraints: str, params: model.CableParams,
             dynamics.append(casadi.vec(h / 2 * f_plain.map(size)(Xk, Uk)))
         else:
             times = starts[k] + (casadi.DM(nodes).T + 1.0) * (h * T) / 2.0  # SI, 1 x size
-            w, wd = _segment_wind(times, wind.active[min(k, len(wind.active) - 1)])
+            w, wd = _segment_wind(times, wind.active[min(k, len(wind.active) - 1)], wind.aircraft_lag)
             dynamics.append(casadi.vec(h / 2 * f_wind.map(size)(Xk, Uk, w, wd)))
         if not last:
             continuity.append(Xk[:, -1] - X[:, column + size])

@@ -3,7 +3,10 @@ import math
 import numpy as np
 import pytest
 
-from towcable_env.gusts import GUST_SHAPES, Gust, GustSampler, GustSchedule, gust_shape, next_breakpoint, wind_and_rate
+from scipy.integrate import solve_ivp
+
+from towcable_env.gusts import (GUST_SHAPES, Gust, GustSampler, GustSchedule, gust_response, gust_shape, next_breakpoint,
+                                 wind_and_rate)
 
 
 @pytest.mark.parametrize("code", range(len(GUST_SHAPES)))
@@ -41,10 +44,42 @@ def test_gusts_add():
 
 def test_active_time_picks_the_side_of_a_gust_edge():
     rows, codes = GustSchedule.paper().as_arrays()
-    inside = wind_and_rate(10.0, rows, codes, 9.99)
-    outside = wind_and_rate(10.0, rows, codes, 10.01)
+    inside = wind_and_rate(10.0, rows, codes, 9.99, 0.0, 0.0)
+    outside = wind_and_rate(10.0, rows, codes, 10.01, 0.0, 0.0)
     assert inside[2] == pytest.approx(2.5 * math.pi / 7.5)  # -(-2.5) pi / T: the rate just before the end
     assert outside == (0.0, 0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("shape", GUST_SHAPES)
+@pytest.mark.parametrize("lag", [(33.0, 1.0), (0.4, 5.0)])
+def test_the_aircraft_follows_a_gust_through_its_lag(shape, lag):
+    """The closed form of the lagged response against solve_ivp of ``tau w_a' = w - w_a``, during and after."""
+    schedule = GustSchedule((Gust((2.0, -3.0), 2.0, 6.0, shape),), aircraft_lag=lag)
+    tau = np.array(lag)
+
+    def rhs(t, lagged, middle):
+        return (schedule.wind(t) * (schedule.gusts[0].onset <= middle <= 8.0) - lagged) / tau
+
+    during = solve_ivp(rhs, (2.0, 8.0), [0.0, 0.0], args=(5.0,), rtol=1e-12, atol=1e-12, dense_output=True)
+    after = solve_ivp(rhs, (8.0, 30.0), during.y[:, -1], args=(9.0,), rtol=1e-12, atol=1e-12, dense_output=True)
+    for t in (2.0, 2.3, 5.0, 7.99):
+        expected = (schedule.wind(t) - during.sol(t)) / tau
+        np.testing.assert_allclose(schedule.aircraft_acceleration(t, 5.0), expected, atol=1e-9)
+    for t in (8.01, 12.0, 29.0):
+        expected = (0.0 - after.sol(t)) / tau
+        np.testing.assert_allclose(schedule.aircraft_acceleration(t), expected, atol=1e-9)
+    # Continuous at the end, and still pushing after it (the lagged wind relaxes).
+    np.testing.assert_allclose(schedule.aircraft_acceleration(8.0, 7.99), schedule.aircraft_acceleration(8.0, 8.01),
+                               atol=1e-12)
+    assert np.abs(schedule.aircraft_acceleration(9.0)).min() > 1e-4
+
+
+@pytest.mark.parametrize("code", range(len(GUST_SHAPES)))
+def test_a_vanishing_lag_is_the_instant_push(code):
+    for elapsed in (0.3, 2.0, 4.9):
+        instant = gust_response(code, elapsed, 5.0, 0.0)
+        np.testing.assert_allclose(gust_response(code, elapsed, 5.0, 1e-5), instant, atol=1e-4)
+        assert instant[1] == pytest.approx(gust_shape(code, elapsed / 5.0)[1] / 5.0)  # the wind's own rate
 
 
 def test_next_breakpoint():

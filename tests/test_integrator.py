@@ -6,12 +6,13 @@ from scipy.integrate import solve_ivp
 from towcable_env.env import CableRendezvousEnv
 from towcable_env.gusts import Gust, GustSchedule, wind_and_rate
 from towcable_env.integrator import MAX_RK4_STEP, rk4_step_batch, rk4_substeps
-from towcable_env.model import CONTROL_BOUNDS, DEFAULT_PARAMS, INITIAL_STATE, STATE_SCALE, state_derivative, tip_position
+from towcable_env.model import AIRCRAFT_LAG, CONTROL_BOUNDS, DEFAULT_PARAMS, INITIAL_STATE, STATE_SCALE, state_derivative, tip_position
 
 
 def reference_trajectory(initial_state, controls, schedule, period, turbulence=None):
     """solve_ivp at rtol 1e-10, one hold interval at a time, split at the gust edges (and at the
-    turbulence's knots, where its second derivative jumps)."""
+    turbulence's knots, where its second derivative jumps); the aircraft follows the wind through the
+    schedule's (and the realization's) lags."""
     edges = sorted({edge for g in schedule.gusts for edge in (g.onset, g.onset + g.duration)})
     rows, codes = schedule.as_arrays()
     state = np.array(initial_state, dtype=float)
@@ -23,7 +24,7 @@ def reference_trajectory(initial_state, controls, schedule, period, turbulence=N
         for a, b in zip(cuts[:-1], cuts[1:]):
             # Within (a, b) no gust starts or ends: evaluate the side of the edges the piece lies on.
             def rhs(t, s, control=control, middle=0.5 * (a + b)):
-                wx, wy, rx, ry = wind_and_rate(t, rows, codes, middle)
+                wx, wy, rx, ry = wind_and_rate(t, rows, codes, middle, *schedule.aircraft_lag)
                 if turbulence is not None:
                     u, w, ru, rw = turbulence.wind_and_rate(t)
                     wx, wy, rx, ry = wx + u, wy + w, rx + ru, ry + rw
@@ -34,16 +35,20 @@ def reference_trajectory(initial_state, controls, schedule, period, turbulence=N
     return np.array(states)
 
 
+@pytest.mark.parametrize("aircraft_lag", [(0.0, 0.0), AIRCRAFT_LAG])
 @pytest.mark.parametrize("period", [0.05, 0.1, 0.5, 1.0])
-def test_env_episode_agrees_with_solve_ivp(period):
-    """30 s of random actions held ``period`` each, through gusts, within 1e-3 m of the tip at every step."""
+def test_env_episode_agrees_with_solve_ivp(period, aircraft_lag):
+    """30 s of random actions held ``period`` each, through gusts, within 1e-3 m of the tip at every step,
+    the aircraft pushed by the gusts instantly (the paper's) or through its lags (the default)."""
     rng = np.random.default_rng(3)
     steps = round(30.0 / period)
     actions = np.clip(rng.normal(0.0, 0.3, (steps, 3)), -1, 1)
     # The paper's gusts and one whose edges fall inside a step.
     schedule = GustSchedule((*GustSchedule.paper().gusts, Gust((1.0, 2.0), 20.537, 4.21)))
-    env = CableRendezvousEnv(gusts="none", control_period=period)
+    env = CableRendezvousEnv(gusts="none", control_period=period, aircraft_lag=aircraft_lag)
     env.reset(seed=0, options={"gusts": schedule})
+    schedule = env.unwrapped.scenario.gusts
+    assert schedule.aircraft_lag == aircraft_lag  # the env's aircraft, whoever gave the gusts
     tips = []
     for action in actions:
         _, _, terminated, _, info = env.step(action.astype(np.float32))
@@ -64,8 +69,8 @@ def test_stable_and_accurate_where_the_cable_is_shortest_and_longest(length, spe
     rows, codes = np.zeros((1, 1, 4)), np.zeros((1, 1), dtype=np.int64)
     params = DEFAULT_PARAMS.as_vector()[None]
     for k in range(600):
-        rk4_step_batch(state, np.zeros((1, 3)), np.array([0.1 * k]), rows, codes, np.zeros((1, 1, 2)), np.zeros(1),
-                       params, 0.1, 2)
+        rk4_step_batch(state, np.zeros((1, 3)), np.array([0.1 * k]), rows, codes, np.zeros((1, 1, 4)), np.zeros(1),
+                       np.zeros((1, 2)), params, 0.1, 2)
     reference = solve_ivp(lambda t, s: state_derivative(s, np.zeros(3)), (0, 60), start,
                           method="DOP853", rtol=1e-11, atol=1e-11).y[:, -1]
     assert np.linalg.norm(tip_position(state[0]) - tip_position(reference)) < 0.05
@@ -91,14 +96,20 @@ def test_a_held_action_at_one_second_flies_as_at_a_twentieth():
     assert np.max(np.abs(ends[0] - ends[1]) / STATE_SCALE) < 1e-5
 
 
-@pytest.mark.parametrize("level", ["moderate", "severe"])
-def test_env_episode_in_turbulence_agrees_with_solve_ivp(level):
-    """30 s of random actions through the paper's gusts plus a Dryden realization: the same tip within 1e-3 m."""
+@pytest.mark.parametrize("level, period", [("moderate", 0.1), ("severe", 0.05), ("severe", 0.07), ("severe", 0.1),
+                                           ("severe", 1.0)])
+def test_env_episode_in_turbulence_agrees_with_solve_ivp(level, period):
+    """30 s of random actions through the paper's gusts plus a Dryden realization, the aircraft following the
+    wind through its default lags: the same tip within 1e-3 m, also at a period (0.07 s) whose RK4 steps the
+    knots fall inside (split there)."""
     rng = np.random.default_rng(4)
-    actions = np.clip(rng.normal(0.0, 0.3, (300, 3)), -1, 1)
-    env = CableRendezvousEnv(gusts="none", turbulence=level)
+    steps = round(30.0 / period)
+    actions = np.clip(rng.normal(0.0, 0.3, (steps, 3)), -1, 1)
+    env = CableRendezvousEnv(gusts="none", turbulence=level, control_period=period)
     env.reset(seed=7, options={"gusts": "paper"})
     realization = env.unwrapped.scenario.turbulence
+    schedule = env.unwrapped.scenario.gusts
+    assert realization.aircraft_lag == schedule.aircraft_lag == AIRCRAFT_LAG
     tips, winds = [], []
     for action in actions:
         _, _, terminated, _, info = env.step(action.astype(np.float32))
@@ -106,10 +117,25 @@ def test_env_episode_in_turbulence_agrees_with_solve_ivp(level):
         tips.append(info["tip_position"])
         winds.append(info["wind"])
     controls = actions.astype(np.float32).astype(float) * CONTROL_BOUNDS
-    reference = reference_trajectory(INITIAL_STATE, controls, GustSchedule.paper(), 0.1, realization)
+    reference = reference_trajectory(INITIAL_STATE, controls, schedule, period, realization)
     error = np.linalg.norm(np.array(tips) - tip_position(reference[1:]), axis=1)
     assert error.max() < 1e-3
     # info["wind"] is the total: the gusts' plus the turbulence's
-    expected = GustSchedule.paper().wind(30.0) + realization.wind(30.0)
+    expected = GustSchedule.paper().wind(steps * period) + realization.wind(steps * period)
     np.testing.assert_allclose(winds[-1], expected, atol=1e-12)
     assert np.std(np.array(winds), axis=0).min() > 0.5  # the turbulence is there
+
+
+def test_a_vanishing_lag_is_the_instant_push():
+    """The lagged aircraft tends to the paper's instantly pushed one: through the paper's gusts and severe
+    turbulence, 20 s, the tip's distance from the instant flight falls with the lag (first order)."""
+    action = np.array([0.3, -0.2, 0.4], dtype=np.float32)
+    ends = {}
+    for lag in (0.0, 1e-2, 1e-3):
+        env = CableRendezvousEnv(gusts="none", turbulence="severe", aircraft_lag=(lag, lag))
+        env.reset(seed=5, options={"gusts": "paper"})
+        for _ in range(200):
+            info = env.step(action)[4]
+        ends[lag] = info["tip_position"]
+    far, near = (np.linalg.norm(ends[lag] - ends[0.0]) for lag in (1e-2, 1e-3))
+    assert near < 0.05 and near < 0.2 * far, (far, near)

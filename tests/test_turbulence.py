@@ -2,11 +2,13 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-from scipy.integrate import quad
+from scipy.integrate import quad, solve_ivp
 from scipy.signal import welch
 
 import towcable_env  # noqa: F401  (registers the ids)
-from towcable_env.turbulence import FOOT, KNOT, DrydenParameters, dryden_parameters, dryden_psd, sample_turbulence
+from towcable_env.model import AIRCRAFT_LAG
+from towcable_env.turbulence import (FOOT, KNOT, KNOT_SPACING, DrydenParameters, dryden_parameters, dryden_psd,
+                                     sample_turbulence)
 
 
 def test_low_altitude_formulas():
@@ -43,16 +45,17 @@ def test_psd_integrates_to_the_variance():
 
 
 def test_long_realizations_match_the_dryden_spectrum_and_sigmas():
-    """Eight 4096 s realizations, seed 0: Welch's estimate within 10 % of Dryden's power in each band
-    (reached 5 %), the sample standard deviations within 3 % of the sigmas (reached 1 %)."""
+    """Eight 4096 s realizations, seed 0, sampled at 10 Hz between the knots (never on one): Welch's estimate
+    within 10 % of Dryden's power in each band from 0.005 to 0.6 Hz (the band the module claims), the
+    sample standard deviations within 3 % of the sigmas."""
     p = dryden_parameters(1500.0, "moderate")
     rng = np.random.default_rng(0)
-    rate, duration = 4.0, 4096.0
-    times = np.arange(0.0, duration, 1.0 / rate)
+    rate, duration = 10.0, 4096.0
+    times = np.arange(0.0, duration, 1.0 / rate) + 0.03  # 0.03, 0.13, ...: 0.02 s and more from every knot
+    assert np.min(np.abs(times / KNOT_SPACING - np.round(times / KNOT_SPACING))) * KNOT_SPACING > 0.019
     spectra, samples = [], []
     for _ in range(8):
-        realization = sample_turbulence(rng, p, duration)
-        values = np.array([realization.wind(t) for t in times])
+        values = sample_turbulence(rng, p, duration).sample(times)[:, :2]
         samples.append(values)
         frequencies, spectrum = welch(values.T, fs=rate, nperseg=int(1024 * rate), axis=-1)
         spectra.append(spectrum)
@@ -78,8 +81,94 @@ def test_interpolant_is_c1_and_its_rate_is_its_derivative():
         inside, h = t + 0.01, 1e-6
         numeric = (realization.wind(inside + h)
                    - realization.wind(inside - h)) / (2 * h)
-        np.testing.assert_allclose(realization.wind_rate(inside), numeric, atol=1e-6)
+        np.testing.assert_allclose(realization.aircraft_acceleration(inside), numeric, atol=1e-6)  # no lag
     np.testing.assert_allclose(realization.wind(2.5), knots[10], atol=1e-15)
+
+
+@pytest.mark.parametrize("lag", [AIRCRAFT_LAG, (0.3, 4.0)])
+def test_the_aircraft_follows_the_turbulence_through_its_lag(lag):
+    """The exact lagged response, knot to knot and between, against solve_ivp of ``tau w_a' = w - w_a``."""
+    realization = sample_turbulence(np.random.default_rng(2), dryden_parameters(1500.0, "severe"), 30.0,
+                                    aircraft_lag=lag)
+    tau = np.array(lag)
+    knots = np.arange(0.0, 25.0 + 1e-9, KNOT_SPACING)
+    lagged, pieces = [realization.knots[0]], []
+    for a, b in zip(knots[:-1], knots[1:]):  # piece by piece: the wind's second derivative jumps at knots
+        piece = solve_ivp(lambda t, y: (realization.wind(t) - y) / tau, (a, b), lagged[-1], rtol=1e-12, atol=1e-13,
+                          dense_output=True)
+        lagged.append(piece.y[:, -1])
+        pieces.append(piece)
+    np.testing.assert_allclose(realization.lagged[: knots.size], lagged, atol=1e-10)
+    for t in (0.1, 3.37, 12.5, 24.9):
+        expected = (realization.wind(t) - pieces[int(t / KNOT_SPACING)].sol(t)) / tau
+        np.testing.assert_allclose(realization.aircraft_acceleration(t), expected, atol=1e-8)
+
+
+@pytest.mark.parametrize("level", ["light", "moderate", "severe"])
+def test_the_aircraft_acceleration_does_not_depend_on_the_knot_spacing(level):
+    """Halving the knots' spacing (0.25 to 0.125 s, the same field refined) changes the standard deviation of
+    the acceleration the turbulence gives the aircraft by under 5 % (reached: 1.0 % vertically, 0.2 % along
+    the path; the instant push of the paper's model grows by 40 %, the reason for the lag). Four 2048 s
+    realizations at 1500 m, sampled every 0.01 s."""
+    parameters = dryden_parameters(1500.0, level)
+    times = np.arange(0.0, 2048.0, 0.01) + 0.003
+    spreads = {}
+    for spacing in (KNOT_SPACING, KNOT_SPACING / 2):
+        accelerations = [sample_turbulence(np.random.default_rng(seed), parameters, 2048.0, spacing,
+                                           AIRCRAFT_LAG).sample(times)[:, 2:] for seed in range(4)]
+        spreads[spacing] = np.std(np.concatenate(accelerations), axis=0)
+    change = spreads[KNOT_SPACING / 2] / spreads[KNOT_SPACING] - 1.0
+    assert np.all(np.abs(change) < 0.03), change
+    assert spreads[KNOT_SPACING][1] > 0.2 * parameters.sigma_w  # there is an acceleration to compare
+    instant = [np.std(sample_turbulence(np.random.default_rng(0), parameters, 2048.0, spacing).sample(times)[:, 3])
+               for spacing in (KNOT_SPACING, KNOT_SPACING / 2)]
+    assert instant[1] / instant[0] > 1.2  # the wind's own rate: set by the knots, not by the physics
+
+
+def test_the_refined_realization_passes_through_the_coarser_one():
+    parameters = dryden_parameters(1500.0, "moderate")
+    coarse = sample_turbulence(np.random.default_rng(8), parameters, 60.0)
+    fine = sample_turbulence(np.random.default_rng(8), parameters, 60.0, spacing=KNOT_SPACING / 4)
+    np.testing.assert_array_equal(fine.knots[::4][: coarse.knots.shape[0]], coarse.knots)
+    assert fine.knots.shape[0] >= 60.0 / fine.spacing
+    # The new midpoints have the process's own spread about the coarse interpolant (not zero, not more).
+    deviation = fine.knots[2::4, 1][:200] - coarse.sample(np.arange(200) * KNOT_SPACING + 0.125)[:, 1]
+    assert 0.01 * parameters.sigma_w < np.std(deviation) < 0.3 * parameters.sigma_w
+
+
+@pytest.mark.parametrize("level", ["light", "moderate", "severe"])
+def test_the_tip_displacement_does_not_depend_on_the_knot_spacing(level):
+    """The tip's displacement from its calm path over 30 s (zero action, 16 seeds, the same fields at knots
+    0.25 and 0.125 s apart): its RMS changes by under 5 % (reached: 0.25 %)."""
+    seeds = list(range(16))
+    paths = {}
+    for turbulence in (None, {"level": level}, {"level": level, "knot_spacing": KNOT_SPACING / 2}):
+        envs = gym.make_vec("CableRendezvous-v0", num_envs=len(seeds), vectorization_mode="vector_entry_point",
+                            gusts="none", turbulence=turbulence)
+        envs.reset(seed=seeds)
+        tips = []
+        for _ in range(300):
+            _, _, terminated, truncated, info = envs.step(np.zeros((len(seeds), 3)))
+            assert not (terminated | truncated).any()
+            tips.append(info["tip_position"])
+        paths[None if turbulence is None else turbulence.get("knot_spacing", KNOT_SPACING)] = np.array(tips)
+    coarse = np.sqrt(np.mean((paths[KNOT_SPACING] - paths[None]) ** 2))
+    fine = np.sqrt(np.mean((paths[KNOT_SPACING / 2] - paths[None]) ** 2))
+    assert abs(fine / coarse - 1.0) < 0.01, (coarse, fine)
+    assert coarse > 1.0  # metres: the turbulence moves the tip
+
+
+def test_zero_sigmas_are_still_air():
+    """A zero intensity is a valid (silent) field: no crash, and the flight of calm air."""
+    calm = gym.make("CableRendezvous-v0")
+    silent = gym.make("CableRendezvous-v0", turbulence={"level": "moderate", "sigma_u": 0.0, "sigma_w": 0.0})
+    calm.reset(seed=4)
+    silent.reset(seed=4)
+    np.testing.assert_array_equal(silent.unwrapped.scenario.turbulence.knots, 0.0)
+    action = np.array([0.2, -0.1, 0.3], dtype=np.float32)
+    for _ in range(50):
+        first, second = calm.step(action)[4], silent.step(action)[4]
+    np.testing.assert_array_equal(first["tip_position"], second["tip_position"])
 
 
 def test_same_seed_same_turbulence_single_and_vector():

@@ -14,7 +14,7 @@ from .integrator import rk4_substeps
 from .model import CABLE_LENGTH_RANGE, GROUND_HEIGHT, MAX_CLIMB_ACCELERATION, MIN_ALTITUDE
 from .observation import OBSERVATION_DIM
 from .scenario import TURBULENCE_MARGIN, EnvConfig, Scenario
-from .turbulence import turbulence_knot_count
+from .turbulence import turbulence_knot_count, turbulence_knot_spacing
 
 _REASON_NAMES = np.array(kernel.TERMINATION_REASONS, dtype=object)
 
@@ -31,10 +31,15 @@ class EpisodeBatch:
         self.targets = np.zeros((n, 2))
         self.gust_rows = np.zeros((n, slots, 4))
         self.gust_codes = np.zeros((n, slots), dtype=np.int64)
-        # Turbulence knots (u, w) per row, to the time limit; spacing 0: none in that row.
-        knots = turbulence_knot_count(config.time_limit + TURBULENCE_MARGIN) if config.turbulence is not None else 1
-        self.turbulence = np.zeros((n, knots, 2))
+        # Turbulence knots per row, to the time limit: the wind (u, w) and the aircraft's lagged wind
+        # (u_a, w_a); spacing 0: none in that row.
+        knots = 1
+        if config.turbulence is not None:
+            knots = turbulence_knot_count(config.time_limit + TURBULENCE_MARGIN,
+                                          turbulence_knot_spacing(config.turbulence))
+        self.turbulence = np.zeros((n, knots, 4))
         self.turbulence_spacings = np.zeros(n)
+        self.lags = np.zeros((n, 2))  # the aircraft's lags to the wind (s, x and y)
         self.params = np.zeros((n, 7))
         self.steps = np.zeros(n, dtype=np.int64)
         self.times = np.zeros(n)
@@ -51,6 +56,7 @@ class EpisodeBatch:
         self.successes = np.zeros(n, dtype=np.bool_)
         self.miss_distances = np.zeros(n)
         self.touchdown_speeds = np.zeros(n)
+        self.touchdown_times = np.zeros(n)
         self.cost_increments = np.zeros(n)
         self.winds = np.zeros((n, 2))
         self.distances = np.zeros(n)
@@ -76,9 +82,11 @@ class EpisodeBatch:
                 if knots.shape[0] > self.turbulence.shape[1]:
                     raise ValueError(f"a turbulence realization of {knots.shape[0]} knots, more than the "
                                      f"{self.turbulence.shape[1]} this environment's time limit holds")
-                self.turbulence[i, : knots.shape[0]] = knots
-                self.turbulence[i, knots.shape[0]:] = knots[-1]
+                table = scenario.turbulence.table[0]
+                self.turbulence[i, : knots.shape[0]] = table
+                self.turbulence[i, knots.shape[0]:] = table[-1]
                 self.turbulence_spacings[i] = scenario.turbulence.spacing
+            self.lags[i] = scenario.gusts.aircraft_lag
         if not np.all(np.isfinite(self.states[rows])):
             raise ValueError(f"initial state must be finite, got {self.states[rows]}")
         self.steps[rows] = 0
@@ -88,9 +96,10 @@ class EpisodeBatch:
         self.successes[rows] = False
         self.miss_distances[rows] = 0.0
         self.touchdown_speeds[rows] = 0.0
+        self.touchdown_times[rows] = 0.0
         self.rewards[rows] = 0.0
         kernel.start_rows(rows, self.states, self.targets, self.gust_rows, self.gust_codes, self.turbulence,
-                          self.turbulence_spacings, self.params, self.tips, self.distances, self.winds,
+                          self.turbulence_spacings, self.lags, self.params, self.tips, self.distances, self.winds,
                           self.observations)
 
     def step(self, actions: np.ndarray) -> None:
@@ -99,9 +108,9 @@ class EpisodeBatch:
         start_times = self.steps * period  # from the step count, so that time does not drift
         kernel.step_batch(
             self.states, self.tips, actions, start_times, self.targets, self.gust_rows, self.gust_codes,
-            self.turbulence, self.turbulence_spacings, self.params, period, self.substeps, self.limits, self.weights, self.observations, self.rewards,
-            self.reasons, self.successes, self.miss_distances, self.touchdown_speeds, self.cost_increments,
-            self.distances, self.winds,
+            self.turbulence, self.turbulence_spacings, self.lags, self.params, period, self.substeps, self.limits,
+            self.weights, self.observations, self.rewards, self.reasons, self.successes, self.miss_distances,
+            self.touchdown_speeds, self.touchdown_times, self.cost_increments, self.distances, self.winds,
         )
         self.steps += 1
         self.times = self.steps * period
@@ -123,6 +132,7 @@ class EpisodeBatch:
             info["miss_distance"] = float(self.miss_distances[i])
         if reason == kernel.TOUCHDOWN:
             info["touchdown_speed"] = float(self.touchdown_speeds[i])
+            info["touchdown_time"] = float(self.touchdown_times[i])
         return info
 
     def infos(self) -> dict:
@@ -130,7 +140,7 @@ class EpisodeBatch:
 
         Every key ``k`` comes with its mask ``_k`` (Gymnasium's convention);
         ``miss_distance`` is present only where an episode ended, and absent when none did;
-        ``touchdown_speed`` likewise where one touched down.
+        ``touchdown_speed`` and ``touchdown_time`` likewise where one touched down.
         """
         ended = self.reasons != kernel.RUNNING
         values = {
@@ -153,4 +163,6 @@ class EpisodeBatch:
         if touched.any():
             infos["touchdown_speed"] = np.where(touched, self.touchdown_speeds, 0.0)
             infos["_touchdown_speed"] = touched
+            infos["touchdown_time"] = np.where(touched, self.touchdown_times, 0.0)
+            infos["_touchdown_time"] = touched
         return infos

@@ -116,7 +116,8 @@ class CableRendezvousEnv(gym.Env):
     `info`: `time`, `tip_position`, `distance_to_target`, `is_success`, `cost_J` (the
     paper's cost so far, so that learned policies and the optimum compare on one number),
     `wind` (the total: gusts and turbulence), `termination_reason`, `miss_distance` once the episode has ended, and
-    `touchdown_speed` (m/s, the tip's ground speed where it crosses the ground) at a touchdown.
+    `touchdown_speed` (m/s, the tip's ground speed where it crosses the ground) and `touchdown_time` (s, the
+    instant of that crossing, inside the last step; `time` is the step's end) at a touchdown.
 
     ## Starting State
 
@@ -157,7 +158,8 @@ class CableRendezvousEnv(gym.Env):
     | `gusts` | `"random"` | `"random"`, `"paper"` or `"none"` |
     | `gust_sampler` | `GustSampler()` | 0-3 gusts, each component of the amplitude in ±4 m/s (the paper's reach 3.75), onsets 0-30 s, durations 3-10 s; a `GustSampler` or a dict of its fields |
     | `gust_shape` | `"half-sine"` | also `"full-sine"` and `"one-minus-cosine"` |
-    | `turbulence` | `None` | Dryden turbulence added to the gusts: `"light"`, `"moderate"`, `"severe"`, or a dict of `level`, `sigma_u`, `sigma_w` (m/s), `length_u`, `length_w` (m) |
+    | `turbulence` | `None` | Dryden turbulence added to the gusts: `"light"`, `"moderate"`, `"severe"`, or a dict of `level`, `sigma_u`, `sigma_w` (m/s), `length_u`, `length_w` (m), `knot_spacing` (s, 0.25; 0.25 / 2^r refines the same field) |
+    | `aircraft_lag` | `(33.0, 1.0)` | s, along x and y: the aircraft follows the wind through these first-order lags (docs/model.md); `(0, 0)` is the paper's instant push |
     | `capture_radius` | 5.0 | m |
     | `randomize_target`, `randomize_initial_state`, `randomize_physics` | `False` | `True` (the ranges above) or a dict of `(low, high)` ranges; physics scales the payload mass (0.8-1.2), both drag coefficients (0.8-1.2) and the air density (0.9-1.1) |
     | `params` | Table 1 | a `CableParams` or a dict of its fields |
@@ -175,8 +177,16 @@ class CableRendezvousEnv(gym.Env):
     Gusts (`towcable_env/gusts.py`): a gust of amplitude `(Wx, Wy)`, onset `t0` and
     duration `T` blows `(Wx, Wy) sin(pi (t - t0) / T)` during `[t0, t0 + T]` (one positive
     lobe, docs/model.md's reading of the paper); gusts add; the wind acts on the drag and pushes
-    the aircraft, which holds its air-relative acceleration. `GustSchedule.paper()` is the
-    paper's pair: (-2.5, 3.75) m/s at 2.5 s for 7.5 s, (1.5, -3.0) m/s at 15 s for 5 s.
+    the aircraft. `GustSchedule.paper()` is the paper's pair: (-2.5, 3.75) m/s at 2.5 s for
+    7.5 s, (1.5, -3.0) m/s at 15 s for 5 s.
+
+    The aircraft's response (docs/model.md): it feels the wind through a first-order lag per
+    axis, `d(w_a)/dt = (w - w_a) / tau`, its acceleration the control plus that rate; by
+    default `tau = 33 s` along the flight path (its speed follows the air through drag) and
+    1.0 s vertically (its plunge, through lift). `aircraft_lag=(0, 0)` is the paper's
+    instant push (`dw/dt`), which the paper's experiment (`towcable track`) keeps. The lag is
+    solved exactly for gusts and turbulence alike, so the aircraft's acceleration does not
+    depend on the turbulence's knots (tested).
 
     Turbulence (`towcable_env/turbulence.py`): the Dryden model of MIL-F-8785C /
     MIL-HDBK-1797, longitudinal `u` along `x` and vertical `w` along `y`, frozen field
@@ -185,9 +195,10 @@ class CableRendezvousEnv(gym.Env):
     for light, moderate and severe, the exceedance levels 1e-2, 1e-3 and 1e-5). It acts on
     the whole system as one wind, as the gusts do, and adds to them. Each episode draws a
     realization at reset: the filters' exact discretization at knots 0.25 s apart, C1 cubic
-    between them, so that the wind has the time derivative the model needs and RK4 keeps its
-    accuracy (within 1e-3 m of `solve_ivp` over 30 s, severe: tested; its spectrum within
-    10 % of Dryden's in bands from 0.005 to 0.6 Hz: tested). Registered:
+    between them, split there where a knot falls inside an RK4 step (within 1e-3 m of
+    `solve_ivp` over 30 s, severe, at control periods 0.05, 0.07, 0.1 and 1 s: tested; its
+    spectrum, sampled between the knots, within 10 % of Dryden's in bands from 0.005 to
+    0.6 Hz: tested). Registered:
     `CableRendezvousLightTurbulence-v0`, `CableRendezvousTurbulent-v0` (moderate) and
     `CableRendezvousSevereTurbulence-v0`, each with the random gusts.
 
@@ -198,7 +209,9 @@ class CableRendezvousEnv(gym.Env):
       penalty, observation entries 13-16; RK4 steps of at most 0.05 s at every control
       period, where 1 s periods took steps of 0.5 s; reset options and arguments checked
       against the model's envelope; the episode's scenario public; `info["touchdown_speed"]`
-      and the optional `max_touchdown_speed`; the optional Dryden `turbulence`).
+      and the optional `max_touchdown_speed`; the optional Dryden `turbulence`; the
+      aircraft's lagged response to the wind, `aircraft_lag`, 33 s and 1 s by default where
+      it was pushed instantly; `info["touchdown_time"]`).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}

@@ -9,9 +9,14 @@ gusts add. The wind is uniform in space. Shapes (``phase = (t - t0) / T``):
 * ``"full-sine"``: ``sin(2 pi phase)``, a whole period with zero mean;
 * ``"one-minus-cosine"``: ``(1 - cos(2 pi phase)) / 2``, the standard discrete gust.
 
-The scalar functions :func:`gust_shape`, :func:`wind_and_rate` and
-:func:`next_breakpoint` are the one source of the wind; the integrator compiles
-them with Numba.
+The aircraft follows the air through a first-order lag per axis (docs/model.md,
+"The aircraft's response to wind"): a gust accelerates it by ``d(w_a)/dt = (w - w_a) / tau``,
+also after the gust has ended, while ``w_a`` relaxes; ``tau = 0`` is the instant push
+(the wind's own rate), the paper's model. :func:`gust_response` solves the lag exactly.
+
+The scalar functions :func:`shape_coefficients`, :func:`gust_shape`, :func:`gust_response`,
+:func:`wind_and_rate` and :func:`next_breakpoint` are the one source of the wind; the
+integrator compiles them with Numba, the transcription evaluates them on CasADi symbols.
 """
 from __future__ import annotations
 
@@ -26,34 +31,84 @@ from .validation import integer, real_number, real_pair
 GUST_SHAPES = ("half-sine", "full-sine", "one-minus-cosine")
 
 
+def shape_coefficients(shape_code: int, duration: float) -> tuple[float, float, float, float]:
+    """``(a0, a1, b1, omega)`` of a shape over a gust of ``duration`` s: ``a0 + a1 sin(omega s) + b1 cos(omega s)``,
+    ``s`` the time since the onset (docs/model.md's shapes, written once)."""
+    if shape_code == 0:
+        return 0.0, 1.0, 0.0, math.pi / duration
+    if shape_code == 1:
+        return 0.0, 1.0, 0.0, 2.0 * math.pi / duration
+    return 0.5, 0.0, -0.5, 2.0 * math.pi / duration
+
+
 def gust_shape(shape_code: int, phase: float) -> tuple[float, float]:
     """Shape value and its derivative with respect to ``phase`` (the formula, unclamped)."""
-    if shape_code == 0:
-        return math.sin(math.pi * phase), math.pi * math.cos(math.pi * phase)
-    if shape_code == 1:
-        return math.sin(2.0 * math.pi * phase), 2.0 * math.pi * math.cos(2.0 * math.pi * phase)
-    return 0.5 - 0.5 * math.cos(2.0 * math.pi * phase), math.pi * math.sin(2.0 * math.pi * phase)
+    a0, a1, b1, omega = shape_coefficients(shape_code, 1.0)
+    sine, cosine = math.sin(omega * phase), math.cos(omega * phase)
+    return a0 + a1 * sine + b1 * cosine, omega * (a1 * cosine - b1 * sine)
 
 
-def wind_and_rate(time: float, gusts: np.ndarray, shapes: np.ndarray, active_time: float) -> tuple[float, float, float, float]:
-    """Sum of gusts at ``time``: ``(wx, wy, dwx/dt, dwy/dt)``.
+def gust_response(shape_code: int, elapsed: float, duration: float, lag: float) -> tuple[float, float]:
+    """One gust of unit amplitude, ``elapsed`` s after its onset (``0 <= elapsed <= duration``): its wind
+    and the acceleration it gives an aircraft that follows the air through a first-order lag of ``lag`` s,
+    ``d(w_a)/dt = (w - w_a) / lag`` from ``w_a = 0`` at the onset (``lag = 0``: the wind's own rate).
+
+    Every shape is ``a0 + a1 sin(omega s) + b1 cos(omega s)`` with ``a0 + b1 = 0``, so the lag's response
+    is the steady sinusoid plus the transient that starts it from rest (``docs/model.md``).
+    """
+    a0, a1, b1, omega = shape_coefficients(shape_code, duration)
+    sine, cosine = math.sin(omega * elapsed), math.cos(omega * elapsed)
+    value = a0 + a1 * sine + b1 * cosine
+    if lag <= 0.0:
+        return value, omega * (a1 * cosine - b1 * sine)
+    steady_sine = (a1 + lag * omega * b1) / (1.0 + (lag * omega) ** 2)
+    steady_cosine = (b1 - lag * omega * a1) / (1.0 + (lag * omega) ** 2)
+    transient = math.exp(-elapsed / lag)
+    return value, omega * (steady_sine * cosine - steady_cosine * sine) - omega * steady_sine * transient
+
+
+def gust_response_after(shape_code: int, elapsed: float, duration: float, lag: float) -> float:
+    """The aircraft's acceleration ``elapsed >= duration`` s after the onset of a unit gust that has ended: its
+    lagged wind ``w_a`` relaxing to still air, ``-w_a(T) exp(-(t - T) / lag) / lag`` (0 without a lag)."""
+    if lag <= 0.0:
+        return 0.0
+    a0, a1, b1, omega = shape_coefficients(shape_code, duration)
+    steady_sine = (a1 + lag * omega * b1) / (1.0 + (lag * omega) ** 2)
+    steady_cosine = (b1 - lag * omega * a1) / (1.0 + (lag * omega) ** 2)
+    at_end = (a0 + steady_sine * math.sin(omega * duration) + steady_cosine * math.cos(omega * duration)
+              + lag * omega * steady_sine * math.exp(-duration / lag))
+    return -at_end / lag * math.exp(-(elapsed - duration) / lag)
+
+
+def wind_and_rate(time: float, gusts: np.ndarray, shapes: np.ndarray, active_time: float, lag_x: float,
+                  lag_y: float) -> tuple[float, float, float, float]:
+    """Sum of gusts at ``time``: ``(wx, wy, ax, ay)``, the wind and the acceleration it gives the aircraft.
 
     ``gusts`` is an ``(n, 4)`` array of rows ``(Wx, Wy, t0, T)``; ``shapes`` the
     matching shape codes (indices into :data:`GUST_SHAPES`). Rows with ``T = 0``
-    are unused slots. A gust counts when ``t0 <= active_time <= t0 + T``: the wind
-    rate jumps at a gust's ends, and an integrator that steps up to a jump
-    evaluates the side its step lies on by passing the step's midpoint.
+    are unused slots. ``lag_x``, ``lag_y`` (s): the aircraft follows the wind through a
+    first-order lag per axis (:func:`gust_response`); with 0 the acceleration is the
+    wind's own rate. A gust blows when ``t0 <= active_time <= t0 + T`` and, with a lag,
+    still accelerates the aircraft after its end: the wind rate jumps at a gust's ends,
+    and an integrator that steps up to a jump evaluates the side its step lies on by
+    passing the step's midpoint.
     """
     wx = wy = rate_x = rate_y = 0.0
     for k in range(gusts.shape[0]):
         onset, duration = gusts[k, 2], gusts[k, 3]
-        if duration <= 0.0 or active_time < onset or active_time > onset + duration:
+        if duration <= 0.0 or active_time < onset:
             continue
-        value, slope = gust_shape(shapes[k], (time - onset) / duration)
+        elapsed = time - onset
+        if active_time > onset + duration:
+            rate_x += gusts[k, 0] * gust_response_after(shapes[k], elapsed, duration, lag_x)
+            rate_y += gusts[k, 1] * gust_response_after(shapes[k], elapsed, duration, lag_y)
+            continue
+        value, push_x = gust_response(shapes[k], elapsed, duration, lag_x)
+        _, push_y = gust_response(shapes[k], elapsed, duration, lag_y)
         wx += gusts[k, 0] * value
         wy += gusts[k, 1] * value
-        rate_x += gusts[k, 0] * slope / duration
-        rate_y += gusts[k, 1] * slope / duration
+        rate_x += gusts[k, 0] * push_x
+        rate_y += gusts[k, 1] * push_y
     return wx, wy, rate_x, rate_y
 
 
@@ -89,14 +144,21 @@ class Gust:
 
 @dataclasses.dataclass(frozen=True)
 class GustSchedule:
-    """A sum of gusts, evaluated at any time."""
+    """A sum of gusts, evaluated at any time, and ``aircraft_lag`` ``(tau_x, tau_y)`` (s): how the aircraft
+    follows them (:func:`gust_response`; ``(0, 0)``, the default here, is the instant push)."""
 
     gusts: tuple[Gust, ...] = ()
+    aircraft_lag: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "gusts", tuple(self.gusts))
+        object.__setattr__(self, "aircraft_lag", real_pair(self.aircraft_lag, "aircraft_lag (s, per axis x, y)",
+                                                           minimum=0.0, ordered=False))
 
     @classmethod
-    def paper(cls, shape: str = "half-sine") -> "GustSchedule":
+    def paper(cls, shape: str = "half-sine", aircraft_lag=(0.0, 0.0)) -> "GustSchedule":
         """The paper's scenario: (-2.5, 3.75) m/s at 2.5 s for 7.5 s, (1.5, -3.0) m/s at 15 s for 5 s."""
-        return cls((Gust((-2.5, 3.75), 2.5, 7.5, shape), Gust((1.5, -3.0), 15.0, 5.0, shape)))
+        return cls((Gust((-2.5, 3.75), 2.5, 7.5, shape), Gust((1.5, -3.0), 15.0, 5.0, shape)), aircraft_lag)
 
     @functools.cached_property
     def arrays(self) -> tuple[np.ndarray, np.ndarray]:
@@ -120,12 +182,19 @@ class GustSchedule:
     def wind(self, time: float) -> np.ndarray:
         """Wind velocity ``(wx, wy)`` at ``time`` (m/s)."""
         rows, codes = self.arrays
-        return np.array(wind_and_rate(float(time), rows, codes, float(time))[:2])
+        return np.array(wind_and_rate(float(time), rows, codes, float(time), 0.0, 0.0)[:2])
 
     def wind_rate(self, time: float) -> np.ndarray:
         """Time derivative of the wind at ``time`` (m/s^2)."""
         rows, codes = self.arrays
-        return np.array(wind_and_rate(float(time), rows, codes, float(time))[2:])
+        return np.array(wind_and_rate(float(time), rows, codes, float(time), 0.0, 0.0)[2:])
+
+    def aircraft_acceleration(self, time: float, active_time: float | None = None) -> np.ndarray:
+        """The acceleration the gusts give the aircraft at ``time`` (m/s^2) through its ``aircraft_lag``;
+        ``active_time`` (default ``time``) picks the side of a gust's edge, as in :func:`wind_and_rate`."""
+        rows, codes = self.arrays
+        active = float(time) if active_time is None else float(active_time)
+        return np.array(wind_and_rate(float(time), rows, codes, active, *self.aircraft_lag)[2:])
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,10 +1,13 @@
 """Fixed-step integration of the cable model, compiled with Numba from model.py's equations.
 
 Each action is held for one control period and integrated with the classical
-fourth-order Runge-Kutta scheme in ``substeps`` equal steps, the gusts evaluated
-at every stage. A step that contains a gust's onset or end is split there: the
-aircraft's acceleration jumps at those instants, and RK4 straddling the jump
-would be only first-order accurate.
+fourth-order Runge-Kutta scheme in ``substeps`` equal steps, the wind evaluated
+at every stage. A step that contains a breakpoint of the wind is split there: a
+gust's onset or end (the aircraft's acceleration, or its rate, jumps there) or a
+knot of the turbulence (its cubic pieces meet there with a jump in the second
+derivative); RK4 straddling such a point loses its order. With the default
+0.25 s knots and control periods that divide them (0.05, 0.1, 0.25, 1 s), the
+knots fall on step ends and split nothing.
 
 Why RK4 at 0.05 s: the fastest motion in the reachable states is the upper link's
 swing when it is reeled in to its 10 m minimum (5 to 10 rad/s, the linearization
@@ -26,7 +29,7 @@ import math
 import numba
 import numpy as np
 
-from .gusts import gust_shape, next_breakpoint, wind_and_rate
+from .gusts import gust_response, gust_response_after, next_breakpoint, shape_coefficients, wind_and_rate
 from .jit import cached_njit, with_callees
 from .model import make_equations
 from .sincos import sincos
@@ -36,29 +39,63 @@ _jit = numba.njit(error_model="numpy")  # IEEE division (inf/nan) instead of rai
 # Inlined at the Numba level, so that LLVM sees the whole loop body and vectorizes it.
 _equations_given_trig = numba.njit(error_model="numpy", inline="always")(make_equations(math.sin, math.cos, math.sqrt)[1])
 _sincos = numba.njit(error_model="numpy", inline="always")(sincos)
-_gust_shape = _jit(gust_shape)
-# gusts.py's own function, its callee bound to the compiled shape.
-compiled_wind_and_rate = _jit(with_callees(wind_and_rate, gust_shape=_gust_shape))
+_shape_coefficients = _jit(shape_coefficients)
+# gusts.py's own functions, their callees bound to the compiled ones.
+_gust_response = _jit(with_callees(gust_response, shape_coefficients=_shape_coefficients))
+_gust_response_after = _jit(with_callees(gust_response_after, shape_coefficients=_shape_coefficients))
+compiled_wind_and_rate = _jit(with_callees(wind_and_rate, gust_response=_gust_response,
+                                           gust_response_after=_gust_response_after))
 compiled_turbulence_and_rate = numba.njit(error_model="numpy", inline="always")(turbulence_and_rate)
-_next_breakpoint = _jit(next_breakpoint)
+_next_gust_edge = _jit(next_breakpoint)
 
 
 @_jit
-def total_wind_and_rate(time, gust_rows, gust_codes, active_time, knots, row, spacing):
-    """The gusts' wind plus realization ``row`` of the turbulence ``knots`` (``spacing`` 0: none):
-    ``(wx, wy, dwx/dt, dwy/dt)``."""
-    wx, wy, rate_x, rate_y = compiled_wind_and_rate(time, gust_rows, gust_codes, active_time)
+def total_wind_and_rate(time, gust_rows, gust_codes, active_time, knots, row, spacing, lags):
+    """The gusts' wind plus realization ``row`` of the turbulence ``knots`` (``spacing`` 0: none), and the
+    acceleration both give the aircraft through its ``lags`` ``(tau_x, tau_y)``: ``(wx, wy, ax, ay)``."""
+    wx, wy, rate_x, rate_y = compiled_wind_and_rate(time, gust_rows, gust_codes, active_time, lags[0], lags[1])
     if spacing > 0.0:
-        u, w, rate_u, rate_w = compiled_turbulence_and_rate(time, knots, row, spacing)
+        u, w, rate_u, rate_w = compiled_turbulence_and_rate(time, knots, row, spacing, lags[0], lags[1])
         wx, wy, rate_x, rate_y = wx + u, wy + w, rate_x + rate_u, rate_y + rate_w
     return wx, wy, rate_x, rate_y
+
+
+@_jit
+def _next_knot(start, end, spacing):
+    """The first turbulence knot (every ``spacing`` s; none if 0) strictly inside ``(start, end)``, else ``end``."""
+    if spacing <= 0.0:
+        return end
+    margin = 1e-9 * max(1.0, abs(end))
+    knot = (math.floor(start / spacing + 1e-9) + 1.0) * spacing
+    return knot if start + margin < knot < end - margin else end
+
+
+@_jit
+def next_breakpoint_of_wind(start, end, gust_rows, spacing):
+    """The first gust edge or turbulence knot strictly inside ``(start, end)``, else ``end``."""
+    return min(_next_gust_edge(start, end, gust_rows), _next_knot(start, end, spacing))
+
+
+@_jit
+def _needs_splitting(start, period, substeps, gust_rows, spacing):
+    """Whether a period must take the row path: a gust edge inside it (the aircraft's acceleration may jump
+    there, so a substep's end is not the next one's start), or a knot inside one of its RK4 steps (a knot on
+    a step's end splits nothing: the wind and the aircraft's acceleration are continuous there)."""
+    if _next_gust_edge(start, start + period, gust_rows) < start + period:
+        return True
+    h = period / substeps
+    for step in range(substeps):
+        if _next_knot(start + step * h, start + (step + 1) * h, spacing) < start + (step + 1) * h:
+            return True
+    return False
+
 
 BLOCK = 64  # rows per SIMD block
 
 
 @_jit
-def _derivative_into(out, state, control, time, active_time, gust_rows, gust_codes, knots, row, spacing, params):
-    wx, wy, rate_x, rate_y = total_wind_and_rate(time, gust_rows, gust_codes, active_time, knots, row, spacing)
+def _derivative_into(out, state, control, time, active_time, gust_rows, gust_codes, knots, row, spacing, lags, params):
+    wx, wy, rate_x, rate_y = total_wind_and_rate(time, gust_rows, gust_codes, active_time, knots, row, spacing, lags)
     sin1, cos1 = _sincos(state[2])
     sin2, cos2 = _sincos(state[3])
     derivative = _equations_given_trig(state, sin1, cos1, sin2, cos2, control, (wx, wy), (rate_x, rate_y), params)
@@ -67,18 +104,18 @@ def _derivative_into(out, state, control, time, active_time, gust_rows, gust_cod
 
 
 @_jit
-def _rk4_row(state, control, t, h, gust_rows, gust_codes, knots, row, spacing, params, k1, k2, k3, k4, stage):
+def _rk4_row(state, control, t, h, gust_rows, gust_codes, knots, row, spacing, lags, params, k1, k2, k3, k4, stage):
     middle = t + 0.5 * h
-    _derivative_into(k1, state, control, t, middle, gust_rows, gust_codes, knots, row, spacing, params)
+    _derivative_into(k1, state, control, t, middle, gust_rows, gust_codes, knots, row, spacing, lags, params)
     for j in range(10):
         stage[j] = state[j] + 0.5 * h * k1[j]
-    _derivative_into(k2, stage, control, middle, middle, gust_rows, gust_codes, knots, row, spacing, params)
+    _derivative_into(k2, stage, control, middle, middle, gust_rows, gust_codes, knots, row, spacing, lags, params)
     for j in range(10):
         stage[j] = state[j] + 0.5 * h * k2[j]
-    _derivative_into(k3, stage, control, middle, middle, gust_rows, gust_codes, knots, row, spacing, params)
+    _derivative_into(k3, stage, control, middle, middle, gust_rows, gust_codes, knots, row, spacing, lags, params)
     for j in range(10):
         stage[j] = state[j] + h * k3[j]
-    _derivative_into(k4, stage, control, t + h, middle, gust_rows, gust_codes, knots, row, spacing, params)
+    _derivative_into(k4, stage, control, t + h, middle, gust_rows, gust_codes, knots, row, spacing, lags, params)
     for j in range(10):
         state[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
 
@@ -94,7 +131,7 @@ def rk4_substeps(control_period: float) -> int:
 
 
 @_jit
-def _integrate_row(state, control, start, period, substeps, gust_rows, gust_codes, knots, row, spacing, params):
+def _integrate_row(state, control, start, period, substeps, gust_rows, gust_codes, knots, row, spacing, lags, params):
     """One row, each substep split at the gust edges inside it."""
     h = period / substeps
     k1, k2, k3, k4, stage = np.empty(10), np.empty(10), np.empty(10), np.empty(10), np.empty(10)
@@ -102,8 +139,8 @@ def _integrate_row(state, control, start, period, substeps, gust_rows, gust_code
         t = start + step * h
         end = start + (step + 1) * h
         while True:
-            split = _next_breakpoint(t, end, gust_rows)
-            _rk4_row(state, control, t, split - t, gust_rows, gust_codes, knots, row, spacing, params, k1, k2, k3, k4, stage)
+            split = next_breakpoint_of_wind(t, end, gust_rows, spacing)
+            _rk4_row(state, control, t, split - t, gust_rows, gust_codes, knots, row, spacing, lags, params, k1, k2, k3, k4, stage)
             if split >= end:
                 break
             t = split
@@ -135,17 +172,19 @@ def _block_derivative(out, stage, trig, controls, wind, params, count):
 
 
 @_jit
-def _block_wind(wind, times, offset, active_offset, rows, gust_rows, gust_codes, turbulence, spacings, count):
+def _block_wind(wind, times, offset, active_offset, rows, gust_rows, gust_codes, turbulence, spacings, lags, count):
     for b in range(count):
         i = rows[b]
-        wx, wy, rate_x, rate_y = compiled_wind_and_rate(times[i] + offset, gust_rows[i], gust_codes[i], times[i] + active_offset)
+        wx, wy, rate_x, rate_y = compiled_wind_and_rate(times[i] + offset, gust_rows[i], gust_codes[i],
+                                                        times[i] + active_offset, lags[i, 0], lags[i, 1])
         wind[b], wind[BLOCK + b], wind[2 * BLOCK + b], wind[3 * BLOCK + b] = wx, wy, rate_x, rate_y
     # The turbulence in a loop of its own: calm rows then cost one comparison (a call in the loop
     # above, with its array views, made the calm kernel three times slower).
     for b in range(count):
         i = rows[b]
         if spacings[i] > 0.0:
-            u, w, rate_u, rate_w = compiled_turbulence_and_rate(times[i] + offset, turbulence, i, spacings[i])
+            u, w, rate_u, rate_w = compiled_turbulence_and_rate(times[i] + offset, turbulence, i, spacings[i],
+                                                                lags[i, 0], lags[i, 1])
             wind[b] += u
             wind[BLOCK + b] += w
             wind[2 * BLOCK + b] += rate_u
@@ -161,9 +200,10 @@ def _block_update(out, state, slope, scale, count):
 
 
 @_jit
-def _integrate_block(states, controls, times, gust_rows, gust_codes, turbulence, spacings, params, period, substeps,
+def _integrate_block(states, controls, times, gust_rows, gust_codes, turbulence, spacings, lags, params, period, substeps,
                      rows, count):
-    """Rows ``rows[:count]`` (no gust edge inside their period), component-major in SIMD lanes."""
+    """Rows ``rows[:count]`` (no gust edge inside their period, no knot inside a step), component-major in
+    SIMD lanes."""
     h = period / substeps
     state = np.empty(10 * BLOCK)
     stage = np.empty(10 * BLOCK)
@@ -183,18 +223,18 @@ def _integrate_block(states, controls, times, gust_rows, gust_codes, turbulence,
             block_params[j * BLOCK + b] = params[i, j]
     # No gust edge inside the period, so the wind at a substep's end is the next one's start (the
     # gusts blowing are the same at both): evaluated once.
-    _block_wind(wind, times, 0.0, 0.5 * h, rows, gust_rows, gust_codes, turbulence, spacings, count)
+    _block_wind(wind, times, 0.0, 0.5 * h, rows, gust_rows, gust_codes, turbulence, spacings, lags, count)
     for step in range(substeps):
         t = step * h
         middle = t + 0.5 * h
         _block_derivative(k1, state, trig, block_controls, wind, block_params, count)
         _block_update(stage, state, k1, 0.5 * h, count)
-        _block_wind(wind_middle, times, middle, middle, rows, gust_rows, gust_codes, turbulence, spacings, count)
+        _block_wind(wind_middle, times, middle, middle, rows, gust_rows, gust_codes, turbulence, spacings, lags, count)
         _block_derivative(k2, stage, trig, block_controls, wind_middle, block_params, count)
         _block_update(stage, state, k2, 0.5 * h, count)
         _block_derivative(k3, stage, trig, block_controls, wind_middle, block_params, count)
         _block_update(stage, state, k3, h, count)
-        _block_wind(wind, times, t + h, middle, rows, gust_rows, gust_codes, turbulence, spacings, count)
+        _block_wind(wind, times, t + h, middle, rows, gust_rows, gust_codes, turbulence, spacings, lags, count)
         _block_derivative(k4, stage, trig, block_controls, wind, block_params, count)
         for j in range(10):
             for b in range(count):
@@ -206,30 +246,31 @@ def _integrate_block(states, controls, times, gust_rows, gust_codes, turbulence,
 
 
 @cached_njit(error_model="numpy")
-def rk4_step_batch(states, controls, times, gust_rows, gust_codes, turbulence, spacings, params, period, substeps):
+def rk4_step_batch(states, controls, times, gust_rows, gust_codes, turbulence, spacings, lags, params, period,
+                   substeps):
     """Advance every row of ``states`` (n, 10) in place by ``period`` seconds.
 
     ``controls`` (n, 3) are held (SI); ``times`` (n,) the rows' times at the
     start; ``gust_rows`` (n, G, 4) and ``gust_codes`` (n, G) their gusts
-    (:func:`towcable_env.gusts.wind_and_rate`); ``turbulence`` (n, M, 2) and
-    ``spacings`` (n,) their turbulence knots and spacing (s; 0: none,
-    :func:`towcable_env.turbulence.turbulence_and_rate`); ``params`` (n, 7) their
+    (:func:`towcable_env.gusts.wind_and_rate`); ``turbulence`` (n, M, 4) and
+    ``spacings`` (n,) their turbulence knots (wind and the aircraft's lagged wind) and
+    spacing (s; 0: none, :func:`towcable_env.turbulence.turbulence_and_rate`); ``lags``
+    (n, 2) the aircraft's lags to the wind (s, per axis); ``params`` (n, 7) their
     parameter vectors (``CableParams.as_vector``).
     """
     rows = np.empty(BLOCK, dtype=np.int64)
     count = 0
     for i in range(states.shape[0]):
-        end = times[i] + period
-        if _next_breakpoint(times[i], end, gust_rows[i]) < end:
+        if _needs_splitting(times[i], period, substeps, gust_rows[i], spacings[i]):
             _integrate_row(states[i], controls[i], times[i], period, substeps, gust_rows[i], gust_codes[i],
-                           turbulence, i, spacings[i], params[i])
+                           turbulence, i, spacings[i], lags[i], params[i])
             continue
         rows[count] = i
         count += 1
         if count == BLOCK:
-            _integrate_block(states, controls, times, gust_rows, gust_codes, turbulence, spacings, params, period,
+            _integrate_block(states, controls, times, gust_rows, gust_codes, turbulence, spacings, lags, params, period,
                              substeps, rows, count)
             count = 0
     if count > 0:
-        _integrate_block(states, controls, times, gust_rows, gust_codes, turbulence, spacings, params, period,
+        _integrate_block(states, controls, times, gust_rows, gust_codes, turbulence, spacings, lags, params, period,
                          substeps, rows, count)

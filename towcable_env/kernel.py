@@ -72,14 +72,14 @@ def _hermite_rate(s, p0, v0, p1, v1, period):
 
 
 @cached_njit()
-def start_rows(rows, states, targets, gust_rows, gust_codes, turbulence, spacings, params, tips, distances, winds,
+def start_rows(rows, states, targets, gust_rows, gust_codes, turbulence, spacings, lags, params, tips, distances, winds,
                observations):
     """Tip, distance, wind and observation at time 0 of the episodes ``rows`` (just loaded)."""
     for i in rows:
         x, y, vx, vy = _tip_kinematics(states[i], params[i, 3])
         tips[i, 0], tips[i, 1], tips[i, 2], tips[i, 3] = x, y, vx, vy
         distances[i] = math.sqrt((targets[i, 0] - x) ** 2 + (targets[i, 1] - y) ** 2)
-        wx, wy, _, _ = total_wind_and_rate(0.0, gust_rows[i], gust_codes[i], 0.0, turbulence, i, spacings[i])
+        wx, wy, _, _ = total_wind_and_rate(0.0, gust_rows[i], gust_codes[i], 0.0, turbulence, i, spacings[i], lags[i])
         winds[i, 0], winds[i, 1] = wx, wy
         _write_observation(observations[i], _observation_entries(states[i], 0.0, (x, y, vx, vy), targets[i]))
 
@@ -98,10 +98,9 @@ def _write_observation(row, entries):
 
 
 @cached_njit()
-def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, turbulence, spacings, params, period,
-               substeps, limits,
-               weights, observations, rewards, reasons, successes, miss_distances, touchdown_speeds, cost_increments,
-               distances, winds):
+def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, turbulence, spacings, lags, params, period,
+               substeps, limits, weights, observations, rewards, reasons, successes, miss_distances, touchdown_speeds,
+               touchdown_times, cost_increments, distances, winds):
     """Advance each episode by one control period; write the outputs in place.
 
     ``states`` (n, 10) and ``tips`` (n, 4, tip position and velocity, as
@@ -112,7 +111,8 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, tur
     ``successes`` (touchdown within the capture radius, the aircraft able to pull out
     at that instant, the tip's ground speed at most ``max_touchdown_speed``),
     ``miss_distances`` (m, at touchdown or at any other end), ``touchdown_speeds``
-    (m/s, the tip's ground speed at the crossing; 0 without a touchdown),
+    (m/s, the tip's ground speed at the crossing; 0 without a touchdown), ``touchdown_times``
+    (s, the crossing's instant, where the Hermite interpolant meets the ground; 0 without),
     ``cost_increments`` (the step's share of the paper's cost J), ``distances``
     (tip to target, m) and ``winds`` (n, 2) at the end of the step.
     """
@@ -124,7 +124,7 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, tur
         for j in range(3):
             controls[i, j] = min(max(actions[i, j], -1.0), 1.0) * CONTROL_BOUNDS[j]
     before = states.copy()
-    rk4_step_batch(states, controls, times, gust_rows, gust_codes, turbulence, spacings, params, period, substeps)
+    rk4_step_batch(states, controls, times, gust_rows, gust_codes, turbulence, spacings, lags, params, period, substeps)
     for i in range(n):
         state = states[i]
         l2 = params[i, 3]
@@ -187,8 +187,10 @@ def step_batch(states, tips, actions, times, targets, gust_rows, gust_codes, tur
         successes[i] = success
         miss_distances[i] = miss
         touchdown_speeds[i] = speed
+        touchdown_times[i] = end_time if reason == TOUCHDOWN else 0.0
         distances[i] = distance_after
-        wx, wy, _, _ = total_wind_and_rate(step_end, gust_rows[i], gust_codes[i], step_end, turbulence, i, spacings[i])
+        wx, wy, _, _ = total_wind_and_rate(step_end, gust_rows[i], gust_codes[i], step_end, turbulence, i, spacings[i],
+                                           lags[i])
         winds[i, 0], winds[i, 1] = wx, wy
         reasons[i] = reason
         potential_after = _shaping_potential(target[0] - x1, target[1] - y1, weights)

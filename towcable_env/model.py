@@ -60,6 +60,13 @@ MAX_CLIMB_ACCELERATION = 7.5  # m/s^2, the ydd bound the aircraft pulls out with
 CABLE_LENGTH_RANGE = (10.0, 3000.0)  # m, the upper link
 SPEED_RANGE = (30.0, 120.0)  # m/s, the aircraft's speed
 
+#: The aircraft's first-order lags to the wind (s), along x and along y (docs/model.md, "The aircraft's
+#: response to wind"): it feels the wind as ``d(w_a)/dt = (w - w_a) / tau``. Along the flight path its speed
+#: follows the air through drag, ``tau = V (L/D) / (2 g)`` (65 m/s, L/D = 10: 33 s); vertically its plunge
+#: follows it through lift, ``tau = 2 (m/S) / (rho V C_L_alpha)`` (204 kg/m^2, 1.23 kg/m^3, 65 m/s, 5 /rad:
+#: 1.0 s). ``(0, 0)`` is the paper's instant push, which its experiment keeps.
+AIRCRAFT_LAG = (33.0, 1.0)
+
 
 @dataclasses.dataclass(frozen=True)
 class CableParams:
@@ -151,7 +158,7 @@ def make_equations(sin, cos, sqrt):
         xd, yd, theta1d, theta2d, ld = state[5], state[6], state[7], state[8], state[9]
         g, mu, mp, l2, cable_drag, payload_drag, eps = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
 
-        # The aircraft holds its air-relative acceleration, so a gust pushes it too.
+        # The aircraft's acceleration: the control plus what the wind gives it (docs/model.md).
         axx = control[0] + wind_rate[0]
         axy = control[1] + wind_rate[1]
         ldd = control[2]
@@ -243,8 +250,9 @@ def state_derivative(state, control, wind=(0.0, 0.0), wind_rate=(0.0, 0.0), para
     * CasADi ``SX``/``MX`` (any argument symbolic): returns a ``10 x 1`` column.
 
     ``control = (xdd, ydd, ldd)`` is the air-relative aircraft acceleration and the
-    reel acceleration; ``wind`` the uniform wind and ``wind_rate`` its time
-    derivative, which the aircraft feels as an extra acceleration.
+    reel acceleration; ``wind`` the uniform wind and ``wind_rate`` the acceleration it
+    gives the aircraft, ``d(w_a)/dt`` of docs/model.md's lagged response (the wind's own
+    time derivative when the aircraft follows it instantly).
     """
     p = (params or DEFAULT_PARAMS).as_vector()
     if _is_casadi(state, control, wind, wind_rate):

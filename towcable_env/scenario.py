@@ -15,12 +15,12 @@ from typing import Any, Mapping
 import numpy as np
 
 from .gusts import Gust, GustSampler, GustSchedule
-from .model import (CABLE_LENGTH_RANGE, DEFAULT_PARAMS, GROUND_HEIGHT, INITIAL_STATE, MIN_ALTITUDE, SPEED_RANGE,
+from .model import (AIRCRAFT_LAG, CABLE_LENGTH_RANGE, DEFAULT_PARAMS, GROUND_HEIGHT, INITIAL_STATE, MIN_ALTITUDE, SPEED_RANGE,
                     TARGET_POSITION, CableParams, tip_position)
 from .observation import (FEATURE_START, OBSERVATION_HIGH, OBSERVATION_LOW, OBSERVATION_NAMES,
                           observation_from_state)
 from .reward import RewardWeights
-from .turbulence import TurbulenceRealization, sample_turbulence, turbulence_spec
+from .turbulence import TurbulenceRealization, sample_turbulence, turbulence_knot_spacing, turbulence_spec
 from .validation import real_number, real_pair
 
 GUST_MODES = ("random", "paper", "none")
@@ -133,12 +133,13 @@ class EnvConfig:
     reward_weights: RewardWeights = RewardWeights()
     max_touchdown_speed: float | None = None
     turbulence: Any = None  # None, a level or a dict (towcable_env.turbulence.turbulence_spec)
+    aircraft_lag: tuple[float, float] = AIRCRAFT_LAG  # s, x and y: how the aircraft follows the wind
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> "EnvConfig":
         allowed = ("gusts", "gust_shape", "gust_sampler", "capture_radius", "randomize_target",
                    "randomize_initial_state", "randomize_physics", "params", "control_period", "time_limit",
-                   "max_touchdown_speed", "turbulence", *RewardWeights.__dataclass_fields__)
+                   "max_touchdown_speed", "turbulence", "aircraft_lag", *RewardWeights.__dataclass_fields__)
         unknown = sorted(set(kwargs) - set(allowed))
         if unknown:
             raise ValueError(f"unknown keyword argument(s) {unknown}; allowed: {list(allowed)}")
@@ -191,6 +192,8 @@ class EnvConfig:
             reward_weights=weights,
             max_touchdown_speed=max_touchdown_speed,
             turbulence=turbulence,
+            aircraft_lag=real_pair(kwargs.get("aircraft_lag", AIRCRAFT_LAG), "aircraft_lag (s, along x and y; 0: "
+                                   "the instant push)", minimum=0.0, maximum=1e4, ordered=False),
         )
 
     @property
@@ -206,7 +209,8 @@ class Scenario:
     ``initial_state`` (10, SI, docs/model.md's order) at time 0, ``target`` (x, y) in m
     on the ground, ``gusts`` the episode's whole :class:`~towcable_env.gusts.GustSchedule`,
     ``params`` its :class:`~towcable_env.model.CableParams` (randomized physics included),
-    ``turbulence`` its :class:`~towcable_env.turbulence.TurbulenceRealization` (None without).
+    ``turbulence`` its :class:`~towcable_env.turbulence.TurbulenceRealization` (None without); the
+    aircraft's lags to the wind are ``gusts.aircraft_lag`` (the turbulence's are the same).
     Public as ``env.unwrapped.scenario`` and ``envs.scenarios[i]``: what a baseline that
     knows the future (``baselines.clairvoyant``) needs, and what a learner never sees.
     """
@@ -249,6 +253,7 @@ def sample_scenario(rng: np.random.Generator, config: EnvConfig, options: Mappin
         gusts = config.gust_sampler.sample(rng)
     else:
         gusts = _gust_schedule(config.gusts, config.gust_sampler.shape)
+    gusts = dataclasses.replace(gusts, aircraft_lag=config.aircraft_lag)  # the env's aircraft, whoever gave the gusts
 
     if "target" in options:
         target = check_target(options["target"])
@@ -282,5 +287,6 @@ def sample_scenario(rng: np.random.Generator, config: EnvConfig, options: Mappin
     parameters = turbulence_spec(config.turbulence, initial_state[1] - GROUND_HEIGHT,
                                  float(np.hypot(initial_state[5], initial_state[6])))
     if parameters is not None:
-        turbulence = sample_turbulence(rng, parameters, config.time_limit + TURBULENCE_MARGIN)
+        turbulence = sample_turbulence(rng, parameters, config.time_limit + TURBULENCE_MARGIN,
+                                       turbulence_knot_spacing(config.turbulence), config.aircraft_lag)
     return Scenario(initial_state, target, gusts, params, turbulence)
