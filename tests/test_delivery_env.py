@@ -22,8 +22,9 @@ def _falling_start(theta2d):
     return state
 
 
-def _reference_crossing(start):
-    """The tip's ground-frame velocity where its path meets the ground, by solve_ivp's event at rtol 1e-11."""
+def _reference_crossing(start, instant=False):
+    """The tip's ground-frame velocity where its path meets the ground (or the instant, ``instant``), by
+    solve_ivp's event at rtol 1e-11."""
 
     def ground(t, s):
         return tip_position(s)[1] + 1500.0
@@ -31,7 +32,7 @@ def _reference_crossing(start):
     ground.terminal = True
     result = solve_ivp(lambda t, s: state_derivative(s, np.zeros(3)), (0, 2), start, events=ground, rtol=1e-11,
                        atol=1e-11)
-    return tip_velocity(result.y_events[0][0])
+    return result.t_events[0][0] if instant else tip_velocity(result.y_events[0][0])
 
 
 def _touch_down(env, start):
@@ -55,6 +56,25 @@ def test_touchdown_speed_is_the_tips_speed_at_the_crossing(theta2d):
         env = gym.make("CableRendezvous-v0", gusts="none", capture_radius=100.0, max_touchdown_speed=limit)
         _, info = _touch_down(env, start)
         assert info["is_success"] is success, (limit, info)
+
+
+@pytest.mark.parametrize("theta2d", [0.0, 0.08])
+def test_touchdown_time_is_the_instant_of_the_crossing(theta2d):
+    """``info["touchdown_time"]``: where the Hermite interpolant meets the ground, inside the last step,
+    against solve_ivp's event; ``info["time"]`` stays the step's end. Single and vector env agree."""
+    start = _falling_start(theta2d)
+    expected = _reference_crossing(start, instant=True)
+    _, info = _touch_down(gym.make("CableRendezvous-v0", gusts="none", capture_radius=100.0), start)
+    assert info["touchdown_time"] == pytest.approx(expected, abs=1e-5)  # reached 2e-7 s
+    assert info["time"] - 0.1 < info["touchdown_time"] < info["time"]
+    envs = gym.make_vec("CableRendezvous-v0", num_envs=1, vectorization_mode="vector_entry_point", gusts="none",
+                        capture_radius=100.0)
+    envs.reset(seed=0, options={"initial_state": start, "target": [tip_position(start)[0], -1500.0]})
+    for _ in range(20):
+        _, _, terminated, _, infos = envs.step(ZERO[None])
+        if terminated[0]:
+            break
+    assert infos["_touchdown_time"][0] and infos["touchdown_time"][0] == info["touchdown_time"]
 
 
 def test_the_two_starts_touch_down_at_different_speeds():

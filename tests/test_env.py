@@ -4,13 +4,14 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from scipy.integrate import solve_ivp
+from scipy.integrate import quad, solve_ivp
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import towcable_env  # noqa: F401  (registers the ids)
 from towcable_env.env import CableRendezvousEnv
 from towcable_env.gusts import GustSchedule
 from towcable_env.model import (
+    AIRCRAFT_LAG,
     ACCELERATION_SCALE, CONTROL_BOUNDS, INITIAL_STATE, TIME_SCALE, state_derivative, tip_position, tip_velocity,
 )
 from towcable_env.observation import observation_from_state, state_from_observation
@@ -145,16 +146,23 @@ def test_info_and_cost_J():
     assert "miss_distance" not in info and info["termination_reason"] == ""
 
 
-def test_paper_gusts_push_the_aircraft_and_show_in_info():
-    env = gym.make("CableRendezvous-v0", gusts="paper")
+@pytest.mark.parametrize("aircraft_lag", [(0.0, 0.0), AIRCRAFT_LAG])
+def test_paper_gusts_push_the_aircraft_and_show_in_info(aircraft_lag):
+    env = gym.make("CableRendezvous-v0", gusts="paper", aircraft_lag=aircraft_lag)
     env.reset(seed=0)
     for _ in range(62):
         *_, info = env.step(ZERO)
     state = env.unwrapped.state
     wind = GustSchedule.paper().wind(6.2)
     np.testing.assert_allclose(info["wind"], wind)
-    # The aircraft holds its air speed: ground speed = 65 m/s + wind.
-    np.testing.assert_allclose(state[5:7], [65 + wind[0], wind[1]], atol=1e-9)
+    # Ground speed = 65 m/s + the aircraft's lagged wind: the wind itself when pushed instantly (the paper's).
+    schedule = GustSchedule.paper(aircraft_lag=aircraft_lag)
+    lagged = [quad(lambda t: schedule.aircraft_acceleration(t)[j], 2.5, 6.2, epsabs=1e-12)[0] for j in range(2)]
+    np.testing.assert_allclose(state[5:7], [65 + lagged[0], lagged[1]], atol=1e-9)
+    if aircraft_lag == (0.0, 0.0):
+        np.testing.assert_allclose(lagged, wind, atol=1e-9)
+    else:  # the 33 s lag along the path barely moves the aircraft; the 1 s one follows the updraft closely
+        assert abs(lagged[0]) < 0.1 * abs(wind[0]) and 0.7 * wind[1] < lagged[1] < wind[1]
 
 
 @pytest.mark.parametrize("control_period, steps", [(0.1, 600), (0.5, 120)])

@@ -123,7 +123,7 @@ def solve(args) -> int:
 
 
 def track(args) -> int:
-    from baselines.experiment import PAPER, fly, nominal_flight, plot_paper_figures
+    from baselines.experiment import PAPER, PAPER_AIRCRAFT_LAG, fly, nominal_flight, plot_paper_figures
     from baselines.lqr import LQRPolicy
     from baselines.policies import OpenLoopPolicy
 
@@ -136,7 +136,8 @@ def track(args) -> int:
     soft = solution.touchdown == "soft"
     limited = soft and _limit(args) < float("inf")  # with the rates free and no limit the task is the rendezvous
     env_id = "CableDelivery-v0" if limited else "CableRendezvous-v0"
-    env_kwargs = {"max_touchdown_speed": _limit(args)} if limited else {}
+    # The paper's instant push, so that its reproduction stays the paper's (docs/model.md).
+    env_kwargs = {"aircraft_lag": PAPER_AIRCRAFT_LAG, **({"max_touchdown_speed": _limit(args)} if limited else {})}
     # The paper's tracker by default; a delivery's needs the terminal tip terms (it fails without them).
     from baselines.delivery import TUNED_TIP_WEIGHTS
 
@@ -397,6 +398,10 @@ def build_parser() -> argparse.ArgumentParser:
                                    help="physics randomization off, on or both (default: both)")
     robustness_parser.add_argument("--processes", type=positive_int, default=None,
                                    help="worker processes (default: the CPU count)")
+    robustness_parser.add_argument("--reference", default=None, metavar="LABEL",
+                                   help="pair every policy with this one (a label or a unique part of one) per cell: "
+                                        "exact McNemar p and paired differences of miss and J (default: NMPC; "
+                                        "with --no-nmpc the first policy, the open loop)")
     robustness_parser.add_argument("--no-nmpc", action="store_true", help="leave NMPC out (about 2 s an episode)")
     robustness_parser.add_argument("--no-shipped", action="store_true", help="leave out agents/trained/ppo.zip, sac.zip")
     robustness_parser.add_argument("--model", nargs="*", default=[], help="more SB3 model files (.zip)")
