@@ -24,12 +24,13 @@ still touching the target.
 from __future__ import annotations
 
 import concurrent.futures
+import functools
 import multiprocessing
 import os
 
 from tqdm.auto import tqdm
 
-from baselines.optimum_cache import best_of_starts, cached_solution, nominal_optimum, solution_key, store_solution
+from baselines.optimum_cache import kept_optimum, nominal_key, nominal_optimum
 from baselines.pseudospectral import RendezvousSolution, SolverError, worker_initializer
 from towcable_env.scenario import Scenario
 from towcable_env.validation import integer
@@ -68,26 +69,20 @@ def clairvoyant_optimum(scenario: Scenario, *, node_count: int = DEFAULT_NODE_CO
     """
     scenario = _check_scenario(scenario)
     node_count = integer(node_count, "node_count", minimum=3)
-    key = solution_key("clairvoyant", initial_state=scenario.initial_state, target=scenario.target,
-                       gusts=scenario.gusts, params=scenario.params, node_count=int(node_count),
-                       safety_margin=float(safety_margin), nominal="best of three", starts="best of three")
-    if cache:
-        solution = cached_solution(key)
-        if solution is not None:
-            return solution
-    nominal = nominal_optimum(scenario.initial_state, scenario.target, scenario.params, safety_margin=safety_margin)
+    # The starts name their calm-air optima by key (kept_optimum solves those on a miss only).
+    nominal = nominal_key(scenario.initial_state, scenario.target, scenario.params, safety_margin=safety_margin)
+    default = nominal_key(params=scenario.params, safety_margin=safety_margin)
     starts = [dict(guess=nominal, node_counts=(int(node_count),))]
     if node_count > CONTINUATION_NODE_COUNTS[-1]:
         starts.append(dict(guess=nominal, node_counts=CONTINUATION_NODE_COUNTS + (int(node_count),)))
-    default = nominal_optimum(params=scenario.params, safety_margin=safety_margin)
-    if default is not nominal:
+    if default != nominal:
         starts.append(dict(guess=default, node_counts=(int(node_count),)))
-    solution = best_of_starts(starts, initial_state=scenario.initial_state, target=scenario.target,
-                              params=scenario.params, wind=scenario.gusts, progress=False,
-                              safety_margin=float(safety_margin))
-    if cache:
-        store_solution(key, solution)
-    return solution
+    guesses = {nominal: functools.partial(nominal_optimum, scenario.initial_state, scenario.target, scenario.params,
+                                          safety_margin=safety_margin),
+               default: functools.partial(nominal_optimum, params=scenario.params, safety_margin=safety_margin)}
+    return kept_optimum("clairvoyant", starts, guesses=guesses, cache=cache, initial_state=scenario.initial_state,
+                        target=scenario.target, params=scenario.params, wind=scenario.gusts, progress=False,
+                        safety_margin=float(safety_margin))
 
 
 def _cost_of(scenario: Scenario, node_count: int, safety_margin: float) -> dict:

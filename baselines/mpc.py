@@ -68,7 +68,8 @@ class NMPCPolicy(EpisodicPolicy):
     (:func:`~baselines.pseudospectral.solve_rendezvous`'s arguments). ``nominal``: a solved
     optimum to take as the first plan of every episode that starts from its initial state
     and target (else :func:`~baselines.optimum_cache.nominal_optimum` solves one), e.g. the
-    shipped 5 m/s optimum, whose solve takes minutes.
+    shipped 5 m/s optimum, whose solve takes minutes; it must be an optimum of the plans' own
+    problem (touchdown, speed bound, constraints, parameters), else ``ValueError``.
     """
 
     def __init__(self, node_count: int = 30, *, resolve_period: float = 1.0, deadline: float | None = None,
@@ -89,6 +90,15 @@ class NMPCPolicy(EpisodicPolicy):
                 raise ValueError(f"nominal must be a RendezvousSolution from 0 s, got {nominal!r}")
             if nominal.touchdown != touchdown:
                 raise ValueError(f"nominal is a {nominal.touchdown!r} optimum, this NMPC's touchdown is {touchdown!r}")
+            # A solution keeps the bound it met: the limit less the speed margin, as this NMPC's plans do.
+            if nominal.max_touchdown_speed != self.problem.speed_bound:
+                raise ValueError(f"nominal was solved to a touchdown speed bound of {nominal.max_touchdown_speed!r} "
+                                 f"m/s, this NMPC's plans to {self.problem.speed_bound!r} m/s (max_touchdown_speed="
+                                 f"{max_touchdown_speed!r} less the speed margin)")
+            for name, theirs, ours in (("constraints", nominal.constraints, self.problem.constraints),
+                                       ("params", nominal.params, self.problem.params)):
+                if theirs != ours:
+                    raise ValueError(f"nominal's {name} are {theirs!r}, this NMPC's are {ours!r}")
         self.nominal = nominal
         super().__init__(control_period)
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 import collections
 import concurrent.futures
 import dataclasses
+import functools
 import math
 import multiprocessing
 import os
@@ -29,7 +30,9 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+import casadi
 import numpy as np
+import threadpoolctl
 from scipy.integrate import solve_ivp
 from tqdm.auto import tqdm
 
@@ -55,7 +58,7 @@ from towcable_env.gusts import GustSchedule
 from towcable_env.validation import integer, real_number
 
 __all__ = ["SolverError", "RendezvousSolution", "RendezvousProblem", "solve_rendezvous", "CONSTRAINT_SETS",
-           "nondimensional_dynamics"]
+           "nondimensional_dynamics", "solver_settings", "worker_initializer"]
 
 # Re-exported for the users of this module's names (the transcription defines them).
 _ = (CABLE_LENGTH_RANGE, MIN_ALTITUDE, MIN_CABLE_LENGTH_PAPER, PULL_OUT_ACCELERATION, SPEED_RANGE)
@@ -83,6 +86,8 @@ DEFAULT_SPEED_MARGIN = 0.5
 DEFAULT_MAX_TOUCHDOWN_SPEED = DELIVERY_SPEED_LIMIT
 
 SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+# The thread-count variables a worker process sets (worker_initializer).
+THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 # IPOPT, every stage: quiet, MUMPS with approximate minimum degree ordering
 # (measured 2.7x faster per factorization than MUMPS' automatic choice on the
@@ -112,6 +117,18 @@ WARM_IPOPT_OPTIONS = {
 # time guesses 25..45 s it solved every start where the monotone update ran out of
 # iterations (it is not the default: from some guesses it ends in worse optima).
 FIRST_STAGE_FALLBACK = {"mu_strategy": "adaptive"}
+
+
+def solver_settings() -> dict:
+    """This module's settings that shape every solve beyond its arguments (IPOPT's options per stage,
+    the mesh rules, the default speed limit), as they are now: what a kept optimum's key must hold
+    (:func:`baselines.optimum_cache.solve_key`)."""
+    return {"base_ipopt_options": BASE_IPOPT_OPTIONS, "warm_ipopt_options": WARM_IPOPT_OPTIONS,
+            "first_stage_fallback": FIRST_STAGE_FALLBACK, "success_statuses": SUCCESS_STATUSES,
+            "min_segment_nodes": MIN_SEGMENT_NODES, "max_resplits": MAX_RESPLITS,
+            "default_max_touchdown_speed": DEFAULT_MAX_TOUCHDOWN_SPEED,
+            "free_fractions": {touchdown: free_fractions(touchdown) for touchdown in TOUCHDOWNS}}
+
 
 class SolverError(RuntimeError):
     """IPOPT did not solve a stage (or no start solved the problem).
@@ -178,7 +195,7 @@ def _zero_control_guess(times, initial_time, initial_state, params, wind):
     def rhs(t, state):
         if wind is None:
             return model.state_derivative(state, np.zeros(3), params=params)
-        return model.state_derivative(state, np.zeros(3), wind.wind(t), wind.wind_rate(t), params=params)
+        return model.state_derivative(state, np.zeros(3), wind.wind(t), wind.aircraft_acceleration(t), params=params)
 
     # In a wind, steps short enough not to jump a gust.
     distinct, where = np.unique(times, return_inverse=True)  # segment edges appear twice
@@ -346,10 +363,32 @@ def _run_start(problem: _Problem, final_time_guess: float, on_stage=None) -> dic
     return {"record": record, "solution": solution}
 
 
+class _CasadiOpenBLASController(threadpoolctl.OpenBLASController):
+    """CasADi's own OpenBLAS (IPOPT's MUMPS calls it), which threadpoolctl does not know by its file name."""
+
+    filename_prefixes = ("libcasadi-tp-openblas",)
+
+
+@functools.cache
+def _register_casadi_blas() -> None:
+    threadpoolctl.register(_CasadiOpenBLASController)  # once: a second registration would list it twice
+
+
 def worker_initializer() -> None:
-    """A solver worker process's start: one BLAS thread, so that each worker takes one core (read when
-    IPOPT's MUMPS and its OpenBLAS load, at the first solver built in the process)."""
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    """A solver worker process's start: one thread in every BLAS and OpenMP runtime, so that each worker
+    takes one core.
+
+    NumPy's and SciPy's OpenBLAS were loaded (and read their variables) when this module was
+    imported, so setting ``OPENBLAS_NUM_THREADS`` now would limit neither: threadpoolctl sets
+    the running libraries' pools. IPOPT's plugin, with CasADi's OpenBLAS, is loaded first, so
+    that it is among them. The variables are set too, for libraries loaded later and for the
+    worker's own children.
+    """
+    for name in THREAD_VARIABLES:
+        os.environ[name] = "1"
+    casadi.load_nlpsol("ipopt")
+    _register_casadi_blas()
+    threadpoolctl.threadpool_limits(1)
 
 
 # ---------------------------------------------------------------------------

@@ -18,7 +18,7 @@ from scipy.integrate import solve_ivp
 
 from baselines import lgl
 from towcable_env import model
-from towcable_env.gusts import Gust, GustSchedule, wind_and_rate
+from towcable_env.gusts import Gust, GustSchedule
 from towcable_env.validation import real_number
 
 __all__ = ["RendezvousSolution"]
@@ -27,15 +27,18 @@ __all__ = ["RendezvousSolution"]
 def _gusts_to_json(wind: GustSchedule | None) -> str:
     if wind is None:
         return "null"
-    return json.dumps([dataclasses.asdict(gust) for gust in wind.gusts])
+    return json.dumps({"gusts": [dataclasses.asdict(gust) for gust in wind.gusts],
+                       "aircraft_lag": list(wind.aircraft_lag)})
 
 
 def _gusts_from_json(text: str) -> GustSchedule | None:
-    rows = json.loads(text)
-    if rows is None:
+    """The wind :func:`_gusts_to_json` wrote (older files: a list of gusts, felt instantly)."""
+    value = json.loads(text)
+    if value is None:
         return None
+    rows, lag = (value, (0.0, 0.0)) if isinstance(value, list) else (value["gusts"], tuple(value["aircraft_lag"]))
     return GustSchedule(tuple(Gust(tuple(row["amplitude"]), row["onset"], row["duration"], row["shape"])
-                              for row in rows))
+                              for row in rows), lag)
 
 
 @dataclasses.dataclass(eq=False)
@@ -81,7 +84,7 @@ class RendezvousSolution:
     segment_starts: np.ndarray = dataclasses.field(default_factory=lambda: np.array([0]), repr=False)
     wind: GustSchedule | None = dataclasses.field(default=None, repr=False)
     touchdown: str = "fly-through"
-    max_touchdown_speed: float | None = None  # the speed bound the optimizer met at t_f (m/s), soft only
+    max_touchdown_speed: float | None = None  # the speed bound met at t_f (m/s; inf: none), soft only; None: fly-through
 
     _ARRAYS = ("nodes", "times", "states", "controls", "target", "initial_state")
     _FLOATS = ("final_time", "cost", "cost_time", "cost_effort")
@@ -152,7 +155,8 @@ class RendezvousSolution:
                 if wind is None:
                     return model.state_derivative(x, control, params=params)
                 middle = min(max(t, start), end) if start < t < end else 0.5 * (start + end)
-                return model.state_derivative(x, control, wind.wind(t), _wind_rate(wind, t, middle), params=params)
+                return model.state_derivative(x, control, wind.wind(t), wind.aircraft_acceleration(t, middle),
+                                              params=params)
 
             result = solve_ivp(rhs, (start, end), state, method="DOP853", t_eval=np.clip(self.times[columns], start, end),
                                rtol=rtol, atol=rtol * model.STATE_SCALE, dense_output=True)
@@ -187,6 +191,7 @@ class RendezvousSolution:
             segment_starts=self.segment_starts,
             wind=np.array(_gusts_to_json(self.wind)),
             touchdown=np.array(self.touchdown),
+            # NaN: no bound (None, the fly-through); inf stays inf (the soft ending with the speed free).
             max_touchdown_speed=np.array(np.nan if self.max_touchdown_speed is None else self.max_touchdown_speed),
         )
 
@@ -220,6 +225,10 @@ class RendezvousSolution:
             if segment_starts.ndim != 1 or segment_starts[0] != 0 or np.any(np.diff(segment_starts) < 2) \
                     or segment_starts[-1] > n - 2:
                 raise ValueError(f"segment_starts must index each segment's first node, got {segment_starts}")
+            # NaN (and files from before the soft ending: no entry) is None; inf is kept.
+            speed_bound = float(contents["max_touchdown_speed"]) if "max_touchdown_speed" in contents else math.nan
+            if not (math.isnan(speed_bound) or speed_bound > 0.0):
+                raise ValueError(f"max_touchdown_speed must be NaN (no bound) or above 0 m/s, got {speed_bound!r}")
             return cls(
                 **{name: contents[name] for name in cls._ARRAYS}, **floats,
                 constraints=str(contents["constraints"]),
@@ -230,15 +239,7 @@ class RendezvousSolution:
                 segment_starts=segment_starts,
                 wind=_gusts_from_json(str(contents["wind"])) if "wind" in contents else None,
                 touchdown=str(contents["touchdown"]) if "touchdown" in contents else "fly-through",
-                max_touchdown_speed=(float(contents["max_touchdown_speed"])
-                                     if "max_touchdown_speed" in contents
-                                     and np.isfinite(contents["max_touchdown_speed"]) else None),
+                max_touchdown_speed=None if math.isnan(speed_bound) else speed_bound,
             )
         except (TypeError, ValueError, KeyError, IndexError) as error:
             raise ValueError(f"{path} is not a valid rendezvous solution: {error}") from None
-
-
-def _wind_rate(wind: GustSchedule, t: float, active_time: float) -> np.ndarray:
-    """The wind's rate at ``t``, the gusts counted as at ``active_time`` (the side of an edge a step lies on)."""
-    rows, codes = wind.arrays
-    return np.array(wind_and_rate(float(t), rows, codes, float(active_time))[2:])

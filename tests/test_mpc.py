@@ -1,10 +1,16 @@
 """Shrinking-horizon NMPC (``baselines/mpc.py``) and the per-episode policy protocol (``baselines/episodic.py``)."""
+import dataclasses
+import math
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import towcable_env  # noqa: F401
 from baselines.mpc import NMPCPolicy
+from baselines.solution import RendezvousSolution
+from towcable_env import model
 from towcable_env.vector_env import CableRendezvousVectorEnv
 
 
@@ -82,3 +88,30 @@ def test_predict_rejects_mismatched_state():
     policy = NMPCPolicy()
     with pytest.raises(ValueError, match="one controller id per observation"):
         policy.predict(np.zeros((2, 17), dtype=np.float32), state=np.array([0]))
+
+
+SHIPPED_SOFT_OPTIMUM = Path(__file__).resolve().parents[1] / "agents" / "trained" / "solution_soft5.npz"
+
+
+@pytest.fixture(scope="module")
+def soft_nominal():
+    return RendezvousSolution.load(SHIPPED_SOFT_OPTIMUM)
+
+
+def test_nmpc_takes_a_nominal_of_its_own_problem(soft_nominal):
+    policy = NMPCPolicy(touchdown="soft", max_touchdown_speed=5.0, nominal=soft_nominal)
+    assert policy.nominal is soft_nominal
+
+
+@pytest.mark.parametrize("arguments, nominal_changes, message", [
+    ({"max_touchdown_speed": 10.0}, {}, r"speed bound of 4\.5 m/s, this NMPC's plans to 9\.5 m/s"),
+    ({"max_touchdown_speed": math.inf}, {}, r"speed bound of 4\.5 m/s, this NMPC's plans to inf m/s"),
+    ({"max_touchdown_speed": 5.0}, {"max_touchdown_speed": math.inf}, r"speed bound of inf m/s"),
+    ({"max_touchdown_speed": 5.0}, {"constraints": "paper"}, "nominal's constraints are 'paper'"),
+    ({"max_touchdown_speed": 5.0}, {"params": dataclasses.replace(model.DEFAULT_PARAMS, lower_link_length=450.0)},
+     "nominal's params are .*lower_link_length=450"),
+])
+def test_nmpc_refuses_a_nominal_of_another_problem(soft_nominal, arguments, nominal_changes, message):
+    nominal = dataclasses.replace(soft_nominal, **nominal_changes)
+    with pytest.raises(ValueError, match=message):
+        NMPCPolicy(touchdown="soft", nominal=nominal, **arguments)

@@ -3,6 +3,8 @@
 Coarse meshes keep this fast; the full N = 30 -> 90 multi-start is in
 ``benchmarks/bench_pseudospectral.py``.
 """
+import dataclasses
+
 import casadi
 import numpy as np
 import pytest
@@ -184,3 +186,43 @@ def test_invalid_arguments_raise_value_error(arguments, message):
 def test_unknown_argument_is_rejected():
     with pytest.raises(TypeError):
         solve_rendezvous(node_count=(20,))
+
+
+@pytest.mark.parametrize("touchdown, bound", [("fly-through", None), ("soft", 4.5), ("soft", float("inf"))])
+def test_touchdown_speed_bound_round_trips(tmp_path, coarse, touchdown, bound):
+    """None (no bound: the fly-through) and inf (a soft ending with the speed free) stay apart."""
+    path = tmp_path / "optimum.npz"
+    dataclasses.replace(coarse, touchdown=touchdown, max_touchdown_speed=bound).save(path)
+    assert RendezvousSolution.load(path).max_touchdown_speed == bound
+
+
+def test_a_file_from_before_the_speed_bound_loads_without_one(tmp_path, coarse):
+    path = tmp_path / "optimum.npz"
+    coarse.save(path)
+    with np.load(path, allow_pickle=False) as data:
+        contents = {name: data[name] for name in data.files if name not in ("touchdown", "max_touchdown_speed")}
+    np.savez(path, **contents)
+    loaded = RendezvousSolution.load(path)
+    assert loaded.touchdown == "fly-through" and loaded.max_touchdown_speed is None
+
+
+def test_worker_processes_run_every_thread_pool_on_one_thread(monkeypatch):
+    """Started with two threads asked for, as a user's environment might: the initializer limits every
+    library already loaded (NumPy's, SciPy's and CasADi's OpenBLAS) and sets the variables for later ones."""
+    import concurrent.futures
+    import multiprocessing
+    import os
+
+    import threadpoolctl
+
+    from baselines.pseudospectral import THREAD_VARIABLES, worker_initializer
+
+    for name in THREAD_VARIABLES:
+        monkeypatch.setenv(name, "2")
+    with concurrent.futures.ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
+                                                initializer=worker_initializer) as pool:
+        pools = pool.submit(threadpoolctl.threadpool_info).result()
+        variables = [pool.submit(os.getenv, name).result() for name in THREAD_VARIABLES]
+    assert any("casadi" in entry["filepath"] for entry in pools), pools
+    assert [entry["num_threads"] for entry in pools] == [1] * len(pools), pools
+    assert variables == ["1"] * len(THREAD_VARIABLES)
