@@ -14,12 +14,12 @@ import importlib
 
 import gymnasium as gym
 
-import towcable_env  # noqa: F401  (registers the ids)
+from towcable_env import ENV_ID as DEFAULT_ENV_ID  # importing towcable_env registers the ids
 
 __all__ = ["DEFAULT_ENV_ID", "ENV_IDS", "check_env_id", "env_spec_kwargs", "make_vector_env", "vector_env_class"]
 
-#: The rendezvous (the paper's task): the default where a file or a model names none.
-DEFAULT_ENV_ID = "CableRendezvous-v0"
+# DEFAULT_ENV_ID: towcable_env.ENV_ID, the rendezvous (the paper's task): the default where a file or a model
+# names none.
 #: The ids ``towcable train`` supports: every id registered by ``towcable_env``, in registration order.
 ENV_IDS = tuple(env_id for env_id, spec in gym.registry.items()
                 if isinstance(spec.entry_point, str) and spec.entry_point.startswith("towcable_env."))

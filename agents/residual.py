@@ -142,13 +142,17 @@ class ResidualAgentPolicy:
     ``obs_normalizer``: a function raw -> normalized observations (the saved VecNormalize
     statistics) or None; ``base_policy`` None means a plain (non-residual) agent.
     ``safety_margin`` and ``terminal_tip_weight`` record the base tracker's settings
-    (None for a plain agent); ``metadata``: the model file's ``towcable.json`` (or None).
-    :func:`agents.loading.load_agent` builds it from a model file.
+    (None for a plain agent); ``metadata``: the model file's ``towcable.json`` (or None);
+    ``env_id`` and ``env_kwargs``: the env it was trained in, which the episode runner flies
+    it in (:func:`agents.episodes.episode_env`; None: the env asked for); ``model_sha256``:
+    the model file's hash (None: not from a file). :func:`agents.loading.load_agent` builds it
+    from a model file.
     """
 
     def __init__(self, model, base_policy=None, scale: float = 0.2, obs_normalizer=None, label: str = "agent",
                  safety_margin: float | None = None, terminal_tip_weight: float | None = None,
-                 metadata: dict | None = None):
+                 metadata: dict | None = None, env_id: str | None = None, env_kwargs: dict | None = None,
+                 model_sha256: str | None = None):
         self.model = model
         self.base_policy = base_policy
         self.scale = float(scale)
@@ -157,6 +161,9 @@ class ResidualAgentPolicy:
         self.safety_margin = safety_margin
         self.terminal_tip_weight = terminal_tip_weight
         self.metadata = metadata
+        self.env_id = env_id
+        self.env_kwargs = dict(env_kwargs or {})
+        self.model_sha256 = model_sha256
 
     @property
     def residual(self) -> bool:

@@ -19,9 +19,10 @@ from __future__ import annotations
 
 from ray.rllib.callbacks.callbacks import RLlibCallback
 
+from towcable_env import ENV_ID  # importing it registers the ids in the driver too
+
 __all__ = ["ENV_ID", "make_env", "register", "TowcableMetrics", "METRICS"]
 
-ENV_ID = "CableRendezvous-v0"
 #: The ``info`` keys reported per episode, under ``towcable/``.
 METRICS = ("is_success", "cost_J", "miss_distance")
 

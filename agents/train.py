@@ -90,17 +90,18 @@ def agent_env_id(policy) -> str:
 def evaluate_agent(policy, episodes: int = 100, seed: int = TEST_SEED, env_kwargs: dict | None = None,
                    env_id: str | None = None) -> dict:
     """Success rate, miss and touchdown time of ``policy`` on ``episodes`` random-gust episodes (seeds seed+i)
-    of ``env_id`` (default: the one the agent's metadata names, :func:`agent_env_id`).
+    of ``env_id`` (default: the one the agent's metadata names, :func:`agent_env_id`), with the agent's own
+    env keyword arguments and ``env_kwargs`` over them (:func:`agents.episodes.run_episodes`).
 
     Where any episode touched down, also the tip's ground speed at touchdown (m/s, over the
     touchdowns): ``touchdown_speed_mean``, ``touchdown_speed_median``, ``touchdown_speed_p95``.
     """
-    from agents.compare import run_episodes
+    from agents.episodes import run_episodes
 
     env_id = agent_env_id(policy) if env_id is None else env_id
     result = run_episodes(policy, seeds=list(range(seed, seed + episodes)), options=None, env_kwargs=env_kwargs,
                           env_id=env_id)
-    figures = {"env_id": env_id, **{k: v for k, v in result.summary().items() if k != "policy"}}
+    figures = {"env_id": result.env_id, **{k: v for k, v in result.summary().items() if k != "policy"}}
     speeds = result.touchdown_speed[np.isfinite(result.touchdown_speed)] if result.touchdown_speed is not None \
         else np.array([])
     if speeds.size:
@@ -196,7 +197,7 @@ def train(algo: str, seed: int = 0, n_timesteps: int | None = None, hyperparams_
     algo_kwargs = algorithm_kwargs(config)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     torch.set_num_threads(1)
-    run_dir = Path(log_dir) / f"{algo}_seed{seed}"
+    run_dir = run_directory(log_dir, algo, seed)
     with _run_directory(run_dir):
         return _run(config, cls, algo_kwargs, seed, run_dir, progress_bar=progress_bar,
                     final_eval_episodes=final_eval_episodes, tensorboard=tensorboard, verbose=verbose,
@@ -270,8 +271,55 @@ def _run(config: TrainConfig, cls, algo_kwargs: dict, seed: int, run_dir: Path, 
     return record
 
 
+def run_directory(log_dir, algo: str, seed: int) -> Path:
+    """Where a run of ``algo`` with ``seed`` writes: ``<log_dir>/<algo>_seed<seed>``."""
+    return Path(log_dir) / f"{str(algo).lower()}_seed{seed}"
+
+
+def run_summary(record: dict, run_dir) -> "rich.console.Group":  # noqa: F821
+    """A run's record as two short tables (the run; each final evaluation's success with its 95 % Wilson
+    interval), for the terminal; ``run.json`` keeps the whole record."""
+    from rich.console import Group
+    from rich.table import Table
+    from rich.text import Text
+
+    def row(table, *cells):
+        table.add_row(*(Text(str(cell)) for cell in cells))  # plain text: a path or a dict is no markup
+
+    run_dir = Path(run_dir)
+    kind = (f"residual on the LQR tracker (scale {record['residual_scale']:g})" if record.get("residual")
+            else "plain policy")
+    done = record.get("timesteps_done", record["n_timesteps"])
+    run = Table(title=f"towcable train: {record['algo'].upper()} on {record['env_id']}", show_header=False)
+    run.add_column(style="bold")
+    run.add_column()
+    row(run, "run directory", str(run_dir))
+    row(run, "environment", f"{record['env_id']} {record['env_kwargs'] or ''}".rstrip())
+    row(run, "algorithm", f"{record['algo'].upper()}, {kind}, {record['n_envs']} envs")
+    row(run, "seed", f"{record['seed']} (training evaluations on seeds {record['eval_seed']}..)")
+    row(run, "env steps", f"{done:,} of {record['n_timesteps']:,}"
+        + (f" in {record['wall_time_s'] / 60:.1f} min" if "wall_time_s" in record else ""))
+    for name in ("model.zip", "best_model.zip", "pretrained_model.zip"):
+        if (run_dir / name).exists():
+            row(run, f"saved {name.removesuffix('.zip').replace('_', ' ')}", str(run_dir / name))
+    row(run, "run record", str(run_dir / "run.json"))
+    evaluations = [(key.removeprefix("final_eval_"), figures) for key, figures in record.items()
+                   if key.startswith("final_eval_") and isinstance(figures, dict)]
+    if not evaluations:
+        return Group(run, "no final evaluation (--final-eval-episodes 0)")
+    table = Table(title=f"final evaluation in {record['env_id']}")
+    for column in ("model", "test seeds", "success", "95 % interval", "median miss (m)"):
+        table.add_column(column, justify="left" if column == "model" else "right")
+    for name, figures in evaluations:
+        row(table, f"{name}.zip", f"{TEST_SEED}..{TEST_SEED + figures['episodes'] - 1}",
+            f"{figures['success_rate']:.1%}", f"[{figures['success_ci_low']:.1%}, {figures['success_ci_high']:.1%}]",
+            f"{figures['miss_median_m']:.2f}")
+    return Group(run, table)
+
+
 def main(args) -> int:
-    """``towcable train``: a hyperparameter error is one line on stderr and exit status 2."""
+    """``towcable train``: a hyperparameter error is one line on stderr and exit status 2; the run ends with a
+    short summary (:func:`run_summary`)."""
     if args.hyperparams is not None and not Path(args.hyperparams).is_file():
         print(f"towcable train: error: hyperparameter file not found: {args.hyperparams}", file=sys.stderr)
         return 2
@@ -283,5 +331,7 @@ def main(args) -> int:
     except ConfigError as error:
         print(f"towcable train: error: {error}", file=sys.stderr)
         return 2
-    print(json.dumps({k: v for k, v in record.items() if k != "hyperparams"}, indent=2, default=str))
+    from rich.console import Console
+
+    Console().print(run_summary(record, run_directory(args.log_dir, args.algo, args.seed)))
     return 0

@@ -18,48 +18,59 @@ A file (``agents/hyperparams/<algo>.yml``; residual variants ``<algo>_residual.y
 
 So ``python -m rl_zoo3.train --algo sac --env CableRendezvous-v0 --gym-packages towcable_env
 -conf agents/hyperparams/sac.yml`` reads it unchanged. The top-level key is the env id (the zoo's
-layout): one of :data:`agents.env_ids.ENV_IDS` (``CableRendezvous-v0``, ``CableDelivery-v0``,
-e.g. ``agents/hyperparams/sac_delivery.yml``), exactly one env block beside ``towcable:``; the
-run trains, evaluates and records in that environment. :func:`load_config` checks it before
-anything is built: every key of the env block must be a zoo key that ``towcable train``
-supports or an argument of the SB3 class's ``__init__`` (names and types read from the
-installed SB3's source, without importing torch, so an error comes within a second); a
-value must have the zoo's meaning (``n_envs`` an integer, ``normalize`` VecNormalize's
-arguments, ...) or the type of the argument's annotation. Every problem is reported in
-one ``ValueError`` (:class:`ConfigError`) naming the file, the key and what is allowed.
+layout): one of :data:`agents.env_ids.ENV_IDS`, the ids ``towcable_env`` registers
+(``CableRendezvous-v0``, ``CableDelivery-v0``, e.g. ``agents/hyperparams/sac_delivery.yml``),
+exactly one env block beside ``towcable:``; the run trains, evaluates and records in that
+environment.
+
+:func:`load_config` checks a file before anything is built, against declared schemas
+(pydantic models, strict: a YAML value is taken as it is, ``"256"`` is no integer):
+
+* the env block against :func:`block_model`: the zoo keys ``towcable train`` supports
+  (:class:`ZooBlock`) and the SB3 class's keyword arguments, their types those of the
+  installed class's signature (``inspect.signature`` at run time, so an argument SB3 adds
+  is accepted and one it drops is reported), with the zoo's readings (a schedule may be
+  ``'lin_<start>'``, ``*_kwargs`` a ``'dict(...)'`` string); ``normalize`` against
+  VecNormalize's signature, ``env_wrapper`` against :class:`Residual`, ``env_kwargs`` by
+  the environment's own check (:meth:`towcable_env.scenario.EnvConfig.from_kwargs`);
+* the ``towcable:`` section against :class:`ProjectSection` (``demonstrations`` by
+  :class:`agents.demonstrations.DemonstrationConfig`).
+
+Every problem is reported in one ``ValueError`` (:class:`ConfigError`) naming the file, the
+key and what is allowed. Reading SB3's signatures imports it (and torch): the first check in
+a process takes a few seconds.
 """
 from __future__ import annotations
 
 import ast
+import collections.abc
 import dataclasses
 import difflib
+import functools
+import inspect
 import math
 import re
+import types
+import typing
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
-from agents.env_ids import DEFAULT_ENV_ID, ENV_IDS
-from agents.sb3_signatures import class_dict_keys, init_parameters, matches
+from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, ValidationInfo,
+                      create_model, field_validator)
 
-#: The default env id (the rendezvous); a file's top-level key may name any of :data:`ENV_IDS`.
-ENV_ID = DEFAULT_ENV_ID
+from agents.env_ids import ENV_IDS, env_spec_kwargs
+from agents.loading import ALGORITHMS, algorithm_class
+from towcable_env import DELIVERY_ENV_ID, ENV_ID
+from towcable_env.scenario import EnvConfig
+
+__all__ = ["ENV_ID", "PROJECT_SECTION", "HYPERPARAMS_DIR", "RESIDUAL_WRAPPER", "RESIDUAL_WRAPPER_KWARGS", "ZOO_KEYS",
+           "PROJECT_KEYS", "ConfigError", "Residual", "ZooBlock", "ProjectSection", "TrainConfig", "block_model",
+           "algorithm_parameters", "policy_aliases", "literal", "validate", "env_id_of", "read_yaml", "default_path",
+           "load_config", "check_policy_kwargs", "algorithm_kwargs", "linear_schedule"]
+
 PROJECT_SECTION = "towcable"
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 RESIDUAL_WRAPPER = "agents.residual.ResidualActionWrapper"
-#: ResidualActionWrapper's YAML arguments (its __init__ less env and base_policy), each a number.
-RESIDUAL_WRAPPER_KWARGS = ("scale", "safety_margin", "terminal_tip_weight")
-
-#: The zoo keys ``towcable train`` supports, with their meaning (as the zoo reads them).
-ZOO_KEYS = {
-    "n_envs": "the number of parallel environments, an integer >= 1 (default 1)",
-    "n_timesteps": "the training budget in env steps, a number >= 1 (required; the zoo takes int())",
-    "policy": "the name of one of the algorithm's policies",
-    "normalize": "true/false, or VecNormalize's arguments as a mapping or a 'dict(...)' string",
-    "env_wrapper": f"{RESIDUAL_WRAPPER} (its name, or {{name: {{{', '.join(RESIDUAL_WRAPPER_KWARGS)}}}}}, "
-                   "or a list of one of these)",
-    "env_kwargs": "a mapping of the environment's keyword arguments (those of the file's env id)",
-    "policy_kwargs": "the policy's arguments as a mapping or a 'dict(...)' string",
-}
 #: Zoo keys that ``towcable train`` does not implement.
 ZOO_ONLY_KEYS = ("frame_stack", "monitor_kwargs", "vec_env_wrapper", "callback", "noise_type", "noise_std",
                  "replay_buffer_class")
@@ -69,63 +80,14 @@ RESERVED_KEYS = ("env", "seed", "verbose", "device", "tensorboard_log", "_init_s
 SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
 #: Keys whose string values the zoo evaluates as Python (we parse them as literals).
 EVALUATED_KEYS = ("policy_kwargs", "replay_buffer_kwargs")
-PROJECT_KEYS = {
-    "eval_freq": ("env steps between evaluations, an integer (<= 0: no evaluation)", 20_000),
-    "n_eval_episodes": ("episodes per evaluation, an integer >= 1", 50),
-    "checkpoint_freq": ("env steps between checkpoints, an integer (<= 0: none)", 100_000),
-    "actor_warmup_steps": ("env steps of RL at the start with the policy (actor) frozen, so that the critic or "
-                           "value function learns first, an integer >= 0", 0),
-    "demonstrations": ("null, or a mapping of agents.demonstrations.DemonstrationConfig's fields: pretrain the "
-                       "policy by behaviour cloning and DAgger from an expert before RL", None),
-}
 REMOVED_KEYS = {"terminal_miss_weight": "removed: the environment's reward grades misses itself"}
-ALGORITHM_SOURCES = {"ppo": ("stable_baselines3.ppo.ppo", "PPO"), "sac": ("stable_baselines3.sac.sac", "SAC")}
-VECNORMALIZE_SOURCE = ("stable_baselines3.common.vec_env.vec_normalize", "VecNormalize")
+#: The schemas' common setting: unknown keys are errors, values are taken as the YAML gives them (no
+#: conversion of strings to numbers); classes in SB3's annotations (torch.device, ...) are checked by isinstance.
+STRICT = ConfigDict(extra="forbid", strict=True, arbitrary_types_allowed=True)
 
 
 class ConfigError(ValueError):
     """An invalid hyperparameter file or training setting (a ``ValueError``)."""
-
-
-@dataclasses.dataclass(frozen=True)
-class Residual:
-    """The residual on the LQR tracker (:class:`agents.residual.ResidualActionWrapper`'s arguments)."""
-
-    scale: float
-    safety_margin: float
-    terminal_tip_weight: float
-
-
-@dataclasses.dataclass(frozen=True)
-class TrainConfig:
-    """A validated hyperparameter file: what ``towcable train`` builds."""
-
-    algo: str
-    path: Path
-    n_timesteps: int
-    n_envs: int
-    policy: str
-    normalize: dict | None  # VecNormalize's arguments; None: no normalization
-    residual: Residual | None  # None: a plain policy
-    env_kwargs: dict
-    policy_kwargs: dict | None
-    algo_kwargs: dict  # the algorithm's own arguments, as in the file
-    eval_freq: int
-    n_eval_episodes: int
-    checkpoint_freq: int
-    actor_warmup_steps: int
-    demonstrations: Any  # agents.demonstrations.DemonstrationConfig, or None: no pretraining
-    zoo_block: dict  # the env block as read (with overrides), for the run record
-    project: dict  # the towcable section as read
-    env_id: str = ENV_ID  # the file's top-level key: the environment trained and evaluated on
-
-    def replace(self, **changes) -> "TrainConfig":
-        return dataclasses.replace(self, **changes)
-
-
-def policy_aliases(algo: str) -> tuple[str, ...]:
-    """The names of the algorithm's policies ("MlpPolicy", ...), from SB3's source."""
-    return class_dict_keys(*ALGORITHM_SOURCES[algo], "policy_aliases")
 
 
 def _type_name(value) -> str:
@@ -159,175 +121,329 @@ def literal(text):
     return convert(tree)
 
 
-# -- validation ----------------------------------------------------------------------------------------------------
-def _positive_int(value) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and value >= 1
-
-
-def _check_normalize(value, problems) -> dict | None:
-    if isinstance(value, bool) or value is None:
-        return {} if value else None
+# -- the schemas ---------------------------------------------------------------------------------------------------
+def _read_literal(value):
+    """A ``'dict(...)'`` / literal string read as the zoo evaluates it (:func:`literal`); other values as they are."""
+    if not isinstance(value, str):
+        return value
     try:
-        kwargs = literal(value) if isinstance(value, str) else value
+        return literal(value)
     except (ValueError, SyntaxError) as error:
-        problems.append(f"normalize: cannot read {value!r} ({error}); allowed: {ZOO_KEYS['normalize']}")
-        return None
-    if not isinstance(kwargs, dict):
-        problems.append(f"normalize: got {value!r} ({_type_name(value)}); allowed: {ZOO_KEYS['normalize']}")
-        return None
-    parameters = {k: p for k, p in init_parameters(*VECNORMALIZE_SOURCE).items() if k != "venv"}
-    for key, item in kwargs.items():
-        if key not in parameters:
-            problems.append(f"normalize: unknown VecNormalize argument {key!r}; allowed: {sorted(parameters)}")
-        elif not matches(item, parameters[key].annotation):
-            problems.append(f"normalize: {key}={item!r} ({_type_name(item)}) does not fit "
-                            f"VecNormalize's {parameters[key].describe()}")
-    return dict(kwargs)
+        raise ValueError(f"cannot read {value!r} ({error}); allowed: a 'dict(...)' string or a mapping") from None
 
 
-def _check_env_wrapper(value, problems) -> Residual | None:
-    if value is None:
-        return None
-    entries = value if isinstance(value, list) else [value]
-    allowed = ZOO_KEYS["env_wrapper"]
-    if len(entries) != 1:
-        problems.append(f"env_wrapper: towcable train supports one wrapper, got {len(entries)}; allowed: {allowed}")
-        return None
-    entry = entries[0]
-    if isinstance(entry, dict) and len(entry) == 1:
-        name, kwargs = next(iter(entry.items()))
-    else:
-        name, kwargs = entry, {}
-    if name != RESIDUAL_WRAPPER:
-        problems.append(f"env_wrapper: unsupported wrapper {name!r}; allowed: {allowed}")
-        return None
-    kwargs = kwargs if kwargs is not None else {}
-    if not isinstance(kwargs, dict):
-        problems.append(f"env_wrapper: {name}'s arguments must be a mapping, got {kwargs!r}")
-        return None
-    values = {}
-    for key, item in kwargs.items():
-        if key not in RESIDUAL_WRAPPER_KWARGS:
-            problems.append(f"env_wrapper: unknown {name} argument {key!r}; allowed: {list(RESIDUAL_WRAPPER_KWARGS)}")
-            continue
-        positive = key == "scale"
-        if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item) or (
-                item <= 0 if positive else item < 0):
-            problems.append(f"env_wrapper: {name} {key}={item!r} must be a finite number "
-                            f"{'> 0' if positive else '>= 0'}")
-            continue
-        values[key] = float(item)
-    if "safety_margin" not in values:
-        from agents.residual import DEFAULT_MARGIN  # the wrapper's default
-
-        values["safety_margin"] = float(DEFAULT_MARGIN)
-    return Residual(values.get("scale", 0.2), values["safety_margin"], values.get("terminal_tip_weight", 0.0))
+def _list_as_tuple(value):
+    """A YAML list as the tuple SB3 gets (:func:`algorithm_kwargs`), e.g. ``train_freq: [1, episode]``."""
+    return tuple(value) if isinstance(value, list) else value
 
 
-def _check_env_kwargs(value, problems, env_id: str = ENV_ID) -> dict:
-    if value is None:
-        return {}
-    if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
-        problems.append(f"env_kwargs: got {value!r} ({_type_name(value)}); allowed: {ZOO_KEYS['env_kwargs']}")
-        return {}
-    if value:
-        try:  # the environment's own check of its keyword arguments, where it offers one
-            from towcable_env.scenario import EnvConfig
+def _check_schedule(text: str) -> str:
+    match = re.fullmatch(r"lin_(.+)", text)
+    try:
+        ok = match is not None and math.isfinite(float(match.group(1)))
+    except ValueError:
+        ok = False
+    if not ok:
+        raise ValueError(f"{text!r} is not a schedule; allowed: a number or 'lin_<start>' (the zoo's linear "
+                         "schedule), e.g. 'lin_3e-4'")
+    return text
 
-            check = getattr(EnvConfig, "from_kwargs", None)
-        except ImportError:
-            check = None
-        if check is not None:
+
+#: The zoo's linear schedule in a YAML: 'lin_<start>'.
+ZooSchedule = Annotated[str, AfterValidator(_check_schedule)]
+
+
+def _yaml_annotation(name: str, annotation):
+    """The type a YAML value of SB3 argument ``name`` must have: SB3's annotation, read as the zoo reads the file
+    (a schedule, i.e. a callable, may be 'lin_<start>'; an evaluated key a 'dict(...)' string; lists as tuples)."""
+    if name in SCHEDULE_KEYS:
+        union = typing.get_origin(annotation) in (typing.Union, types.UnionType)
+        members = typing.get_args(annotation) if union else (annotation,)
+        return typing.Union[tuple(ZooSchedule if typing.get_origin(member) is collections.abc.Callable else member
+                                  for member in members)]
+    if name in EVALUATED_KEYS:
+        return Annotated[annotation, BeforeValidator(_read_literal)]
+    return Annotated[annotation, BeforeValidator(_list_as_tuple)]
+
+
+def _signature_fields(parameters, owner: str, annotate=lambda name, annotation: annotation) -> dict:
+    """pydantic fields from signature parameters: each ``(type, Field(default, description="<owner>'s <parameter>"))``."""
+    return {name: (annotate(name, Any if parameter.annotation is parameter.empty else parameter.annotation),
+                   Field(... if parameter.default is parameter.empty else parameter.default,
+                         description=f"{owner}'s {parameter}"))
+            for name, parameter in parameters.items()}
+
+
+def _keyword_parameters(function, skip=()) -> dict[str, inspect.Parameter]:
+    """A function's named parameters less ``self``, ``skip`` and private ones (``_init_setup_model``)."""
+    return {name: parameter for name, parameter in inspect.signature(function).parameters.items()
+            if name != "self" and name not in skip and not name.startswith("_")
+            and parameter.kind not in (parameter.VAR_POSITIONAL, parameter.VAR_KEYWORD)}
+
+
+def _problems(error: ValidationError, values: dict, model: type[BaseModel], prefix: str, unknown) -> list[str]:
+    """``model``'s ValidationError on ``values`` as one problem per key, in the file's order: ``unknown(key)`` for a
+    key it lacks, a validator's own message, or the value against the field's description."""
+    by_key: dict = {}
+    for item in error.errors():
+        by_key.setdefault(item["loc"][0] if item["loc"] else "", []).append(item)
+    order = list(values)
+    problems = []
+    for key in sorted(by_key, key=lambda k: order.index(k) if k in order else len(order)):
+        kinds = [item["type"] for item in by_key[key]]
+        value = values.get(key)
+        if "extra_forbidden" in kinds:
+            text = unknown(key)
+        elif "value_error" in kinds:  # one of our validators: its message says what is allowed
+            text = f"{key}: {by_key[key][kinds.index('value_error')]['ctx']['error']}"
+        elif kinds == ["literal_error"]:
+            text = f"{key}: got {value!r}; allowed: one of {list(typing.get_args(model.model_fields[key].annotation))}"
+        else:
+            text = f"{key}: got {value!r} ({_type_name(value)}); allowed: {model.model_fields[key].description}"
+        problems.append(prefix + text)
+    return problems
+
+
+def _checked_arguments(model: type[BaseModel], values: dict, owner: str):
+    """``model`` from a nested mapping (``owner``'s arguments), or a ``ValueError`` naming each bad argument."""
+    try:
+        return model.model_validate(values)
+    except ValidationError as error:
+        problems = _problems(error, values, model, "", lambda key: f"unknown {owner} argument {key!r}; allowed: "
+                                                                   f"{sorted(model.model_fields)}")
+        raise ValueError("; ".join(problems)) from None
+
+
+def _default_margin() -> float:
+    from agents.residual import DEFAULT_MARGIN  # the wrapper's default (agents.residual imports the solver: lazily)
+
+    return float(DEFAULT_MARGIN)
+
+
+class Residual(BaseModel):
+    """The residual on the LQR tracker: :class:`agents.residual.ResidualActionWrapper`'s arguments (its
+    ``__init__`` less ``env`` and ``base_policy``) in a file's ``env_wrapper``."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+    scale: float = Field(0.2, gt=0, allow_inf_nan=False, description="the residual's scale, a finite number > 0")
+    safety_margin: float = Field(default_factory=_default_margin, ge=0, allow_inf_nan=False,
+                                 description="the LQR optimum's margin above the pull-out floor, m, a finite number "
+                                             ">= 0")
+    terminal_tip_weight: float = Field(0.0, ge=0, allow_inf_nan=False,
+                                       description="the LQR terminal weight on the tip, a finite number >= 0")
+
+
+#: ResidualActionWrapper's YAML arguments, each a number.
+RESIDUAL_WRAPPER_KWARGS = tuple(Residual.model_fields)
+
+
+@functools.lru_cache(maxsize=None)
+def vecnormalize_model() -> type[BaseModel]:
+    """VecNormalize's keyword arguments (less ``venv``) as a schema, from its signature."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    fields = _signature_fields(_keyword_parameters(VecNormalize.__init__, skip=("venv",)), "VecNormalize")
+    return create_model("VecNormalizeArguments", __config__=STRICT, **fields)
+
+
+class ZooBlock(BaseModel):
+    """The zoo keys of an env block that ``towcable train`` supports (:func:`block_model` adds the algorithm's
+    arguments). Validated with ``context={"env_id": <the file's env id>}``; the validators turn ``normalize``
+    into VecNormalize's arguments (None: none), ``env_wrapper`` into a :class:`Residual` (None: a plain policy),
+    ``env_kwargs`` and ``policy_kwargs`` into mappings."""
+
+    model_config = STRICT
+
+    n_envs: int = Field(1, ge=1, description="the number of parallel environments, an integer >= 1 (default 1)")
+    n_timesteps: float = Field(ge=1, allow_inf_nan=False,
+                               description="the training budget in env steps, a number >= 1 (required; the zoo takes "
+                                           "int())")
+    policy: str = Field("MlpPolicy", description="the name of one of the algorithm's policies")
+    normalize: bool | dict[str, Any] | str | None = Field(
+        False, validate_default=True,
+        description="true/false, or VecNormalize's arguments as a mapping or a 'dict(...)' string")
+    env_wrapper: str | dict[str, Any] | list[Any] | None = Field(
+        None, description=f"{RESIDUAL_WRAPPER} (its name, or {{name: {{{', '.join(RESIDUAL_WRAPPER_KWARGS)}}}}}, "
+                          "or a list of one of these)")
+    env_kwargs: dict[str, Any] | None = Field(
+        None, validate_default=True,
+        description="a mapping of the environment's keyword arguments (those of the file's env id)")
+    policy_kwargs: dict[str, Any] | str | None = Field(
+        None, description="the policy's arguments as a mapping or a 'dict(...)' string")
+
+    @field_validator("normalize")
+    @classmethod
+    def _vecnormalize_arguments(cls, value) -> dict | None:
+        if value is None or isinstance(value, bool):
+            return {} if value else None
+        arguments = _read_literal(value)
+        if not isinstance(arguments, dict):
+            raise ValueError(f"got {value!r} ({_type_name(value)}); allowed: {ZOO_KEYS['normalize']}")
+        _checked_arguments(vecnormalize_model(), arguments, "VecNormalize")
+        return dict(arguments)
+
+    @field_validator("env_wrapper")
+    @classmethod
+    def _residual(cls, value) -> Residual | None:
+        if value is None:
+            return None
+        entries = value if isinstance(value, list) else [value]
+        allowed = ZOO_KEYS["env_wrapper"]
+        if len(entries) != 1:
+            raise ValueError(f"towcable train supports one wrapper, got {len(entries)}; allowed: {allowed}")
+        entry = entries[0]
+        name, arguments = next(iter(entry.items())) if isinstance(entry, dict) and len(entry) == 1 else (entry, {})
+        if name != RESIDUAL_WRAPPER:
+            raise ValueError(f"unsupported wrapper {name!r}; allowed: {allowed}")
+        arguments = {} if arguments is None else arguments
+        if not isinstance(arguments, dict):
+            raise ValueError(f"{name}'s arguments must be a mapping, got {arguments!r}")
+        return _checked_arguments(Residual, arguments, name)
+
+    @field_validator("env_kwargs")
+    @classmethod
+    def _environment_arguments(cls, value, info: ValidationInfo) -> dict:
+        if not info.context or "env_id" not in info.context:
+            raise RuntimeError("an env block is validated with context={'env_id': <the file's env id>}")
+        env_id, value = info.context["env_id"], dict(value or {})
+        if env_id == DELIVERY_ENV_ID and "max_touchdown_speed" in value and value["max_touchdown_speed"] is None:
+            raise ValueError(f"max_touchdown_speed: {DELIVERY_ENV_ID} needs a limit (m/s, > 0); for no limit use the "
+                             f"top-level key {ENV_ID}")
+        if value:  # the environment's own check, over the defaults its id sets
             try:
-                check(**{**_env_defaults(env_id), **value})
+                EnvConfig.from_kwargs(**{**_env_defaults(env_id), **value})
             except (TypeError, ValueError) as error:
-                problems.append(f"env_kwargs: {error}")
-    return dict(value)
+                raise ValueError(str(error)) from None
+        return value
+
+    @field_validator("policy_kwargs")
+    @classmethod
+    def _policy_arguments(cls, value) -> dict | None:
+        value = _read_literal(value)
+        if value is not None and not isinstance(value, dict):
+            raise ValueError(f"got {value!r}; allowed: {ZOO_KEYS['policy_kwargs']}")
+        return value
+
+
+#: The zoo keys ``towcable train`` supports, with their meaning (as the zoo reads them).
+ZOO_KEYS = {name: field.description for name, field in ZooBlock.model_fields.items()}
 
 
 def _env_defaults(env_id: str) -> dict:
     """The keyword arguments an env id sets over CableRendezvous-v0's defaults (checked with the file's): its
     registered ones, and the delivery's class defaults."""
-    from agents.env_ids import env_spec_kwargs
-
     defaults = env_spec_kwargs(env_id)
-    if env_id == "CableDelivery-v0":
+    if env_id == DELIVERY_ENV_ID:
         from towcable_env.delivery_env import DELIVERY_SPEED_LIMIT, DELIVERY_TIME_LIMIT
 
         defaults = {"max_touchdown_speed": DELIVERY_SPEED_LIMIT, "time_limit": DELIVERY_TIME_LIMIT, **defaults}
     return defaults
 
 
-def _check_delivery_kwargs(env_id: str, env_kwargs: dict, problems) -> None:
-    if env_id == "CableDelivery-v0" and "max_touchdown_speed" in env_kwargs and \
-            env_kwargs["max_touchdown_speed"] is None:
-        problems.append("env_kwargs: max_touchdown_speed: CableDelivery-v0 needs a limit (m/s, > 0); for no limit "
-                        "use the top-level key CableRendezvous-v0")
+@functools.lru_cache(maxsize=None)
+def algorithm_parameters(algo: str) -> dict[str, inspect.Parameter]:
+    """The keyword arguments of ``algo``'s SB3 class that a file may set: its ``__init__``'s (the installed
+    class's signature) less the zoo's keys, those the command line sets and private ones."""
+    return _keyword_parameters(algorithm_class(algo).__init__,
+                               skip=("policy", *RESERVED_KEYS, *ZOO_KEYS, *ZOO_ONLY_KEYS))
 
 
-def _check_algorithm_key(algo, key, value, parameters, problems):
-    parameter = parameters[key]
-    if key in SCHEDULE_KEYS and isinstance(value, str):
-        match = re.fullmatch(r"lin_(.+)", value)
-        try:
-            ok = match is not None and math.isfinite(float(match.group(1)))
-        except ValueError:
-            ok = False
-        if not ok:
-            problems.append(f"{key}: {value!r} is not a schedule; allowed: a number or 'lin_<start>' (the zoo's "
-                            "linear schedule), e.g. 'lin_3e-4'")
-        return
-    if key in SCHEDULE_KEYS and isinstance(value, (int, float)) and not isinstance(value, bool):
-        return
-    if key in EVALUATED_KEYS and isinstance(value, str):
-        try:
-            value = literal(value)
-        except (ValueError, SyntaxError) as error:
-            problems.append(f"{key}: cannot read {value!r} ({error}); allowed: a 'dict(...)' string or a mapping")
-            return
-    if not matches(value, parameter.annotation):
-        problems.append(f"{key}: got {value!r} ({_type_name(value)}); allowed: {ALGORITHM_SOURCES[algo][1]}'s "
-                        f"{parameter.describe()}")
+@functools.lru_cache(maxsize=None)
+def block_model(algo: str) -> type[ZooBlock]:
+    """The env block's schema for ``algo``: :class:`ZooBlock`, ``policy`` one of the algorithm's, and its
+    keyword arguments (:func:`algorithm_parameters`) with SB3's types as the zoo reads a YAML."""
+    cls = algorithm_class(algo)
+    fields = _signature_fields(algorithm_parameters(algo), cls.__name__, annotate=_yaml_annotation)
+    policy = (Literal[tuple(cls.policy_aliases)], Field("MlpPolicy", description=ZOO_KEYS["policy"]))
+    return create_model(f"{cls.__name__}Block", __base__=ZooBlock, policy=policy, **fields)
 
 
-def _unknown_key_message(algo, key, parameters, env_id: str = ENV_ID) -> str:
+def policy_aliases(algo: str) -> tuple[str, ...]:
+    """The names of the algorithm's policies ("MlpPolicy", ...), from the installed SB3 class."""
+    return tuple(algorithm_class(algo).policy_aliases)
+
+
+class ProjectSection(BaseModel):
+    """The ``towcable:`` section: towcable train's own settings (the zoo ignores it)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+    eval_freq: int = Field(20_000, description="env steps between evaluations, an integer (<= 0: no evaluation)")
+    n_eval_episodes: int = Field(50, ge=1, description="episodes per evaluation, an integer >= 1")
+    checkpoint_freq: int = Field(100_000, description="env steps between checkpoints, an integer (<= 0: none)")
+    actor_warmup_steps: int = Field(
+        0, ge=0, description="env steps of RL at the start with the policy (actor) frozen, so that the critic or "
+                             "value function learns first, an integer >= 0")
+    demonstrations: dict[str, Any] | None = Field(
+        None, description="null, or a mapping of agents.demonstrations.DemonstrationConfig's fields: pretrain the "
+                          "policy by behaviour cloning and DAgger from an expert before RL")
+
+
+#: The ``towcable:`` keys: meaning and default.
+PROJECT_KEYS = {name: (field.description, field.default) for name, field in ProjectSection.model_fields.items()}
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """A validated hyperparameter file: what ``towcable train`` builds."""
+
+    algo: str
+    path: Path
+    n_timesteps: int
+    n_envs: int
+    policy: str
+    normalize: dict | None  # VecNormalize's arguments; None: no normalization
+    residual: Residual | None  # None: a plain policy
+    env_kwargs: dict
+    policy_kwargs: dict | None
+    algo_kwargs: dict  # the algorithm's own arguments, as in the file
+    eval_freq: int
+    n_eval_episodes: int
+    checkpoint_freq: int
+    actor_warmup_steps: int
+    demonstrations: Any  # agents.demonstrations.DemonstrationConfig, or None: no pretraining
+    zoo_block: dict  # the env block as read (with overrides), for the run record
+    project: dict  # the towcable section as read
+    env_id: str = ENV_ID  # the file's top-level key: the environment trained and evaluated on
+
+    def replace(self, **changes) -> "TrainConfig":
+        return dataclasses.replace(self, **changes)
+
+
+# -- validation ----------------------------------------------------------------------------------------------------
+def _unknown_key_message(algo, key, env_id: str = ENV_ID) -> str:
+    name = algorithm_class(algo).__name__
     if key in PROJECT_KEYS:
         return (f"{key}: a towcable key, not the zoo's: put it under the top-level '{PROJECT_SECTION}:' section "
-                f"(the zoo passes every key of the {env_id} block on to {ALGORITHM_SOURCES[algo][1]})")
+                f"(the zoo passes every key of the {env_id} block on to {name})")
     if key in REMOVED_KEYS:
         return f"{key}: {REMOVED_KEYS[key]}"
     if key in ZOO_ONLY_KEYS:
         return f"{key}: a zoo key that towcable train does not support; supported zoo keys: {list(ZOO_KEYS)}"
     if key in RESERVED_KEYS:
         return f"{key}: set from the command line (the zoo's and towcable train's), not in the file"
-    settable = sorted(set(parameters) - set(RESERVED_KEYS) - set(ZOO_KEYS))
+    settable = sorted(algorithm_parameters(algo))
     close = difflib.get_close_matches(str(key), sorted(set(ZOO_KEYS) | set(settable)), n=3)
     hint = f" (did you mean {', '.join(close)}?)" if close else ""
-    return (f"{key}: unknown key{hint}; allowed: the zoo keys {list(ZOO_KEYS)} and "
-            f"{ALGORITHM_SOURCES[algo][1]}'s arguments {settable}")
+    return f"{key}: unknown key{hint}; allowed: the zoo keys {list(ZOO_KEYS)} and {name}'s arguments {settable}"
 
 
-def _check_project(section, problems) -> dict:
-    if section is None:
-        section = {}
+def _check_project(section, problems) -> tuple[ProjectSection, Any]:
+    """The ``towcable:`` section and its demonstrations (a DemonstrationConfig or None); defaults where invalid."""
+    section = {} if section is None else section
     if not isinstance(section, dict):
         problems.append(f"{PROJECT_SECTION}: must be a mapping of {list(PROJECT_KEYS)}, got {section!r}")
-        return {key: default for key, (_, default) in PROJECT_KEYS.items()}
-    values = {}
-    for key, item in section.items():
-        if key not in PROJECT_KEYS:
-            problems.append(f"{PROJECT_SECTION}.{key}: unknown key; allowed: {list(PROJECT_KEYS)}")
-            continue
-        meaning = PROJECT_KEYS[key][0]
-        if key == "demonstrations":
-            values[key] = _check_demonstrations(item, problems)
-            continue
-        if isinstance(item, bool) or not isinstance(item, int) or (
-                key in ("n_eval_episodes", "actor_warmup_steps") and item < (key == "n_eval_episodes")):
-            problems.append(f"{PROJECT_SECTION}.{key}: got {item!r} ({_type_name(item)}); allowed: {meaning}")
-            continue
-        values[key] = item
-    return {key: values.get(key, default) for key, (_, default) in PROJECT_KEYS.items()}
+        return ProjectSection(), None
+    try:
+        project = ProjectSection.model_validate(section)
+    except ValidationError as error:
+        problems += _problems(error, section, ProjectSection, f"{PROJECT_SECTION}.",
+                              lambda key: f"{key}: unknown key; allowed: {list(PROJECT_KEYS)}")
+        project = ProjectSection()
+        if not isinstance(section.get("demonstrations"), (dict, type(None))):
+            return project, None  # reported above
+    return project, _check_demonstrations(section.get("demonstrations"), problems)
 
 
 def _check_demonstrations(value, problems):
@@ -388,59 +504,34 @@ def env_id_of(data, where="hyperparameters") -> str:
 def validate(data, algo: str, where="hyperparameters") -> TrainConfig:
     """A :class:`TrainConfig` from a parsed file (``{env id: block, 'towcable': section}``), or ``ValueError``.
 
-    The env id is the file's one top-level key besides ``towcable:`` (:func:`env_id_of`).
+    The env id is the file's one top-level key besides ``towcable:`` (:func:`env_id_of`); its
+    block is checked against :func:`block_model`, the section against :class:`ProjectSection`.
     """
-    if algo not in ALGORITHM_SOURCES:
-        raise ConfigError(f"algo must be one of {sorted(ALGORITHM_SOURCES)}, got {algo!r}")
+    if algo not in ALGORITHMS:
+        raise ConfigError(f"algo must be one of {sorted(ALGORITHMS)}, got {algo!r}")
     env_id = env_id_of(data, where)
     problems: list[str] = _unknown_top_level(data)
     block = dict(data[env_id])
-    parameters = {k: p for k, p in init_parameters(*ALGORITHM_SOURCES[algo]).items() if k not in ("policy", "env")}
-    for key in block:
-        if key in ZOO_KEYS:
-            continue
-        if key not in parameters or key in RESERVED_KEYS:
-            problems.append(_unknown_key_message(algo, key, parameters, env_id))
-        else:
-            _check_algorithm_key(algo, key, block[key], parameters, problems)
-    n_envs = block.get("n_envs", 1)
-    if not _positive_int(n_envs):
-        problems.append(f"n_envs: got {n_envs!r} ({_type_name(n_envs)}); allowed: {ZOO_KEYS['n_envs']}")
-    n_timesteps = block.get("n_timesteps")
-    if isinstance(n_timesteps, bool) or not isinstance(n_timesteps, (int, float)) or not (
-            math.isfinite(n_timesteps) and n_timesteps >= 1):
-        problems.append(f"n_timesteps: got {n_timesteps!r} ({_type_name(n_timesteps)}); "
-                        f"allowed: {ZOO_KEYS['n_timesteps']}")
-        n_timesteps = 1
-    policy = block.get("policy", "MlpPolicy")
-    if policy not in policy_aliases(algo):
-        problems.append(f"policy: got {policy!r}; allowed: one of {list(policy_aliases(algo))}")
-    policy_kwargs = block.get("policy_kwargs")
+    schema = block_model(algo)
     try:
-        policy_kwargs = literal(policy_kwargs)
-    except (ValueError, SyntaxError) as error:
-        problems.append(f"policy_kwargs: cannot read {policy_kwargs!r} ({error}); allowed: {ZOO_KEYS['policy_kwargs']}")
-        policy_kwargs = None
-    if policy_kwargs is not None and not isinstance(policy_kwargs, dict):
-        problems.append(f"policy_kwargs: got {policy_kwargs!r}; allowed: {ZOO_KEYS['policy_kwargs']}")
-        policy_kwargs = None
-    normalize = _check_normalize(block.get("normalize", False), problems)
-    residual = _check_env_wrapper(block.get("env_wrapper"), problems)
-    env_kwargs = _check_env_kwargs(block.get("env_kwargs"), problems, env_id)
-    _check_delivery_kwargs(env_id, env_kwargs, problems)
-    project = _check_project(data.get(PROJECT_SECTION), problems)
-    if project["demonstrations"] is not None and normalize is not None:
+        checked = schema.model_validate(block, context={"env_id": env_id})
+    except ValidationError as error:
+        checked = None
+        problems += _problems(error, block, schema, "", lambda key: _unknown_key_message(algo, key, env_id))
+    project, demonstrations = _check_project(data.get(PROJECT_SECTION), problems)
+    if demonstrations is not None and checked is not None and checked.normalize is not None:
         problems.append(f"{PROJECT_SECTION}.demonstrations: needs normalize: false (the policy is fitted on raw "
                         "observations, which VecNormalize's running statistics would then shift)")
     if problems:
         raise ConfigError(f"{where}: invalid hyperparameters for {algo}:\n  - " + "\n  - ".join(problems))
     algo_kwargs = {k: v for k, v in block.items() if k not in ZOO_KEYS}
-    return TrainConfig(algo=algo, path=Path(where), n_timesteps=int(n_timesteps), n_envs=int(n_envs), policy=policy,
-                       normalize=normalize, residual=residual, env_kwargs=env_kwargs, policy_kwargs=policy_kwargs,
-                       algo_kwargs=algo_kwargs, eval_freq=project["eval_freq"],
-                       n_eval_episodes=project["n_eval_episodes"], checkpoint_freq=project["checkpoint_freq"],
-                       actor_warmup_steps=project["actor_warmup_steps"], demonstrations=project["demonstrations"],
-                       zoo_block=block, project=dict(data.get(PROJECT_SECTION) or {}), env_id=env_id)
+    return TrainConfig(algo=algo, path=Path(where), n_timesteps=int(checked.n_timesteps), n_envs=checked.n_envs,
+                       policy=checked.policy, normalize=checked.normalize, residual=checked.env_wrapper,
+                       env_kwargs=checked.env_kwargs, policy_kwargs=checked.policy_kwargs, algo_kwargs=algo_kwargs,
+                       eval_freq=project.eval_freq, n_eval_episodes=project.n_eval_episodes,
+                       checkpoint_freq=project.checkpoint_freq, actor_warmup_steps=project.actor_warmup_steps,
+                       demonstrations=demonstrations, zoo_block=block,
+                       project=dict(data.get(PROJECT_SECTION) or {}), env_id=env_id)
 
 
 def read_yaml(path) -> dict:

@@ -24,20 +24,21 @@ from tqdm.auto import tqdm
 
 from baselines.optimum_cache import nominal_optimum
 from baselines.solution import RendezvousSolution
-from towcable_env import model
+from towcable_env import DELIVERY_ENV_ID, model  # DELIVERY_ENV_ID: the delivery task's env id
+from towcable_env.delivery_env import DELIVERY_SPEED_LIMIT
 from towcable_env.files import csv_text, write_text_atomically
 
 __all__ = ["TRADEOFF_LIMITS", "touchdown_tradeoff", "tradeoff_row", "tradeoff_csv", "plot_tradeoff", "write_tradeoff",
            "delivery_policies", "delivery_baselines", "summarize", "rows_csv"]
 
-#: The delivery task's env id and the first seed of its evaluation episodes (compare's test seeds).
-DELIVERY_ENV_ID = "CableDelivery-v0"
+#: The first seed of the delivery's evaluation episodes (compare's test seeds).
 FIRST_SEED = 1000
 #: The tuned tracker's terminal weights on the tip's position and velocity (non-dimensional).
 TUNED_TIP_WEIGHTS = (1e6, 1e4)
 
-#: The limits (m/s) of the issue's ladder; ``math.inf``: the rates free, the speed too.
-TRADEOFF_LIMITS = (5.0, 10.0, 15.0, 20.0, 30.0, 50.0, math.inf)
+#: The limits (m/s) of the issue's ladder, from CableDelivery-v0's (whose optimum the baselines then fly);
+#: ``math.inf``: the rates free, the speed too.
+TRADEOFF_LIMITS = (DELIVERY_SPEED_LIMIT, 10.0, 15.0, 20.0, 30.0, 50.0, math.inf)
 FIELDS = ("touchdown", "limit_m_s", "cost_J", "final_time_s", "cost_time", "cost_effort", "touchdown_speed_m_s",
           "max_cable_m", "max_climb_m", "reintegration_error_percent")
 
@@ -173,7 +174,8 @@ def write_tradeoff(rows, solutions, directory) -> list[Path]:
 # The baselines, flown in CableDelivery-v0
 
 
-def delivery_policies(solution: RendezvousSolution, nmpc: bool = True, max_touchdown_speed: float = 5.0) -> dict:
+def delivery_policies(solution: RendezvousSolution, nmpc: bool = True,
+                      max_touchdown_speed: float = DELIVERY_SPEED_LIMIT) -> dict:
     """Label -> policy about the soft ``solution``: open loop, the paper's LQR, the tuned LQR and (``nmpc``) soft NMPC."""
     from baselines.lqr import LQRPolicy
     from baselines.mpc import NMPCPolicy

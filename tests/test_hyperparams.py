@@ -3,7 +3,6 @@ import inspect
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -11,7 +10,7 @@ import yaml
 
 from agents import train as train_module
 from agents.zoo_config import (ENV_ID, HYPERPARAMS_DIR, PROJECT_KEYS, PROJECT_SECTION, RESIDUAL_WRAPPER,
-                               RESIDUAL_WRAPPER_KWARGS, load_config)
+                               RESIDUAL_WRAPPER_KWARGS, ConfigError, load_config)
 
 REPO = Path(__file__).resolve().parents[1]
 SHIPPED = {"ppo.yml": "ppo", "sac.yml": "sac", "ppo_residual.yml": "ppo", "sac_residual.yml": "sac",
@@ -79,18 +78,86 @@ BAD = [
 
 
 @pytest.mark.parametrize("change, message", BAD, ids=[m.split(":")[0].split("\\")[0] for _, m in BAD])
-def test_invalid_file_fails_fast_before_any_env_and_leaves_no_run_dir(tmp_path, monkeypatch, change, message):
+def test_invalid_file_fails_before_any_env_and_leaves_no_run_dir(tmp_path, monkeypatch, change, message):
     def no_env(*args, **kwargs):
         raise AssertionError("an env was built before the hyperparameters were validated")
 
     monkeypatch.setattr(train_module, "build_env", no_env)
     path = write_yaml(tmp_path, **change)
-    started = time.perf_counter()
     with pytest.raises(ValueError, match=message) as error:
         train_module.train("ppo", hyperparams_path=path, log_dir=tmp_path / "runs", progress_bar=False, verbose=0)
-    assert time.perf_counter() - started < 1.0
     assert str(path) in str(error.value)
     assert not (tmp_path / "runs").exists()
+
+
+#: (base file, algo, env block changes or None, towcable section or None, the message): the schemas' other errors.
+MORE_BAD = [
+    ("ppo.yml", "ppo", {"gamma": "0.99"}, None, r"gamma: got '0\.99' \(str\); allowed: PPO's gamma: float"),
+    ("ppo.yml", "ppo", {"n_epochs": True}, None, r"n_epochs: got True \(bool\); allowed: PPO's n_epochs: int"),
+    ("ppo.yml", "ppo", {"n_timesteps": None}, None, r"n_timesteps: got None \(null\); allowed: the training budget"),
+    ("ppo.yml", "ppo", {"clip_range": "lin_fast"}, None, r"clip_range: 'lin_fast' is not a schedule"),
+    ("ppo.yml", "ppo", {"normalize": "dict(clip_obs='big')"}, None,
+     r"normalize: clip_obs: got 'big' \(str\); allowed: VecNormalize's clip_obs: float = 10\.0"),
+    ("ppo.yml", "ppo", {"normalize": "dict(norm_obs=True"}, None, r"normalize: cannot read 'dict\(norm_obs=True'"),
+    ("ppo.yml", "ppo", {"env_wrapper": {RESIDUAL_WRAPPER: {"scale": -1}}}, None,
+     r"env_wrapper: scale: got -1 \(int\); allowed: the residual's scale, a finite number > 0"),
+    ("ppo.yml", "ppo", {"env_kwargs": {"gustz": "random"}}, None, r"env_kwargs: unknown keyword argument\(s\) \['gustz'\]"),
+    ("ppo.yml", "ppo", {"env_kwargs": {"control_period": 5.0}}, None, r"env_kwargs: control_period"),
+    ("ppo.yml", "ppo", {"env_kwargs": [1, 2]}, None, r"env_kwargs: got \[1, 2\] \(list\); allowed: a mapping"),
+    ("sac.yml", "sac", {"replay_buffer_class": "HerReplayBuffer"}, None,
+     r"replay_buffer_class: a zoo key that towcable train does not support"),
+    ("sac.yml", "sac", {"replay_buffer_kwargs": "dict(n_steps=3"}, None, r"replay_buffer_kwargs: cannot read"),
+    ("sac.yml", "sac", {"ent_coef": [0.1]}, None, r"ent_coef: got \[0\.1\] \(list\); allowed: SAC's ent_coef"),
+    ("sac.yml", "sac", None, ["eval_freq"], r"towcable: must be a mapping of \['eval_freq'"),
+    ("sac.yml", "sac", None, {"n_eval_episodes": 0}, r"towcable\.n_eval_episodes: got 0 \(int\); allowed: episodes"),
+]
+
+
+@pytest.mark.parametrize("base, algo, block_changes, project, message", MORE_BAD,
+                         ids=[m.split(":")[0].split("\\")[0] for *_, m in MORE_BAD])
+def test_the_schemas_report_a_bad_value_naming_the_key_and_what_is_allowed(tmp_path, base, algo, block_changes,
+                                                                           project, message):
+    path = write_yaml(tmp_path, block_changes=block_changes, project=project, base=base)
+    with pytest.raises(ConfigError, match=message) as error:
+        load_config(path, algo)
+    assert str(path) in str(error.value)
+
+
+def test_the_algorithm_arguments_are_the_installed_sb3_classes(monkeypatch, tmp_path):
+    """The env block's schema reads the SB3 class's signature at run time: an argument SB3 adds is accepted and
+    typed, one it lacks is an unknown key; every argument of PPO's and SAC's is a field."""
+    from stable_baselines3 import PPO, SAC
+
+    from agents import zoo_config
+
+    for algo, cls in (("ppo", PPO), ("sac", SAC)):
+        settable = set(inspect.signature(cls.__init__).parameters) - {"self", "policy", "policy_kwargs"} - set(
+            zoo_config.RESERVED_KEYS) - set(zoo_config.ZOO_ONLY_KEYS)
+        assert settable and settable <= set(zoo_config.block_model(algo).model_fields)
+
+    class NewerPPO(PPO):
+        """A future PPO: one argument more (new_option), one less (sde_sample_freq)."""
+
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+
+    signature = inspect.signature(PPO.__init__)
+    NewerPPO.__init__.__signature__ = signature.replace(parameters=[
+        *(p for name, p in signature.parameters.items() if name != "sde_sample_freq"),
+        inspect.Parameter("new_option", inspect.Parameter.KEYWORD_ONLY, default=3, annotation=int)])
+    monkeypatch.setattr(zoo_config, "algorithm_class", lambda algo: NewerPPO)
+    zoo_config.block_model.cache_clear()
+    zoo_config.algorithm_parameters.cache_clear()
+    try:
+        assert load_config(write_yaml(tmp_path, block_changes={"new_option": 5}), "ppo").algo_kwargs["new_option"] == 5
+        with pytest.raises(ConfigError, match=r"new_option: got 'many' \(str\); allowed: NewerPPO's new_option: int"):
+            load_config(write_yaml(tmp_path, block_changes={"new_option": "many"}), "ppo")
+        with pytest.raises(ConfigError, match=r"sde_sample_freq: unknown key; allowed: .*NewerPPO's arguments "
+                                              r"\['batch_size', .*'new_option', 'normalize_advantage', [^]]*\]$"):
+            load_config(write_yaml(tmp_path, block_changes={"sde_sample_freq": 4}), "ppo")
+    finally:
+        zoo_config.block_model.cache_clear()
+        zoo_config.algorithm_parameters.cache_clear()
 
 
 def test_every_problem_of_a_file_is_reported_at_once(tmp_path):

@@ -1,7 +1,9 @@
 """agents.loading: self-contained model files (towcable.json and the statistics inside the SB3 archive)."""
 import json
 import shutil
+import warnings
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -236,3 +238,43 @@ def test_atomic_writes_leave_the_old_file_and_no_temporary_when_writing_fails(tm
     with pytest.raises(OSError, match="disk full"):
         write_atomically(target, broken)
     assert target.read_text() == "old\n" and [p.name for p in tmp_path.iterdir()] == ["evaluations.csv"]
+
+
+SHIPPED_MODELS = sorted((Path(__file__).resolve().parents[1] / "agents" / "trained").glob("*.zip"))
+
+
+def test_the_shipped_models_are_the_ones_we_test():
+    assert {path.name for path in SHIPPED_MODELS} >= {"ppo.zip", "sac.zip", "sac_delivery.zip"}
+
+
+@pytest.mark.parametrize("path", SHIPPED_MODELS, ids=lambda path: path.name)
+def test_every_shipped_model_loads_without_a_warning(path):
+    """SB3 saves the n-step replay buffer class it chose itself; loading must not take it for the user's (and
+    warn that n_steps is ignored): the model comes back with the same n-step buffer, silently."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        policy = load_agent(path)
+    model = policy.model
+    if hasattr(model, "replay_buffer"):  # SAC: the buffer it trained with
+        from stable_baselines3.common.buffers import NStepReplayBuffer, ReplayBuffer
+
+        expected = NStepReplayBuffer if model.n_steps > 1 else ReplayBuffer
+        assert type(model.replay_buffer) is expected and model.replay_buffer_class is expected
+        if model.n_steps > 1:
+            assert (model.replay_buffer.n_steps, model.replay_buffer.gamma) == (model.n_steps, model.gamma)
+
+
+@pytest.mark.parametrize("n_steps", [1, 3])
+def test_a_saved_sac_loads_with_its_buffer_and_without_a_warning(env, tmp_path, n_steps):
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.buffers import NStepReplayBuffer, ReplayBuffer
+
+    model = SAC("MlpPolicy", env, n_steps=n_steps, gamma=0.97, buffer_size=64, device="cpu", seed=0)
+    path = save_agent(model, tmp_path / "sac.zip", {"algo": "sac", "residual": False, "residual_scale": None})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        loaded = load_agent(path).model
+    expected = NStepReplayBuffer if n_steps > 1 else ReplayBuffer
+    assert type(loaded.replay_buffer) is expected and loaded.n_steps == n_steps
+    if n_steps > 1:
+        assert (loaded.replay_buffer.n_steps, loaded.replay_buffer.gamma) == (n_steps, 0.97)

@@ -144,3 +144,47 @@ def test_reset_rows_starts_the_next_episode_of_those_rows_now():
     assert infos["time"][1] == 0.0
     with pytest.raises(ValueError, match="rows"):
         envs.reset_rows([3])
+
+
+#: Every id towcable_env registers (each with a native vector entry point).
+TOWCABLE_IDS = [env_id for env_id, spec in gym.registry.items()
+                if isinstance(spec.entry_point, str) and spec.entry_point.startswith("towcable_env.")]
+
+
+@pytest.mark.parametrize("env_id", TOWCABLE_IDS)
+def test_max_episode_steps_truncates_the_vector_env_as_time_limit_the_single_env(env_id):
+    """``gym.make_vec(..., max_episode_steps=N)`` truncates at the N-th step, as ``gym.make``'s TimeLimit does."""
+    num_envs, limit, seed = 2, 4, 3
+    envs = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", max_episode_steps=limit)
+    singles = [gym.make(env_id, max_episode_steps=limit) for _ in range(num_envs)]
+    assert envs.unwrapped.max_episode_steps == limit
+    vector_observation, _ = envs.reset(seed=seed)
+    for i, env in enumerate(singles):
+        np.testing.assert_array_equal(vector_observation[i], env.reset(seed=seed + i)[0])
+    actions = np.zeros((num_envs, 3), dtype=np.float32)
+    single_done, truncations = [False] * num_envs, []
+    for _ in range(2 * limit + 1):  # two episodes and the autoreset step between them
+        vector_observation, rewards, terminated, truncated, _ = envs.step(actions)
+        truncations.append(truncated.copy())
+        for i, env in enumerate(singles):
+            if single_done[i]:
+                observation, reward, term, trunc = env.reset()[0], 0.0, False, False
+            else:
+                observation, reward, term, trunc, _ = env.step(actions[i])
+            single_done[i] = term or trunc
+            np.testing.assert_array_equal(vector_observation[i], observation)
+            assert (rewards[i], terminated[i], truncated[i]) == (reward, term, trunc)
+    truncated_at = [step for step, row in enumerate(truncations, start=1) if row.all()]
+    assert truncated_at == [limit, 2 * limit + 1]  # the N-th step of each episode (the reset step between: none)
+    assert not np.any(truncations[limit])  # the autoreset step
+    envs.close()
+
+
+def test_no_max_episode_steps_is_no_step_limit_and_bad_ones_are_rejected():
+    envs = make_vec(2)
+    assert envs.unwrapped.max_episode_steps is None
+    envs.reset(seed=0)
+    assert not any(envs.step(np.zeros((2, 3), dtype=np.float32))[3].any() for _ in range(5))
+    for bad in (0, -3, 2.5, True, "10"):
+        with pytest.raises(ValueError, match=rf"max_episode_steps must be an integer >= 1 or None.*{bad!r}"):
+            CableRendezvousVectorEnv(num_envs=2, max_episode_steps=bad)

@@ -17,15 +17,22 @@ from .model import CableParams, state_derivative, tip_position
 from .observation import observation_from_state, state_from_observation
 
 __all__ = [
-    "CableParams", "Gust", "GustSampler", "GustSchedule", "observation_from_state", "state_derivative",
-    "state_from_observation", "tip_position",
+    "CableParams", "DELIVERY_ENV_ID", "ENV_ID", "Gust", "GustSampler", "GustSchedule", "observation_from_state",
+    "state_derivative", "state_from_observation", "tip_position",
 ]
 
-# No max_episode_steps: the environment ends its episodes itself at its `time_limit` (60 s by default,
-# whatever the control period), with the penalty of an end without touchdown (see the env's docstring).
-if "CableRendezvous-v0" not in registry:
+#: The rendezvous (the paper's task): the default env id wherever a file, a model or a caller names none.
+ENV_ID = "CableRendezvous-v0"
+#: The soft touchdown (towcable_env.delivery_env).
+DELIVERY_ENV_ID = "CableDelivery-v0"
+
+# No registered max_episode_steps: the environment ends its episodes itself at its `time_limit` (60 s by
+# default, whatever the control period), with the penalty of an end without touchdown (see the env's
+# docstring). A caller's `max_episode_steps=N` truncates after N steps, in `gym.make` (TimeLimit) and in
+# `gym.make_vec(..., vectorization_mode="vector_entry_point")` (the vector env's own counter) alike.
+if ENV_ID not in registry:
     register(
-        id="CableRendezvous-v0",
+        id=ENV_ID,
         entry_point="towcable_env.env:CableRendezvousEnv",
         vector_entry_point="towcable_env.vector_env:CableRendezvousVectorEnv",
     )
@@ -39,9 +46,9 @@ for _id, _level in (("CableRendezvousLightTurbulence-v0", "light"), ("CableRende
             vector_entry_point="towcable_env.vector_env:CableRendezvousVectorEnv",
             kwargs={"turbulence": _level},
         )
-if "CableDelivery-v0" not in registry:  # the soft touchdown: the tip at most 5 m/s over the ground
+if DELIVERY_ENV_ID not in registry:  # the soft touchdown: the tip at most 5 m/s over the ground
     register(
-        id="CableDelivery-v0",
+        id=DELIVERY_ENV_ID,
         entry_point="towcable_env.delivery_env:CableDeliveryEnv",
         vector_entry_point="towcable_env.delivery_env:CableDeliveryVectorEnv",
     )

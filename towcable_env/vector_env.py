@@ -29,7 +29,10 @@ from .scenario import EnvConfig, sample_scenario
 class CableRendezvousVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`~towcable_env.env.CableRendezvousEnv` in one batch.
 
-    Arguments are the single environment's, plus ``num_envs``. Autoreset is
+    Arguments are the single environment's, plus ``num_envs`` and ``max_episode_steps``
+    (None: no step limit; ``N``: a sub-environment's episode is truncated at its ``N``-th
+    step, as ``gym.make(..., max_episode_steps=N)``'s ``TimeLimit`` truncates the single
+    environment's, and as ``gym.make_vec`` passes it to a vector entry point). Autoreset is
     ``NEXT_STEP``: the step after an episode ends resets that sub-environment
     (without the options of the last ``reset`` call, as ``SyncVectorEnv``),
     ignores its action and returns its first observation with reward 0.
@@ -44,9 +47,15 @@ class CableRendezvousVectorEnv(VectorEnv):
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
 
-    def __init__(self, num_envs: int = 1, render_mode: str | None = None, **kwargs: Any):
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, max_episode_steps: int | None = None,
+                 **kwargs: Any):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if max_episode_steps is not None and (isinstance(max_episode_steps, bool) or not isinstance(
+                max_episode_steps, (int, np.integer)) or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps must be an integer >= 1 or None (no step limit), "
+                             f"got {max_episode_steps!r}")
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.num_envs = int(num_envs)
@@ -59,6 +68,7 @@ class CableRendezvousVectorEnv(VectorEnv):
         self._batch = EpisodeBatch(self.num_envs, self.config)
         self._generators = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
         self._done = np.zeros(self.num_envs, dtype=np.bool_)
+        self._steps = np.zeros(self.num_envs, dtype=np.int64)  # steps of each current episode (max_episode_steps)
         self._started = False
         self._renderer = None
 
@@ -89,6 +99,7 @@ class CableRendezvousVectorEnv(VectorEnv):
                 self._generators[i] = seeding.np_random(sub_seed)[0]
         self._batch.load(range(self.num_envs), [sample_scenario(g, self.config, options) for g in self._generators])
         self._done[:] = False
+        self._steps[:] = 0
         self._started = True
         return self._batch.observations.copy(), self._batch.infos()
 
@@ -99,10 +110,15 @@ class CableRendezvousVectorEnv(VectorEnv):
         batch.step(validate_actions(actions, (self.num_envs, 3)))
         rewards = batch.rewards.copy()
         terminated = batch.reasons != RUNNING
-        truncated = np.zeros(self.num_envs, dtype=np.bool_)  # the env ends its episodes itself (time_limit)
+        # The env ends its episodes itself (time_limit); a step limit truncates as TimeLimit does (at the N-th
+        # step, whether or not the episode also terminated there).
+        self._steps += 1
+        truncated = (self._steps >= self.max_episode_steps if self.max_episode_steps is not None
+                     else np.zeros(self.num_envs, dtype=np.bool_))
         resets = np.flatnonzero(self._done)  # NEXT_STEP autoreset of the episodes that ended last step
         if len(resets):
             batch.load(resets, [sample_scenario(self._generators[i], self.config) for i in resets])
+            self._steps[resets] = 0  # the reset step is no step of the new episode
         rewards[self._done] = 0.0
         terminated[self._done] = False
         truncated[self._done] = False
@@ -121,6 +137,7 @@ class CableRendezvousVectorEnv(VectorEnv):
             raise ValueError(f"rows must be sub-environment indices in [0, {self.num_envs}), got {rows}")
         self._batch.load(rows, [sample_scenario(self._generators[i], self.config) for i in rows])
         self._done[rows] = False
+        self._steps[rows] = 0
         return self._batch.observations.copy(), self._batch.infos()
 
     def render(self):
