@@ -34,14 +34,17 @@ class CableRendezvousEnv(gym.Env):
     IFAC 2005). The dynamics are `towcable_env.model.state_derivative`, the same code the
     pseudospectral optimum, the trackers and NMPC in `baselines` use.
 
-    The aircraft is infinitely heavy and flies where its accelerations take it; the cable
+    The aircraft is infinitely heavy and flies where its accelerations take it, plus what
+    the wind gives it through a first-order lag per axis (33 s along its path, 1 s
+    vertically: docs/model.md, "The aircraft's response to wind"); the cable
     is two straight inextensible links with mass (the upper one of length `l`, paid out
     from a reel on the aircraft, the lower one 500 m), the payload a 0.75 m sphere; in-plane
     motion, gravity and quadratic drag only (`towcable_env/model.py`, docs/model.md).
     Coordinates (SI): `x` forward, `y` up, origin at the aircraft's start, ground at
     `y = -1500 m`; link angles from the downward vertical, positive trailing. Each action
     is held for 0.1 s and integrated in RK4 steps of at most 0.05 s (two at 0.1 s, twenty
-    at the longest period, 1 s), split at gust onsets and ends
+    at the longest period, 1 s), split at gust onsets and ends and at turbulence knots
+    that fall inside a step
     (`towcable_env/integrator.py`; it agrees with `solve_ivp` at rtol 1e-10 to better
     than 1e-3 m in tip position over 30 s with gusts and a varying control, at periods of
     0.05, 0.1, 0.5 and 1 s: tested).
