@@ -13,11 +13,17 @@ safety margin and a terminal tip weight (the residual agents' base), each about 
 episode's own optimum (:class:`baselines.scenario_policies.ScenarioPolicy`), NMPC
 (``include_nmpc``), the shipped agents (``agents/trained/ppo.zip``, ``sac.zip``, if
 present) and any model file given. All episodes of a scenario run in one native vector
-env, every policy's ``predict`` called on the whole batch of running episodes, with
-SB3's recurrent ``state`` and ``episode_start`` (one controller per episode for the
-baselines that plan). With ``regret``, the clairvoyant optimum J* of every random
-episode (:mod:`baselines.clairvoyant`, in worker processes, kept on disk) and each
-successful episode's regret ``J - J*``, J up to the touchdown instant.
+env (:func:`agents.episodes.run_episodes`), every policy's ``predict`` called on the whole
+batch of running episodes, with SB3's recurrent ``state`` and ``episode_start`` (one
+controller per episode for the baselines that plan). The baselines fly
+``CableRendezvous-v0``; each agent flies the env of its metadata (its ``env_id``, a
+variant of the rendezvous, and its ``env_kwargs``: time limit, reward, ...), a model
+trained on another env (``CableDelivery-v0``) is a ``ValueError`` before any episode;
+the scenario's arguments (:data:`agents.episodes.SCENARIO_KWARGS`: gusts, turbulence,
+physics, start and target) are the same for every policy. With ``regret``, the
+clairvoyant optimum J* of every random episode (:mod:`baselines.clairvoyant`, in worker
+processes, kept on disk) and each successful episode's regret ``J - J*``, J up to the
+touchdown instant.
 
 Per policy and scenario (``comparison.csv``, ``comparison.md``): success rate with its 95 %
 Wilson interval, miss distance (mean, median, 95th percentile; at touchdown or the
@@ -41,15 +47,16 @@ the output directory too.
 """
 from __future__ import annotations
 
-import dataclasses
 import itertools
-import time
 from pathlib import Path
 
 import numpy as np
 
 import towcable_env  # noqa: F401
-from agents.statistics import mcnemar_exact, paired_difference, wilson_interval
+from agents.env_ids import DEFAULT_ENV_ID
+from agents.episodes import (EPISODE_COLUMNS, SCENARIO_KWARGS, SUMMARY_COLUMNS, EpisodeResults, episode_env,
+                             run_episodes)
+from agents.statistics import mcnemar_exact, paired_difference
 from baselines.experiment import decorate_side_view
 from towcable_env import model as cable_model
 from towcable_env.files import write_rows_atomically
@@ -61,180 +68,11 @@ MARGIN_LQR = 30.0
 TIP_WEIGHT_LQR = 1e6
 SHIPPED = (("PPO", "ppo.zip"), ("SAC", "sac.zip"))
 DEFAULT_SEEDS = range(1000, 1100)
-COLUMNS = ("policy", "scenario", "episodes", "successes", "success_rate", "success_ci_low", "success_ci_high",
-           "miss_mean_m", "miss_median_m", "miss_p95_m", "rendezvous_time_mean_s", "touchdowns", "effort_mean_s",
-           "cost_J_mean", "cost_J_touchdown_mean", "regret_mean", "regret_p95", "regret_episodes", "decision_us")
-EPISODE_COLUMNS = ("policy", "scenario", "seed", "success", "miss_m", "touchdown", "end_time_s",
-                   "termination_reason", "cost_J", "cost_J_touchdown", "cost_J_star", "regret", "effort_s")
 CLAIRVOYANT_COLUMNS = ("scenario", "seed", "cost_J_star", "final_time_s", "status")
 PAIRED_COLUMNS = ("scenario", "policy", "reference", "pairs", "success_rate", "reference_success_rate",
                   "success_diff", "policy_only", "reference_only", "mcnemar_p",
                   "cost_J_diff_mean", "cost_J_diff_low", "cost_J_diff_high",
                   "miss_diff_mean_m", "miss_diff_low_m", "miss_diff_high_m", "miss_pairs")
-
-
-@dataclasses.dataclass
-class EpisodeResults:
-    """The end of every episode of one policy on one scenario set (``seeds[i]`` seeded episode ``i``)."""
-
-    policy: str
-    scenario: str
-    success: np.ndarray
-    miss: np.ndarray
-    end_time: np.ndarray
-    touchdown: np.ndarray
-    effort: np.ndarray
-    cost_J: np.ndarray
-    decision_seconds: float
-    decisions: int
-    reasons: list
-    tips: list | None = None
-    seeds: np.ndarray | None = None
-    cost_J_touchdown: np.ndarray | None = None  # J to the instant the tip crossed the ground (NaN: no touchdown)
-    scenarios: list | None = None  # each episode's towcable_env.scenario.Scenario
-    cost_J_star: np.ndarray | None = None  # the episode's clairvoyant optimum (NaN: not solved)
-    touchdown_speed: np.ndarray | None = None  # the tip's ground speed at the crossing, m/s (NaN: no touchdown)
-
-    @property
-    def regret(self) -> np.ndarray:
-        """``J - J*`` per successful episode: J to the touchdown instant against the clairvoyant optimum.
-
-        NaN where the episode failed (a touchdown off the target, or none, flies another problem:
-        missing by 50 m can cost less than the optimum) or J* is missing.
-        """
-        n = self.success.size
-        if self.cost_J_touchdown is None or self.cost_J_star is None:
-            return np.full(n, np.nan)
-        return np.where(self.success, self.cost_J_touchdown - self.cost_J_star, np.nan)
-
-    def summary(self) -> dict:
-        miss = self.miss[np.isfinite(self.miss)]
-        touch = self.end_time[self.touchdown]
-        nan = float("nan")
-        successes = int(self.success.sum())
-        low, high = wilson_interval(successes, int(self.success.size))
-        regret = self.regret[np.isfinite(self.regret)]
-        touchdown_cost = (self.cost_J_touchdown[np.isfinite(self.cost_J_touchdown)]
-                          if self.cost_J_touchdown is not None else np.array([]))
-        return {
-            "policy": self.policy, "scenario": self.scenario, "episodes": int(self.success.size),
-            "successes": successes, "success_rate": float(self.success.mean()),
-            "success_ci_low": low, "success_ci_high": high,
-            "miss_mean_m": float(miss.mean()) if miss.size else nan,
-            "miss_median_m": float(np.median(miss)) if miss.size else nan,
-            "miss_p95_m": float(np.percentile(miss, 95)) if miss.size else nan,
-            "rendezvous_time_mean_s": float(touch.mean()) if touch.size else nan,
-            "touchdowns": int(self.touchdown.sum()),
-            "effort_mean_s": float(self.effort.mean()),
-            "cost_J_mean": float(self.cost_J.mean()),
-            "cost_J_touchdown_mean": float(touchdown_cost.mean()) if touchdown_cost.size else nan,
-            "regret_mean": float(regret.mean()) if regret.size else nan,
-            "regret_p95": float(np.percentile(regret, 95)) if regret.size else nan,
-            "regret_episodes": int(regret.size),
-            "decision_us": 1e6 * self.decision_seconds / max(self.decisions, 1),
-        }
-
-    def episode_rows(self) -> list[dict]:
-        """One row per episode (``EPISODE_COLUMNS``)."""
-        n = self.success.size
-        seeds = self.seeds if self.seeds is not None else np.full(n, -1)
-        touchdown_cost = self.cost_J_touchdown if self.cost_J_touchdown is not None else np.full(n, np.nan)
-        star = self.cost_J_star if self.cost_J_star is not None else np.full(n, np.nan)
-        regret = self.regret
-        return [{"policy": self.policy, "scenario": self.scenario, "seed": int(seeds[i]),
-                 "success": bool(self.success[i]), "miss_m": float(self.miss[i]),
-                 "touchdown": bool(self.touchdown[i]), "end_time_s": float(self.end_time[i]),
-                 "termination_reason": self.reasons[i], "cost_J": float(self.cost_J[i]),
-                 "cost_J_touchdown": float(touchdown_cost[i]), "cost_J_star": float(star[i]),
-                 "regret": float(regret[i]), "effort_s": float(self.effort[i])} for i in range(n)]
-
-
-def run_episodes(policy, seeds, options=None, env_kwargs=None, label="policy", scenario="random",
-                 record_tips=False, progress=None, env_id: str = "CableRendezvous-v0") -> EpisodeResults:
-    """Run one episode per seed, all in one native vector env of ``env_id`` (:data:`agents.env_ids.ENV_IDS`);
-    ``policy.predict`` on the running batch.
-
-    An episode ends when it is terminated or truncated, whichever the env reports (the
-    env's own ``time_limit``, an env keyword argument, ends every episode).
-
-    ``predict`` is called as SB3 calls a recurrent policy: ``state`` (what the previous call
-    returned, per row) and ``episode_start`` (True on each episode's first observation) go
-    in, so per-episode baselines (:class:`baselines.episodic.EpisodicPolicy`) keep one
-    controller per episode; memoryless policies return ``state`` None. ``cost_J_touchdown``:
-    the env's ``cost_J`` charges the whole touchdown step; this charges it only up to the
-    crossing (the step's cost times the fraction of it flown, from the tip's height
-    interpolated linearly over the step), like with like against an optimum that ends there.
-    """
-    from agents.env_ids import make_vector_env
-
-    n = len(seeds)
-    env = make_vector_env(env_id, n, **dict(env_kwargs or {}))
-    obs, info = env.reset(seed=[int(s) for s in seeds], options=options)
-    scenarios = env.scenarios
-    dt = env.config.control_period
-    ground = cable_model.GROUND_HEIGHT
-    action_size = int(np.prod(env.single_action_space.shape))
-    active = np.ones(n, dtype=bool)
-    success = np.zeros(n, dtype=bool)
-    miss = np.full(n, np.nan)
-    end_time = np.zeros(n)
-    touchdown = np.zeros(n, dtype=bool)
-    effort = np.zeros(n)
-    cost = np.zeros(n)
-    reasons = [""] * n
-    tips = [[info["tip_position"][i].copy()] for i in range(n)] if record_tips else None
-    decision_seconds, decisions = 0.0, 0
-    actions = np.zeros((n, action_size), dtype=np.float64)
-    cost_touchdown = np.full(n, np.nan)
-    touchdown_speed = np.full(n, np.nan)
-    previous_cost = np.zeros(n)
-    previous_height = info["tip_position"][:, 1].copy()
-    policy_state, episode_start = None, np.ones(n, dtype=bool)
-    while active.any():
-        rows = np.flatnonzero(active)
-        started = time.perf_counter()
-        action, state = policy.predict(obs[rows], state=None if policy_state is None else policy_state[rows],
-                                       episode_start=episode_start[rows], deterministic=True)
-        decision_seconds += time.perf_counter() - started
-        episode_start[rows] = False
-        if state is not None:
-            if policy_state is None:
-                policy_state = np.full(n, -1, dtype=np.int64)
-            policy_state[rows] = np.asarray(state).reshape(rows.size)
-        decisions += rows.size
-        action = np.clip(np.asarray(action, dtype=np.float64).reshape(rows.size, action_size), -1.0, 1.0)
-        actions[:] = 0.0
-        actions[rows] = action
-        obs, _, terminated, truncated, info = env.step(actions)
-        effort[rows] += (action ** 2).sum(axis=1) * dt
-        if record_tips:
-            for i in rows:
-                tips[i].append(info["tip_position"][i].copy())
-        ended = rows[(terminated | truncated)[rows]]
-        has_miss = info.get("_miss_distance", np.zeros(n, dtype=bool))
-        for i in ended:
-            success[i] = bool(info["is_success"][i])
-            miss[i] = float(info["miss_distance"][i] if has_miss[i] else info["distance_to_target"][i])
-            end_time[i] = float(info["time"][i])
-            reasons[i] = str(info["termination_reason"][i]) or ("time limit" if truncated[i] else "terminated")
-            touchdown[i] = reasons[i] == "touchdown"
-            cost[i] = float(info["cost_J"][i])
-            if touchdown[i] and info.get("_touchdown_speed", np.ones(n, dtype=bool))[i] and "touchdown_speed" in info:
-                touchdown_speed[i] = float(info["touchdown_speed"][i])
-            if touchdown[i]:  # the share of the last step flown before the crossing (tip height, linear)
-                above, below = previous_height[i] - ground, previous_height[i] - info["tip_position"][i, 1]
-                flown = min(max(above / below, 0.0), 1.0) if below > 0 else 1.0
-                cost_touchdown[i] = previous_cost[i] + flown * (cost[i] - previous_cost[i])
-        previous_cost[rows] = info["cost_J"][rows]
-        previous_height[rows] = info["tip_position"][rows, 1]
-        active[ended] = False
-        if progress is not None and len(ended):
-            progress.update(len(ended))
-    env.close()
-    return EpisodeResults(label, scenario, success, miss, end_time, touchdown, effort, cost, decision_seconds,
-                          decisions, reasons, [np.array(t) for t in tips] if record_tips else None,
-                          seeds=np.array([int(s) for s in seeds]), cost_J_touchdown=cost_touchdown,
-                          scenarios=scenarios, touchdown_speed=touchdown_speed)
 
 
 def default_policies(models=(), include_shipped=True, include_margin_lqr=None,
@@ -357,14 +195,18 @@ def compare(policies, episodes: int | None = None, seed: int | None = None, outp
     if repeated:
         raise ValueError(f"policy labels must be distinct (the paired comparison matches them), repeated: {repeated}")
     reference = resolve_reference(labels, reference)
+    for _, policy in policies:  # each agent flies its own env, which must be the rendezvous: checked before any
+        episode_env(policy, DEFAULT_ENV_ID)
     output_dir = Path(output_dir)
     output_dir.mkdir(parents=True, exist_ok=True)
-    scenarios = [("paper gusts", [0], {"gusts": "paper"}, None), ("no gusts", [0], {"gusts": "none"}, None)]
+    # Every scenario argument set, the same for every policy (an agent's own values would give it other episodes).
+    fixed, random_starts = dict(SCENARIO_KWARGS), {**SCENARIO_KWARGS, **RANDOM_START_KWARGS}
+    scenarios = [("paper gusts", [0], {"gusts": "paper"}, fixed), ("no gusts", [0], {"gusts": "none"}, fixed)]
     if seeds:
-        scenarios.append((f"random gusts ({seeds_label(seeds)})", seeds, None, None))
+        scenarios.append((f"random gusts ({seeds_label(seeds)})", seeds, None, fixed))
     if start_seeds:
         scenarios.append((f"random targets and starts ({seeds_label(start_seeds)})", start_seeds, None,
-                          RANDOM_START_KWARGS))
+                          random_starts))
     total = len(policies) * sum(len(s) for _, s, _, _ in scenarios)
     bar = tqdm(total=total, desc="episodes", unit="ep", disable=not progress)
     results: list[EpisodeResults] = []
@@ -374,7 +216,8 @@ def compare(policies, episodes: int | None = None, seed: int | None = None, outp
                 if hasattr(policy, "reset"):
                     policy.reset()  # per-episode baselines: a fresh set of controllers per scenario set
                 result = run_episodes(policy, scenario_seeds, options, env_kwargs=env_kwargs, label=label,
-                                      scenario=name, record_tips=name == "paper gusts", progress=bar)
+                                      scenario=name, record_tips=name == "paper gusts", progress=bar,
+                                      env_id=DEFAULT_ENV_ID)
                 if not name.startswith("random"):
                     result.scenarios = None  # regret on the random sets only
                 results.append(result)
@@ -385,7 +228,7 @@ def compare(policies, episodes: int | None = None, seed: int | None = None, outp
     if regret:
         write_csv(attach_regret(results, processes, progress), output_dir / "clairvoyant.csv", CLAIRVOYANT_COLUMNS)
     rows = [r.summary() for r in results]
-    write_csv(rows, output_dir / "comparison.csv", COLUMNS)
+    write_csv(rows, output_dir / "comparison.csv", SUMMARY_COLUMNS)
     write_csv([row for r in results for row in r.episode_rows()], output_dir / "episodes.csv", EPISODE_COLUMNS)
     paired = paired_comparisons(results, reference)
     write_csv(paired, output_dir / "paired.csv", PAIRED_COLUMNS)
@@ -452,7 +295,7 @@ def paired_comparisons(results, reference: str | None = None) -> list[dict]:
     return rows
 
 
-def write_csv(rows, path, columns=COLUMNS) -> None:
+def write_csv(rows, path, columns=SUMMARY_COLUMNS) -> None:
     write_rows_atomically(path, rows, columns, float_format=str)
 
 

@@ -7,8 +7,9 @@ A model file is stable-baselines3's archive (``model.save``) with two members of
   (:mod:`agents.residual`), ``residual_scale``, ``lqr_safety_margin`` and
   ``lqr_terminal_tip_weight``; ``observation_normalization``: the name of the statistics
   member or null; ``env_id``, the environment it was trained on (one of
-  :data:`agents.env_ids.ENV_IDS`; absent in older files: CableRendezvous-v0), then the run
-  record (seed, budget, hyperparameters, figures);
+  :data:`agents.env_ids.ENV_IDS`; absent in older files: CableRendezvous-v0) and
+  ``env_kwargs``, its keyword arguments in training (absent: the id's defaults), both in
+  the run record (seed, budget, hyperparameters, figures);
 * ``towcable_vecnormalize.npz`` (:data:`NORMALIZATION_MEMBER`): ``VecNormalize``'s
   statistics as arrays (``np.savez``, read with ``allow_pickle=False``).
 
@@ -25,6 +26,7 @@ once with ``python -m agents.loading embed-sidecars X.zip``) or an rl-baselines3
 """
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import math
@@ -34,18 +36,19 @@ from pathlib import Path
 
 import numpy as np
 
+from towcable_env import ENV_ID  # what a model without an env_id was trained on
 from towcable_env.files import write_atomically
 
 __all__ = ["METADATA_MEMBER", "NORMALIZATION_MEMBER", "ALGORITHMS", "algorithm_class", "save_agent",
-           "read_metadata", "update_metadata", "embed_sidecars", "load_agent", "vecnormalize_arrays",
-           "save_vecnormalize", "load_vecnormalize", "obs_normalizer", "obs_normalizer_from_file"]
+           "read_metadata", "model_env", "model_sha256", "update_metadata", "embed_sidecars", "load_agent",
+           "vecnormalize_arrays", "save_vecnormalize", "load_vecnormalize", "obs_normalizer",
+           "obs_normalizer_from_file"]
 
 METADATA_MEMBER = "towcable.json"
 NORMALIZATION_MEMBER = "towcable_vecnormalize.npz"
 FORMAT = "towcable-agent"
 FORMAT_VERSION = 1
 ALGORITHMS = ("ppo", "sac")
-ENV_ID = "CableRendezvous-v0"  # what a model without an env_id was trained on
 
 
 def algorithm_class(algo: str):
@@ -231,6 +234,25 @@ def read_metadata(path) -> dict | None:
     return metadata
 
 
+def model_env(metadata: dict | None, where="a model") -> tuple[str, dict]:
+    """The env id and keyword arguments a model was trained with, from its metadata: ``env_id`` (absent, or no
+    metadata: CableRendezvous-v0) and ``env_kwargs`` (absent: none, the id's registered defaults); ``ValueError``
+    naming ``where`` if either is malformed."""
+    from agents.env_ids import check_env_id
+
+    metadata = metadata or {}
+    env_id = check_env_id(metadata.get("env_id", ENV_ID), f"{where}: {METADATA_MEMBER} 'env_id'")
+    env_kwargs = metadata.get("env_kwargs") or {}
+    if not isinstance(env_kwargs, dict):
+        raise ValueError(f"{where}: {METADATA_MEMBER} 'env_kwargs' must be a JSON object or null, got {env_kwargs!r}")
+    return env_id, dict(env_kwargs)
+
+
+def model_sha256(path) -> str:
+    """The SHA-256 of a model file's bytes (hex): what identifies the trained agent, whatever its name."""
+    return hashlib.sha256(_open_model_archive(path).read_bytes()).hexdigest()
+
+
 def update_metadata(path, changes: dict) -> dict:
     """Merge ``changes`` into a model file's ``towcable.json`` (rewritten atomically); returns the new metadata."""
     path = _open_model_archive(path)
@@ -307,11 +329,35 @@ def _zoo_config_marks(path: Path) -> list[str]:
 
 
 # -- loading -----------------------------------------------------------------------------------------------------
+def _sb3_custom_objects(path: Path) -> dict:
+    """What to hand SB3's ``load`` in place of stored values it would misread.
+
+    SB3 saves the replay buffer class it chose itself (``NStepReplayBuffer`` for ``n_steps > 1``, its
+    ``n_steps`` and ``gamma`` already in ``replay_buffer_kwargs``) and, loading, takes it for one the user
+    passed: it warns that ``n_steps`` is ignored, though the buffer it builds is the same n-step one. Handing
+    back None, the constructor's default, lets SB3 make that choice again, without the false warning.
+    """
+    from stable_baselines3.common.buffers import NStepReplayBuffer
+    from stable_baselines3.common.save_util import json_to_data
+
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data"))
+    except (KeyError, ValueError, OSError, zipfile.BadZipFile):
+        return {}  # not SB3's archive: its load reports that
+    if not isinstance(data, dict) or "replay_buffer_class" not in data:
+        return {}  # an on-policy model (PPO): no replay buffer
+    stored = json_to_data(json.dumps({"replay_buffer_class": data["replay_buffer_class"]})).get("replay_buffer_class")
+    if stored is NStepReplayBuffer and isinstance(data.get("n_steps"), int) and data["n_steps"] > 1:
+        return {"replay_buffer_class": None}
+    return {}
+
+
 def _load_sb3(path: Path, algos):
     errors = []
     for algo in algos:
         try:
-            return algorithm_class(algo).load(path, device="cpu")
+            return algorithm_class(algo).load(path, device="cpu", custom_objects=_sb3_custom_objects(path))
         except Exception as error:  # SB3 raises many kinds for a foreign archive
             errors.append(f"{algo}: {type(error).__name__}: {error}")
     raise ValueError(f"{path} is not a loadable stable-baselines3 {'/'.join(a.upper() for a in algos)} model "
@@ -323,10 +369,12 @@ def load_agent(path, label: str | None = None):
 
     Returns a :class:`~agents.residual.ResidualAgentPolicy` with SB3's
     ``predict(observation, state=None, episode_start=None, deterministic=True) -> (action, state)``
-    (one observation or a batch) and a boolean ``residual``. ``FileNotFoundError`` if
-    ``path`` does not exist; ``ValueError`` naming the file if it is not an SB3 PPO/SAC
-    model, its ``towcable.json`` is unreadable or incomplete, or it has none but something
-    marks it residual or normalized (see the module's docstring).
+    (one observation or a batch), a boolean ``residual``, the env it was trained in (``env_id``,
+    ``env_kwargs``: :func:`model_env`, which :func:`agents.episodes.run_episodes` flies it in) and the
+    file's ``model_sha256``. ``FileNotFoundError`` if ``path`` does not exist; ``ValueError``
+    naming the file if it is not an SB3 PPO/SAC model, its ``towcable.json`` is unreadable or
+    incomplete, or it has none but something marks it residual or normalized (see the module's
+    docstring).
     """
     from agents import residual as residual_module
 
@@ -361,14 +409,14 @@ def load_agent(path, label: str | None = None):
             except (ValueError, KeyError, OSError, zipfile.BadZipFile) as error:
                 raise ValueError(f"{path}: its {NORMALIZATION_MEMBER} member is unreadable ({error})") from error
     label = label or (metadata or {}).get("label") or path.stem
+    env_id, env_kwargs = model_env(metadata, path)
+    source = {"metadata": metadata, "env_id": env_id, "env_kwargs": env_kwargs, "model_sha256": model_sha256(path)}
     if not settings["residual"]:
-        return residual_module.ResidualAgentPolicy(model, obs_normalizer=normalizer, label=label,
-                                                   metadata=metadata)
+        return residual_module.ResidualAgentPolicy(model, obs_normalizer=normalizer, label=label, **source)
     margin, tip_weight = settings["lqr_safety_margin"], settings["lqr_terminal_tip_weight"]
     return residual_module.ResidualAgentPolicy(
         model, base_policy=residual_module.lqr_policy(margin, tip_weight), scale=settings["residual_scale"],
-        obs_normalizer=normalizer, label=label, safety_margin=margin, terminal_tip_weight=tip_weight,
-        metadata=metadata)
+        obs_normalizer=normalizer, label=label, safety_margin=margin, terminal_tip_weight=tip_weight, **source)
 
 
 def main(argv) -> int:

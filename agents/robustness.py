@@ -1,8 +1,8 @@
 """A Monte-Carlo robustness study: every policy on the same seeded episodes, from calm air to severe turbulence.
 
     towcable robustness [--episodes 200] [--seed 3000] [--levels none light moderate severe]
-                        [--physics off on] [--processes N] [--no-nmpc] [--model PATH ...] [--no-shipped]
-                        [--output-dir outputs/robustness]
+                        [--physics off on] [--reference LABEL] [--processes N] [--no-nmpc] [--model PATH ...]
+                        [--no-shipped] [--output-dir outputs/robustness]
 
 A *cell* is a turbulence level (``none``, or Dryden's ``light``, ``moderate``, ``severe``:
 :mod:`towcable_env.turbulence`) and physics randomization off or on (``randomize_physics``:
@@ -12,58 +12,106 @@ cell flies ``episodes`` seeded episodes (seeds ``seed, seed + 1, ...``; by defau
 used by no training, evaluation or selection) for every policy of
 :func:`agents.compare.default_policies` (open loop, both LQR trackers, NMPC, the shipped
 agents, any model file), all episodes of a cell in one native vector env
-(:func:`agents.compare.run_episodes`).
+(:func:`agents.episodes.run_episodes`). The baselines fly ``CableRendezvous-v0``; each agent
+flies the env of its metadata (its env id, a variant of the rendezvous, and its env keyword
+arguments), a model trained on another env (``CableDelivery-v0``) is a ``ValueError`` before
+any episode. The cell's arguments go over the agent's (:func:`cell_kwargs`: the turbulence,
+the physics and the rest of :data:`agents.episodes.SCENARIO_KWARGS`), so every policy flies
+the same episodes. Labels must be distinct (two ``--model`` files with the same stem are a
+``ValueError``).
 
-The (policy, cell) jobs run in worker processes (spawned, one BLAS and one torch thread
-each) with a progress bar over the episodes. Every finished job is kept as a CSV in
-``<output-dir>/cells/``, so an interrupted study resumes where it stopped; delete that
-directory to fly them again.
+The (policy, cell) jobs of at most 25 episodes run in worker processes (spawned, one BLAS
+and one torch thread each) with a progress bar over the episodes. Every finished job is
+kept in ``<output-dir>/cells/`` as ``<label>__<cell>__<first>-<stop>__<key>.csv``, where
+``<key>`` is 16 hex digits of the SHA-256 of the job's key (:func:`job_key`, kept beside it as
+the ``.json`` of the same name): the label, the cell, the seeds, the env id and keyword
+arguments flown, the policy's settings (an agent: its model file's SHA-256; a baseline: its
+class and ``repr``), towcable's version, the SHA-256 of the sources that determine an
+episode (:func:`source_sha256`: ``towcable_env/``, ``baselines/``, the episode runner, the
+agents' loading and the shipped optima) and the versions of Python and of the numerical
+packages. A run reuses a kept file only under the same key, so a retrained model, a changed
+env argument or changed code flies its jobs again (and the file it replaces is removed); an
+interrupted study resumes where it stopped. A job that raises does not stop the others: the
+finished ones are kept, and the study then raises ``RuntimeError`` naming every failed job's
+label, cell and seeds.
 
-Outputs: ``robustness.csv`` and ``robustness.md`` (per policy and cell: success rate with
-its 95 % Wilson interval, miss and touchdown-speed median and 95th percentile, mean cost
-J, touchdowns), ``episodes.csv`` (one row per episode) and ``robustness.png`` (success
-rate against the turbulence level, one curve per policy, one panel per physics setting).
+Outputs: ``robustness.csv`` (per policy and cell: success rate with its 95 % Wilson interval,
+miss and touchdown-speed median and 95th percentile, mean cost J, touchdowns; and, paired
+by seed against the reference policy, ``--reference`` or by default NMPC's label (without
+NMPC: the first policy, the open loop), the exact McNemar p-value of the successes with the
+discordant counts and the mean paired differences, policy minus reference, of miss and of
+cost J with their 95 % paired-t intervals, :mod:`agents.statistics`), ``robustness.md`` (the
+success table, then the paired table), ``episodes.csv`` (one row per episode) and
+``robustness.png`` (success rate against the turbulence level, one curve per policy, one
+panel per physics setting).
 """
 from __future__ import annotations
 
 import concurrent.futures
 import csv
+import dataclasses
+import functools
+import hashlib
+import json
 import math
 import multiprocessing
 import os
+import platform
 import re
+from importlib import metadata as package_metadata
 from pathlib import Path
 
 import numpy as np
 
-from agents.statistics import wilson_interval
+from agents.env_ids import DEFAULT_ENV_ID
+from agents.episodes import SCENARIO_KWARGS, episode_env, run_episodes
+from agents.statistics import mcnemar_exact, paired_difference, wilson_interval
 from towcable_env.files import write_rows_atomically, write_text_atomically
 
-__all__ = ["LEVELS", "PHYSICS", "DEFAULT_EPISODES", "DEFAULT_SEED", "cell_name", "policy_labels", "run_job",
-           "robustness_study", "summarize", "markdown_table", "plot_success", "main"]
+__all__ = ["LEVELS", "PHYSICS", "DEFAULT_EPISODES", "DEFAULT_SEED", "EPISODE_COLUMNS", "PAIRED_COLUMNS",
+           "SUMMARY_COLUMNS", "cell_name", "cell_kwargs", "policy_labels", "policy_settings", "source_sha256",
+           "job_key", "key_digest", "study_reference", "run_job", "robustness_study", "summarize", "markdown_table",
+           "paired_markdown_table", "plot_success", "main"]
 
 LEVELS = ("none", "light", "moderate", "severe")
 PHYSICS = ("off", "on")
 DEFAULT_EPISODES = 200
 DEFAULT_SEED = 3000
 CHUNK = 25  # episodes per job (and per kept file)
+#: The version of a kept cell's key (:func:`job_key`): raised when what the key holds changes.
+CELLS_FORMAT = 1
 EPISODE_COLUMNS = ("policy", "turbulence", "physics", "seed", "success", "miss_m", "touchdown", "touchdown_speed_m_s",
                    "end_time_s", "termination_reason", "cost_J")
+#: Paired against the reference on the same seeds (policy minus reference); empty in the reference's own rows.
+PAIRED_COLUMNS = ("reference", "pairs", "success_diff", "policy_only", "reference_only", "mcnemar_p",
+                  "miss_diff_mean_m", "miss_diff_low_m", "miss_diff_high_m", "cost_J_diff_mean", "cost_J_diff_low",
+                  "cost_J_diff_high")
 SUMMARY_COLUMNS = ("policy", "turbulence", "physics", "episodes", "successes", "success_rate", "success_ci_low",
                    "success_ci_high", "miss_median_m", "miss_p95_m", "touchdown_speed_median_m_s",
-                   "touchdown_speed_p95_m_s", "cost_J_mean", "touchdowns")
+                   "touchdown_speed_p95_m_s", "cost_J_mean", "touchdowns", *PAIRED_COLUMNS)
+
+_ROOT = Path(__file__).resolve().parent.parent
+#: What determines an episode besides the key's other entries: every module of these packages, these files of
+#: agents/ (the runner, the env ids, the agents' loading and residual base) and the shipped optima it tracks.
+SOURCE_PACKAGES = ("towcable_env", "baselines")
+SOURCE_FILES = ("agents/episodes.py", "agents/env_ids.py", "agents/loading.py", "agents/residual.py")
+SOURCE_GLOBS = ("agents/trained/solution*.npz",)
+#: The packages whose versions go into the key (the numerics of the dynamics, the solver, the agents).
+KEY_PACKAGES = ("numpy", "scipy", "numba", "casadi", "gymnasium", "torch", "stable-baselines3")
 
 
 def cell_name(level: str, physics: str) -> str:
     return f"{level}_physics-{physics}"
 
 
-def _env_kwargs(level: str, physics: str) -> dict:
+def cell_kwargs(level: str, physics: str) -> dict:
+    """The env arguments of a cell, over every policy's own: every scenario argument
+    (:data:`agents.episodes.SCENARIO_KWARGS`), the turbulence level and the physics randomization."""
     if level not in LEVELS:
         raise ValueError(f"turbulence level must be one of {LEVELS}, got {level!r}")
     if physics not in PHYSICS:
         raise ValueError(f"physics must be one of {PHYSICS}, got {physics!r}")
-    return {"turbulence": None if level == "none" else level, "randomize_physics": physics == "on"}
+    return {**SCENARIO_KWARGS, "turbulence": None if level == "none" else level, "randomize_physics": physics == "on"}
 
 
 def _slug(label: str) -> str:
@@ -73,29 +121,152 @@ def _slug(label: str) -> str:
 _POLICIES: dict = {}
 
 
+def _model_stamps(models: tuple, include_shipped: bool) -> tuple:
+    """Each model file's path, modification time and size: a file rewritten since is loaded again."""
+    from agents.compare import SHIPPED, TRAINED_DIR
+
+    paths = [Path(m) for m in models] + ([TRAINED_DIR / name for _, name in SHIPPED] if include_shipped else [])
+    return tuple((str(p), p.stat().st_mtime_ns, p.stat().st_size) if p.is_file() else (str(p),) for p in paths)
+
+
 def _policies(models: tuple, include_shipped: bool, include_nmpc: bool) -> dict:
-    """This process's policies, built once (trackers, nominal optima and agents are loaded on first use)."""
-    key = (models, include_shipped, include_nmpc)
+    """This process's policies by label, built once per set of model files (trackers, nominal optima and agents
+    are loaded on first use; a model file rewritten since is loaded again).
+
+    ``ValueError`` if two share a label, or a kept file's name (its label's slug).
+    """
+    key = (models, include_shipped, include_nmpc, _model_stamps(models, include_shipped))
     if key not in _POLICIES:
         from agents.compare import default_policies
 
-        _POLICIES[key] = dict(default_policies(models, include_shipped=include_shipped, include_nmpc=include_nmpc))
+        policies = default_policies(models, include_shipped=include_shipped, include_nmpc=include_nmpc)
+        labels = [label for label, _ in policies]
+        repeated = sorted({label for label in labels if labels.count(label) > 1})
+        if repeated:
+            raise ValueError(f"policy labels must be distinct, repeated: {repeated} (a --model file's label is its "
+                             f"stem: models {list(models)}; rename one)")
+        slugs = [_slug(label) for label in labels]
+        shared = sorted({label for label, slug in zip(labels, slugs) if slugs.count(slug) > 1})
+        if shared:
+            raise ValueError(f"policy labels {shared} share the kept files' name {_slug(shared[0])!r}; rename a "
+                             "--model file")
+        _POLICIES[key] = dict(policies)
     return _POLICIES[key]
 
 
 def policy_labels(models=(), include_shipped: bool = True, include_nmpc: bool = True) -> list[str]:
     """The labels of the policies a study flies, in order (building them: agents are loaded)."""
-    return list(_policies(tuple(models), include_shipped, include_nmpc))
+    return list(_policies(tuple(str(m) for m in models), include_shipped, include_nmpc))
+
+
+def study_reference(reference: str | None = None, models=(), include_shipped: bool = True,
+                    include_nmpc: bool = True) -> str:
+    """The label the study pairs every policy against: ``reference`` (a label or a unique part of one,
+    :func:`agents.compare.resolve_reference`), else NMPC's, else (NMPC left out) the first policy's."""
+    from agents.compare import resolve_reference
+
+    policies = _policies(tuple(str(m) for m in models), include_shipped, include_nmpc)
+    labels = list(policies)
+    if reference is not None:
+        return resolve_reference(labels, reference)
+    from baselines.mpc import NMPCPolicy
+
+    nmpc = [label for label, policy in policies.items() if isinstance(policy, NMPCPolicy)]
+    return nmpc[0] if nmpc else labels[0]
+
+
+def policy_settings(policy) -> dict:
+    """What identifies a policy in a kept cell's key: an agent's class and model file's SHA-256, a baseline's
+    class and ``repr`` (its constructor's settings)."""
+    kind = f"{type(policy).__module__}.{type(policy).__qualname__}"
+    digest = getattr(policy, "model_sha256", None)
+    if digest is not None:
+        return {"class": kind, "model_sha256": digest}
+    return {"class": kind, "repr": repr(policy)}
+
+
+@functools.lru_cache(maxsize=None)
+def source_sha256() -> str:
+    """The SHA-256 of the sources that determine an episode (:data:`SOURCE_PACKAGES`, :data:`SOURCE_FILES`,
+    :data:`SOURCE_GLOBS`): each file's path and bytes, in path order. Once per process."""
+    paths = {path for package in SOURCE_PACKAGES for path in (_ROOT / package).rglob("*.py")}
+    paths |= {_ROOT / name for name in SOURCE_FILES}
+    paths |= {path for pattern in SOURCE_GLOBS for path in _ROOT.glob(pattern)}
+    digest = hashlib.sha256()
+    for path in sorted(paths):
+        digest.update(path.relative_to(_ROOT).as_posix().encode() + b"\0")
+        digest.update(hashlib.sha256(path.read_bytes()).digest())
+    return digest.hexdigest()
+
+
+@functools.lru_cache(maxsize=None)
+def _versions() -> dict:
+    def version(name):
+        try:
+            return package_metadata.version(name)
+        except package_metadata.PackageNotFoundError:
+            return "not installed"  # towcable run from a checkout: the sources' hash still tells the code apart
+
+    return {"towcable": version("towcable"), "python": platform.python_version(),
+            **{name: version(name) for name in KEY_PACKAGES}}
+
+
+def job_key(label: str, policy, level: str, physics: str, seeds) -> dict:
+    """Everything that determines a job's rows (see the module's docstring); ``ValueError`` if ``policy`` is an
+    agent of another env than the rendezvous."""
+    env_id, env_kwargs = episode_env(policy, DEFAULT_ENV_ID, cell_kwargs(level, physics))
+    return {"format": CELLS_FORMAT, "label": label, "turbulence": level, "physics": physics,
+            "seeds": [int(s) for s in seeds], "env_id": env_id, "env_kwargs": env_kwargs,
+            "policy": policy_settings(policy), "versions": _versions(), "sources_sha256": source_sha256()}
+
+
+def _key_json(key: dict) -> str:
+    return json.dumps(key, sort_keys=True, indent=1, default=repr)
+
+
+def key_digest(key: dict) -> str:
+    """16 hex digits of the SHA-256 of ``key``'s canonical JSON: the kept file's name's last part."""
+    return hashlib.sha256(_key_json(key).encode()).hexdigest()[:16]
+
+
+@dataclasses.dataclass(frozen=True)
+class _Job:
+    label: str
+    level: str
+    physics: str
+    seeds: range
+    key: dict
+    cells_dir: Path
+
+    @property
+    def stem(self) -> str:
+        """The kept files' name before the key: label, cell, seeds."""
+        return f"{_slug(self.label)}__{cell_name(self.level, self.physics)}__{self.seeds.start}-{self.seeds.stop}"
+
+    @property
+    def path(self) -> Path:
+        return self.cells_dir / f"{self.stem}__{key_digest(self.key)}.csv"
+
+    def __str__(self) -> str:
+        cell, first, last = cell_name(self.level, self.physics), self.seeds.start, self.seeds.stop - 1
+        return f"{self.label!r} on {cell}, seeds {first}..{last}"
 
 
 def run_job(label: str, level: str, physics: str, seeds, models=(), include_shipped=True,
-            include_nmpc=True) -> list[dict]:
-    """One policy on one cell: a row per episode (``EPISODE_COLUMNS``)."""
-    from agents.compare import run_episodes
+            include_nmpc=True, digest: str | None = None) -> list[dict]:
+    """One policy on one cell: a row per episode (``EPISODE_COLUMNS``).
 
+    ``digest``: the study's :func:`key_digest` of this job; ``ValueError`` if this process's policy gives
+    another (its model file or the code changed since the study keyed it).
+    """
     policy = _policies(tuple(models), include_shipped, include_nmpc)[label]
-    result = run_episodes(policy, list(seeds), env_kwargs=_env_kwargs(level, physics), label=label,
-                          scenario=cell_name(level, physics))
+    if digest is not None and key_digest(job_key(label, policy, level, physics, seeds)) != digest:
+        raise ValueError(f"{label!r} on {cell_name(level, physics)}: the policy this process loaded is not the one "
+                         "the study keyed (its model file, its settings or the code changed during the study)")
+    if hasattr(policy, "reset"):
+        policy.reset()  # per-episode baselines: forget the controllers of the jobs before
+    result = run_episodes(policy, list(seeds), env_kwargs=cell_kwargs(level, physics), label=label,
+                          scenario=cell_name(level, physics), env_id=DEFAULT_ENV_ID)
     return [{"policy": label, "turbulence": level, "physics": physics, "seed": int(result.seeds[i]),
              "success": bool(result.success[i]), "miss_m": float(result.miss[i]),
              "touchdown": bool(result.touchdown[i]), "touchdown_speed_m_s": float(result.touchdown_speed[i]),
@@ -129,7 +300,10 @@ def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPI
                      models=(), include_shipped: bool = True, include_nmpc: bool = True,
                      processes: int | None = None, output_dir="outputs/robustness",
                      progress: bool = True) -> list[dict]:
-    """Fly every (policy, cell) not yet kept in ``output_dir/cells``; return every episode's row."""
+    """Fly every (policy, cell) not yet kept in ``output_dir/cells`` under its key; return every episode's row.
+
+    ``RuntimeError`` after the other jobs if any job raised (each failed job named; the finished kept).
+    """
     from tqdm.auto import tqdm
 
     if isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1:
@@ -138,49 +312,74 @@ def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPI
         raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
     for level in levels:
         for setting in physics:
-            _env_kwargs(level, setting)
+            cell_kwargs(level, setting)
     models = tuple(str(m) for m in models)
     seeds = range(int(seed), int(seed) + int(episodes))
-    labels = policy_labels(models, include_shipped, include_nmpc)
+    policies = _policies(models, include_shipped, include_nmpc)
     cells_dir = Path(output_dir) / "cells"
     cells_dir.mkdir(parents=True, exist_ok=True)
     # Jobs of at most CHUNK episodes, so that the workers share the slow policies evenly.
     chunks = [range(start, min(start + CHUNK, seeds.stop)) for start in range(seeds.start, seeds.stop, CHUNK)]
     jobs, rows = [], []
-    for label in labels:
+    for label, policy in policies.items():  # every key first: an agent of another env raises before any episode
         for level in levels:
             for setting in physics:
                 for chunk in chunks:
-                    path = cells_dir / f"{_slug(label)}__{cell_name(level, setting)}__{chunk.start}-{chunk.stop}.csv"
-                    if path.exists():
-                        rows += _read_cell(path)
+                    job = _Job(label, level, setting, chunk, job_key(label, policy, level, setting, chunk), cells_dir)
+                    if job.path.exists():
+                        rows += _read_cell(job.path)
                     else:
-                        jobs.append((label, level, setting, chunk, path))
+                        jobs.append(job)
     processes = (os.cpu_count() or 1) if processes is None else int(processes)
-    bar = tqdm(total=sum(len(job[3]) for job in jobs), desc="robustness episodes", unit="ep", disable=not progress)
+    bar = tqdm(total=sum(len(job.seeds) for job in jobs), desc="robustness episodes", unit="ep",
+               disable=not progress)
+    failures = []
 
     def keep(job, job_rows):
-        write_rows_atomically(job[4], job_rows, EPISODE_COLUMNS)  # floats by repr: the resumed run reads them exactly
+        # The key beside, then the rows (floats by repr: the resumed run reads them exactly); the CSV marks it done.
+        write_text_atomically(job.path.with_suffix(".json"), _key_json(job.key) + "\n")
+        write_rows_atomically(job.path, job_rows, EPISODE_COLUMNS)
+        for stale in [*cells_dir.glob(f"{job.stem}__*.*"), cells_dir / f"{job.stem}.csv"]:
+            if stale.suffix in (".csv", ".json") and stale.stem != job.path.stem:
+                stale.unlink(missing_ok=True)  # the same label, cell and seeds under another key
         rows.extend(job_rows)
-        bar.update(len(job[3]))
+        bar.update(len(job.seeds))
+
+    def arguments(job):
+        return (job.label, job.level, job.physics, job.seeds, models, include_shipped, include_nmpc,
+                key_digest(job.key))
 
     try:
         if processes <= 1 or len(jobs) <= 1:
             for job in jobs:
-                keep(job, run_job(*job[:4], models, include_shipped, include_nmpc))
+                try:
+                    job_rows = run_job(*arguments(job))
+                except Exception as error:  # reported with its job after the others
+                    failures.append((job, error))
+                    continue
+                keep(job, job_rows)
         else:
             context = multiprocessing.get_context("spawn")
             with concurrent.futures.ProcessPoolExecutor(max_workers=processes, mp_context=context,
                                                         initializer=_worker_start) as pool:
                 # The slowest jobs (NMPC) first, so that they do not finish last alone.
-                ordered = sorted(jobs, key=lambda job: "NMPC" not in job[0])
-                futures = {pool.submit(run_job, *job[:4], models, include_shipped, include_nmpc): job
-                           for job in ordered}
+                ordered = sorted(jobs, key=lambda job: "NMPC" not in job.label)
+                futures = {pool.submit(run_job, *arguments(job)): job for job in ordered}
                 for future in concurrent.futures.as_completed(futures):
-                    keep(futures[future], future.result())
+                    try:
+                        job_rows = future.result()
+                    except Exception as error:  # reported with its job after the others
+                        failures.append((futures[future], error))
+                        continue
+                    keep(futures[future], job_rows)
     finally:
         bar.close()
-    order = {label: k for k, label in enumerate(labels)}
+    if failures:
+        listed = "\n".join(f"  {job}: {type(error).__name__}: {error}" for job, error in failures)
+        raise RuntimeError(f"{len(failures)} of {len(jobs)} jobs failed; the {len(jobs) - len(failures)} finished "
+                           f"are kept in {cells_dir}, and a re-run flies only the missing ones:\n{listed}") \
+            from failures[0][1]
+    order = {label: k for k, label in enumerate(policies)}
     rows.sort(key=lambda r: (order.get(r["policy"], len(order)), LEVELS.index(r["turbulence"]),
                              PHYSICS.index(r["physics"]), r["seed"]))
     return rows
@@ -191,17 +390,40 @@ def _percentile(values, q) -> float:
     return float(np.percentile(values, q)) if values.size else math.nan
 
 
-def summarize(rows) -> list[dict]:
-    """Per policy and cell (``SUMMARY_COLUMNS``)."""
+def _paired(group, base, label, reference, cell) -> dict:
+    """``group`` (one policy's rows of a cell) against ``base`` (the reference's), paired by seed."""
+    seeds, base_seeds = [r["seed"] for r in group], [r["seed"] for r in base]
+    if sorted(seeds) != sorted(base_seeds) or len(set(seeds)) != len(seeds):
+        only, only_base = sorted(set(seeds) - set(base_seeds)), sorted(set(base_seeds) - set(seeds))
+        raise ValueError(f"{label!r} and the reference {reference!r} flew other seeds in {cell_name(*cell)} "
+                         f"(only {label!r}: {only}, only the reference: {only_base}, repeated: "
+                         f"{len(seeds) != len(set(seeds))}); pairing needs the same seeds once each")
+    mine = sorted(group, key=lambda r: r["seed"])
+    theirs = sorted(base, key=lambda r: r["seed"])
+    test = mcnemar_exact([r["success"] for r in mine], [r["success"] for r in theirs])
+    miss = paired_difference([r["miss_m"] for r in mine], [r["miss_m"] for r in theirs])
+    cost = paired_difference([r["cost_J"] for r in mine], [r["cost_J"] for r in theirs])
+    return {"reference": reference, "pairs": test.pairs, "success_diff": test.difference,
+            "policy_only": test.first_only, "reference_only": test.second_only, "mcnemar_p": test.p_value,
+            "miss_diff_mean_m": miss.mean, "miss_diff_low_m": miss.low, "miss_diff_high_m": miss.high,
+            "cost_J_diff_mean": cost.mean, "cost_J_diff_low": cost.low, "cost_J_diff_high": cost.high}
+
+
+def summarize(rows, reference: str | None = None) -> list[dict]:
+    """Per policy and cell (``SUMMARY_COLUMNS``); with ``reference`` (a policy's label), each policy paired by seed
+    against it in every cell (``PAIRED_COLUMNS``; ``ValueError`` if the seeds differ or it flew none there),
+    else those columns empty."""
     groups: dict = {}
     for row in rows:
         groups.setdefault((row["policy"], row["turbulence"], row["physics"]), []).append(row)
+    if reference is not None and not any(label == reference for label, _, _ in groups):
+        raise ValueError(f"reference {reference!r} is none of the policies {list(dict.fromkeys(g[0] for g in groups))}")
     summary = []
     for (label, level, setting), group in groups.items():
         successes = sum(r["success"] for r in group)
         low, high = wilson_interval(successes, len(group))
         speeds = [r["touchdown_speed_m_s"] for r in group]
-        summary.append({
+        entry = {
             "policy": label, "turbulence": level, "physics": setting, "episodes": len(group),
             "successes": successes, "success_rate": successes / len(group), "success_ci_low": low,
             "success_ci_high": high, "miss_median_m": _percentile([r["miss_m"] for r in group], 50),
@@ -209,7 +431,17 @@ def summarize(rows) -> list[dict]:
             "touchdown_speed_median_m_s": _percentile(speeds, 50), "touchdown_speed_p95_m_s": _percentile(speeds, 95),
             "cost_J_mean": float(np.mean([r["cost_J"] for r in group])),
             "touchdowns": sum(r["touchdown"] for r in group),
-        })
+            **dict.fromkeys(PAIRED_COLUMNS),
+        }
+        if reference is not None:
+            entry["reference"] = reference
+            if label != reference:
+                base = groups.get((reference, level, setting))
+                if base is None:
+                    raise ValueError(f"the reference {reference!r} flew no episode in {cell_name(level, setting)}, "
+                                     f"where {label!r} flew {len(group)}")
+                entry.update(_paired(group, base, label, reference, (level, setting)))
+        summary.append(entry)
     return summary
 
 
@@ -227,6 +459,27 @@ def markdown_table(summary) -> str:
             entries.append("" if s is None else f"{100 * s['success_rate']:.1f} % "
                            f"[{100 * s['success_ci_low']:.0f}, {100 * s['success_ci_high']:.0f}]")
         lines.append(f"| {label} | " + " | ".join(entries) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def paired_markdown_table(summary) -> str:
+    """Each policy against the reference per cell: successes, their difference, the discordant pairs, the exact
+    McNemar p and the paired differences of miss and J (policy minus reference, 95 % intervals)."""
+    header = ("policy", "cell", "reference", "pairs", "success (policy / reference)", "difference",
+              "discordant (policy only / reference only)", "McNemar p", "Δ miss (m) [95 % CI]", "Δ cost J [95 % CI]")
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lookup = {(s["policy"], s["turbulence"], s["physics"]): s for s in summary}
+    for s in summary:
+        if s["reference"] is None or s["policy"] == s["reference"]:
+            continue
+        base = lookup[(s["reference"], s["turbulence"], s["physics"])]
+        lines.append("| " + " | ".join([
+            s["policy"], f"{s['turbulence']}, physics {s['physics']}", s["reference"], str(s["pairs"]),
+            f"{100 * s['success_rate']:.1f} % / {100 * base['success_rate']:.1f} %",
+            f"{100 * s['success_diff']:+.1f} pp", f"{s['policy_only']} / {s['reference_only']}",
+            f"{s['mcnemar_p']:.2g}",
+            f"{s['miss_diff_mean_m']:+.2f} [{s['miss_diff_low_m']:+.2f}, {s['miss_diff_high_m']:+.2f}]",
+            f"{s['cost_J_diff_mean']:+.4f} [{s['cost_J_diff_low']:+.4f}, {s['cost_J_diff_high']:+.4f}]"]) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -266,18 +519,27 @@ def main(args) -> int:
     import time
 
     started = time.perf_counter()
+    include_shipped, include_nmpc = not args.no_shipped, not args.no_nmpc
+    # Resolved before any episode, so that a bad --reference costs nothing.
+    reference = study_reference(getattr(args, "reference", None), args.model, include_shipped, include_nmpc)
+    if getattr(args, "reference", None) is None and not include_nmpc:
+        print(f"paired statistics against {reference!r}, the first policy (NMPC left out; --reference LABEL "
+              "picks another)")
     rows = robustness_study(args.levels, args.physics, args.episodes, args.seed, args.model,
-                            include_shipped=not args.no_shipped, include_nmpc=not args.no_nmpc,
+                            include_shipped=include_shipped, include_nmpc=include_nmpc,
                             processes=args.processes, output_dir=args.output_dir,
                             progress=not args.no_progress_bar)
-    summary = summarize(rows)
+    summary = summarize(rows, reference)
     directory = Path(args.output_dir)
     write_rows_atomically(directory / "episodes.csv", rows, EPISODE_COLUMNS)
     write_rows_atomically(directory / "robustness.csv", summary, SUMMARY_COLUMNS)
     table = markdown_table(summary)
-    write_text_atomically(directory / "robustness.md", table)
+    paired = (f"Paired against {reference} on the same seeds (policy minus reference; 95 % intervals, exact "
+              f"McNemar p):\n\n" + paired_markdown_table(summary))
+    write_text_atomically(directory / "robustness.md", table + "\n" + paired)
     figure = plot_success(summary, directory / "robustness.png")
     print(table)
+    print(paired)
     for s in summary:
         print(f"  {s['policy']:40s} {s['turbulence']:9s} physics {s['physics']:3s}  miss p95 {s['miss_p95_m']:8.2f} m"
               f"  touchdown speed p95 {s['touchdown_speed_p95_m_s']:6.1f} m/s  J {s['cost_J_mean']:.4f}")

@@ -168,4 +168,5 @@ class NMPCPolicy(EpisodicPolicy):
     def __repr__(self) -> str:
         soft = "" if self.touchdown == "fly-through" else f", touchdown='soft', max_touchdown_speed={self.max_touchdown_speed}"
         return (f"NMPCPolicy(node_count={self.problem.node_count}, resolve_period={self.resolve_period:g}, "
-                f"deadline={self.deadline:g}, safety_margin={self.safety_margin:g}{soft})")
+                f"deadline={self.deadline:g}, safety_margin={self.safety_margin:g}, min_horizon={self.min_horizon:g}, "
+                f"control_period={self.control_period:g}{soft})")

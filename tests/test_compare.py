@@ -4,8 +4,8 @@ import csv
 import numpy as np
 import pytest
 
-from agents.compare import (COLUMNS, EPISODE_COLUMNS, PAIRED_COLUMNS, EpisodeResults, compare, default_policies,
-                            paired_comparisons, resolve_reference, run_episodes)
+from agents.compare import PAIRED_COLUMNS, compare, default_policies, paired_comparisons, resolve_reference
+from agents.episodes import EPISODE_COLUMNS, SUMMARY_COLUMNS, EpisodeResults, run_episodes
 from agents.statistics import mcnemar_exact
 from towcable import cli
 
@@ -25,7 +25,7 @@ def test_compare_two_policies_two_episodes(tmp_path, capsys):
     assert len(rows) == 2 * 3  # paper gusts, no gusts, random
     with open(tmp_path / "comparison.csv") as handle:
         reader = csv.DictReader(handle)
-        assert tuple(reader.fieldnames) == COLUMNS
+        assert tuple(reader.fieldnames) == SUMMARY_COLUMNS
         lines = list(reader)
     assert len(lines) == 6 and {line["policy"] for line in lines} == {"open loop", "LQR"}
     assert {line["episodes"] for line in lines if line["scenario"].startswith("random")} == {"2"}
