@@ -73,7 +73,8 @@ class CableDeliveryEnv(CableRendezvousEnv):
 
     ## Version History
 
-    * v0: Initial version.
+    * v0: Initial version (unreleased, so changed in place: the aircraft's lagged response to
+      the wind, as `CableRendezvous-v0`'s; `info["touchdown_time"]`).
     """
 
     def __init__(self, render_mode: str | None = None, max_touchdown_speed: float = DELIVERY_SPEED_LIMIT,
