@@ -19,7 +19,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from baselines.pseudospectral import DEFAULT_SAFETY_MARGIN
+from baselines.solver_defaults import DEFAULT_SAFETY_MARGIN
 from baselines.transcription import TOUCHDOWNS  # the optimum's terminal conditions: fly-through or soft
 from towcable_env.delivery_env import DELIVERY_SPEED_LIMIT
 
@@ -61,7 +61,7 @@ def load_solution(safety_margin: float = DEFAULT_MARGIN, solve_if_missing: bool 
     and kept there, atomically; never written into the package). ``touchdown="soft"``: the delivery's
     optimum, the tip at most :data:`SOFT_TOUCHDOWN_SPEED` m/s over the ground at touchdown."""
     from baselines.optimum_cache import nominal_optimum
-    from baselines.pseudospectral import RendezvousSolution
+    from baselines.solution import RendezvousSolution
 
     path = solution_path(safety_margin, touchdown)
     if path.exists():

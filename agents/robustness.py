@@ -278,7 +278,7 @@ def _worker_start() -> None:
     """A study worker's start: the solver workers' (one BLAS thread), and one torch thread for the agents."""
     import torch
 
-    from baselines.pseudospectral import worker_initializer
+    from baselines.worker_processes import worker_initializer
 
     worker_initializer()
     torch.set_num_threads(1)

@@ -30,8 +30,10 @@ import os
 
 from tqdm.auto import tqdm
 
+from baselines.nlp_solve import SolverError
 from baselines.optimum_cache import kept_optimum, nominal_key, nominal_optimum
-from baselines.pseudospectral import RendezvousSolution, SolverError, worker_initializer
+from baselines.solution import RendezvousSolution
+from baselines.worker_processes import worker_initializer
 from towcable_env.scenario import Scenario
 from towcable_env.validation import integer
 

@@ -50,7 +50,7 @@ import scipy.linalg
 from scipy.integrate import solve_ivp
 
 from baselines.policies import BaselinePolicy
-from baselines.pseudospectral import RendezvousSolution
+from baselines.solution import RendezvousSolution
 from baselines.transcription import nondimensional_dynamics
 from towcable_env import model
 from towcable_env.validation import real_number

@@ -3,7 +3,7 @@
 The paper closes: "The use of receding horizon control with a final state penalty term
 in the cost function should reduce this error even further." :class:`NMPCPolicy`
 re-solves the remaining rendezvous problem (the same LGL transcription as the optimum,
-:class:`baselines.pseudospectral.RendezvousProblem`, at ``node_count`` nodes) every
+:class:`baselines.rendezvous_problem.RendezvousProblem`, at ``node_count`` nodes) every
 ``resolve_period`` seconds from the observed state, warm from the shifted previous plan,
 and holds the plan's mean control over each control period
 (:func:`baselines.policies.held_control`). The horizon shrinks: every plan ends at
@@ -32,10 +32,13 @@ import dataclasses
 import numpy as np
 
 from baselines.episodic import EpisodicPolicy
+from baselines.nlp_solve import SolverError
 from baselines.optimum_cache import nominal_optimum
 from baselines.policies import held_control
-from baselines.pseudospectral import DEFAULT_SAFETY_MARGIN, RendezvousProblem, RendezvousSolution, SolverError
+from baselines.rendezvous_problem import RendezvousProblem
 from baselines.scenario_policies import snap_to_default_start
+from baselines.solution import RendezvousSolution
+from baselines.solver_defaults import DEFAULT_SAFETY_MARGIN
 from towcable_env.validation import real_number
 
 __all__ = ["NMPCPolicy", "NMPCController", "COLD_FINAL_TIME_GUESSES"]

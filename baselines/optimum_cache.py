@@ -12,7 +12,7 @@ with its defaults filled in (the continuation's node counts, the final-time gues
 constraints, initial state and time, target, parameters, wind, touchdown, speed limit
 and margin, safety margin and IPOPT options; a start warm from another kept optimum
 enters by that optimum's key), whether the first success or the cheapest start is kept,
-the solver's own settings (:func:`~baselines.pseudospectral.solver_settings`: IPOPT's
+the solver's own settings (:func:`~baselines.solver_defaults.solver_settings`: IPOPT's
 options per stage, the mesh rules), :data:`CACHE_FORMAT_VERSION`, and a fingerprint of
 the code that solves (:func:`code_fingerprint`: the files of :data:`SOLVER_MODULES` and
 CasADi's version), so that a changed model or transcription is a miss, not a stale
@@ -37,14 +37,10 @@ from pathlib import Path
 import casadi
 import numpy as np
 
-from baselines.pseudospectral import (
-    DEFAULT_MAX_TOUCHDOWN_SPEED,
-    DEFAULT_SAFETY_MARGIN,
-    RendezvousSolution,
-    SolverError,
-    solve_rendezvous,
-    solver_settings,
-)
+from baselines.nlp_solve import SolverError
+from baselines.pseudospectral import solve_rendezvous
+from baselines.solution import RendezvousSolution
+from baselines.solver_defaults import DEFAULT_MAX_TOUCHDOWN_SPEED, DEFAULT_SAFETY_MARGIN, solver_settings
 from towcable_env import model
 from towcable_env.files import cache_root, write_atomically
 
@@ -56,7 +52,9 @@ __all__ = ["CACHE_FORMAT_VERSION", "SOLVER_MODULES", "cache_directory", "code_fi
 CACHE_FORMAT_VERSION = 2
 #: The modules whose code runs in a solve (a module the solver comes to use belongs here).
 SOLVER_MODULES = ("towcable_env.model", "towcable_env.gusts", "towcable_env.jit", "baselines.lgl",
-                  "baselines.transcription", "baselines.pseudospectral", "baselines.solution")
+                  "baselines.transcription", "baselines.pseudospectral", "baselines.solution",
+                  "baselines.solver_defaults", "baselines.solve_validation", "baselines.transcription_cache",
+                  "baselines.nlp_solve", "baselines.worker_processes")
 # solve_rendezvous's arguments that say how to solve, not what: left out of a key.
 _HOW_NOT_WHAT = ("processes", "progress")
 
@@ -125,7 +123,7 @@ def solve_key(kind: str, attempts, *, stop_at_first: bool = False, **common) -> 
     would see (``common``, the attempt's, the function's defaults), less ``processes`` and
     ``progress``; a warm start's ``guess`` as the key of the optimum it starts from (a str,
     :func:`kept_optimum` resolves it); with the solver's settings
-    (:func:`~baselines.pseudospectral.solver_settings`).
+    (:func:`~baselines.solver_defaults.solver_settings`).
     """
     parameters = inspect.signature(solve_rendezvous).parameters
     defaults = {name: parameter.default for name, parameter in parameters.items() if name not in _HOW_NOT_WHAT}

@@ -14,7 +14,7 @@ import numpy as np
 
 from baselines.episodic import EpisodicPolicy
 from baselines.optimum_cache import nominal_optimum, solution_key
-from baselines.pseudospectral import DEFAULT_SAFETY_MARGIN
+from baselines.solver_defaults import DEFAULT_SAFETY_MARGIN
 from towcable_env import model
 
 __all__ = ["ScenarioPolicy", "KINDS", "snap_to_default_start"]

@@ -49,7 +49,7 @@ def main() -> None:
     from baselines.clairvoyant import clairvoyant_optimum
     from baselines.mpc import NMPCPolicy
     from baselines.optimum_cache import nominal_optimum
-    from baselines.pseudospectral import RendezvousProblem
+    from baselines.rendezvous_problem import RendezvousProblem
     from baselines.scenario_policies import ScenarioPolicy
 
     print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, one BLAS thread")

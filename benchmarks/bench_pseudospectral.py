@@ -17,8 +17,9 @@ os.environ["OPENBLAS_NUM_THREADS"] = "1"
 import argparse  # noqa: E402
 import time  # noqa: E402
 
-from baselines import pseudospectral  # noqa: E402
 from baselines.pseudospectral import solve_rendezvous  # noqa: E402
+from baselines.transcription import CONSTRAINT_SETS  # noqa: E402
+from baselines.transcription_cache import clear_transcription_cache  # noqa: E402
 
 PAPER_SECONDS = 4314.89
 PAPER_FINAL_TIME, PAPER_COST = 32.78, 3.0390037
@@ -31,7 +32,7 @@ def _report(label: str, seconds: float, solution) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--constraints", choices=pseudospectral.CONSTRAINT_SETS, default="operational")
+    parser.add_argument("--constraints", choices=CONSTRAINT_SETS, default="operational")
     parser.add_argument("--guess", type=float, default=33.0, help="final-time guess of the single continuation (s)")
     parser.add_argument("--skip-multistart", action="store_true")
     args = parser.parse_args()
@@ -51,7 +52,7 @@ def main() -> None:
         return
 
     for processes in (1, 2):
-        pseudospectral._TRANSCRIPTIONS.clear()  # every run builds its NLPs
+        clear_transcription_cache()  # every run builds its NLPs
         start = time.perf_counter()
         best = solve_rendezvous(constraints=args.constraints, processes=processes, progress=False)
         _report(f"multi-start, {processes} process(es)", time.perf_counter() - start, best)

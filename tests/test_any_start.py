@@ -7,7 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from baselines.pseudospectral import RendezvousProblem, RendezvousSolution, SolverError, solve_rendezvous
+from baselines.nlp_solve import SolverError
+from baselines.pseudospectral import solve_rendezvous
+from baselines.rendezvous_problem import RendezvousProblem
+from baselines.solution import RendezvousSolution
 from baselines.transcription import INITIAL_LAYER, WindLayout
 from towcable_env import model
 from towcable_env.gusts import Gust, GustSchedule

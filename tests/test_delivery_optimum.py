@@ -8,7 +8,8 @@ import pytest
 import towcable_env  # noqa: F401  (registers the ids)
 from baselines.experiment import fly
 from baselines.lqr import LQRPolicy
-from baselines.pseudospectral import RendezvousSolution, solve_rendezvous
+from baselines.pseudospectral import solve_rendezvous
+from baselines.solution import RendezvousSolution
 from baselines.transcription import SOFT_FREE_FRACTIONS
 from towcable_env import model
 

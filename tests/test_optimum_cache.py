@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from baselines import clairvoyant, optimum_cache, pseudospectral
+from baselines import clairvoyant, optimum_cache, solver_defaults
 from baselines.optimum_cache import (
     cache_directory,
     kept_optimum,
@@ -72,10 +72,10 @@ def test_nominal_key_changes_with_each_argument(arguments):
     (optimum_cache, "NOMINAL_NODE_COUNTS", (30, 60, 90)),
     (optimum_cache, "CACHE_FORMAT_VERSION", -1),
     (optimum_cache, "code_fingerprint", lambda: "other code"),
-    (pseudospectral, "BASE_IPOPT_OPTIONS", {**pseudospectral.BASE_IPOPT_OPTIONS, "tol": 1e-6}),
-    (pseudospectral, "WARM_IPOPT_OPTIONS", {**pseudospectral.WARM_IPOPT_OPTIONS, "mu_init": 1e-4}),
-    (pseudospectral, "FIRST_STAGE_FALLBACK", {}),
-    (pseudospectral, "MIN_SEGMENT_NODES", 10),
+    (solver_defaults, "BASE_IPOPT_OPTIONS", {**solver_defaults.BASE_IPOPT_OPTIONS, "tol": 1e-6}),
+    (solver_defaults, "WARM_IPOPT_OPTIONS", {**solver_defaults.WARM_IPOPT_OPTIONS, "mu_init": 1e-4}),
+    (solver_defaults, "FIRST_STAGE_FALLBACK", {}),
+    (solver_defaults, "MIN_SEGMENT_NODES", 10),
 ])
 def test_nominal_key_changes_with_the_solvers_settings(monkeypatch, module, name, value):
     before = nominal_key()
@@ -131,7 +131,7 @@ def test_a_kept_optimum_is_read_back_without_a_solve(solves, monkeypatch):
 
 def test_a_changed_setting_is_solved_again(solves, monkeypatch):
     nominal_optimum()
-    monkeypatch.setitem(pseudospectral.BASE_IPOPT_OPTIONS, "max_iter", 500)
+    monkeypatch.setitem(solver_defaults.BASE_IPOPT_OPTIONS, "max_iter", 500)
     nominal_optimum()
     assert len(solves) == 2
 
@@ -204,7 +204,7 @@ def test_kept_optimum_solves_for_real(monkeypatch, tmp_path):
     monkeypatch.setattr(optimum_cache, "_MEMORY", {})
     attempts = [{"node_counts": (20,), "final_time_guesses": (33.0,)}]
     solution = kept_optimum("test", attempts, progress=False)
-    assert solution.stages[-1]["status"] in pseudospectral.SUCCESS_STATUSES
+    assert solution.stages[-1]["status"] in solver_defaults.SUCCESS_STATUSES
     path = cache_directory() / f"{solve_key('test', attempts)}.npz"
     np.testing.assert_array_equal(RendezvousSolution.load(path).controls, solution.controls)
 
@@ -224,7 +224,7 @@ def test_clairvoyant_key_holds_its_continuation_and_the_solvers_options(solves, 
     monkeypatch.setattr(clairvoyant, "CONTINUATION_NODE_COUNTS", (40, 60))
     clairvoyant.clairvoyant_optimum(_scenario())
     assert len(solves) == 3 and solves[-1]["attempts"][1]["node_counts"] == (40, 60, 90)
-    monkeypatch.setitem(pseudospectral.WARM_IPOPT_OPTIONS, "mu_init", 1e-4)
+    monkeypatch.setitem(solver_defaults.WARM_IPOPT_OPTIONS, "mu_init", 1e-4)
     clairvoyant.clairvoyant_optimum(_scenario())
     assert len(solves) == 5  # the nominal it starts from as well
 

@@ -10,13 +10,10 @@ import numpy as np
 import pytest
 
 from baselines import lgl
-from baselines.pseudospectral import (
-    MIN_ALTITUDE,
-    RendezvousSolution,
-    SolverError,
-
-    solve_rendezvous,
-)
+from baselines.nlp_solve import SolverError
+from baselines.pseudospectral import solve_rendezvous
+from baselines.solution import RendezvousSolution
+from baselines.transcription import MIN_ALTITUDE
 from baselines.transcription import tip_nd
 from towcable_env import model
 
@@ -215,7 +212,7 @@ def test_worker_processes_run_every_thread_pool_on_one_thread(monkeypatch):
 
     import threadpoolctl
 
-    from baselines.pseudospectral import THREAD_VARIABLES, worker_initializer
+    from baselines.worker_processes import THREAD_VARIABLES, worker_initializer
 
     for name in THREAD_VARIABLES:
         monkeypatch.setenv(name, "2")

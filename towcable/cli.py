@@ -35,7 +35,7 @@ def _limit(args) -> float:
 
 
 def _load_or_solve(args):
-    from baselines.pseudospectral import RendezvousSolution
+    from baselines.solution import RendezvousSolution
 
     if args.solution and Path(args.solution).exists():
         print(f"loading {args.solution}")
@@ -47,17 +47,17 @@ def demo(args) -> int:
     import gymnasium as gym
     import numpy as np
 
-    import towcable_env  # noqa: F401
     from baselines.lqr import LQRPolicy
     from baselines.pseudospectral import solve_rendezvous
+    from towcable_env import ENV_ID  # importing towcable_env registers the ids
 
     print(f"solving the rendezvous optimum (final-time guess {args.guess:g} s, N = {args.nodes}) ...")
     solution = solve_rendezvous(node_counts=tuple(args.nodes), final_time_guesses=(args.guess,), progress=False)
     print(f"optimum: rendezvous at t_f = {solution.final_time:.2f} s, cost J = {solution.cost:.4f}")
     policy = LQRPolicy(solution)
-    env = gym.make("CableRendezvous-v0", render_mode="rgb_array")
+    env = gym.make(ENV_ID, render_mode="rgb_array")
     observation, info = env.reset(seed=args.seed, options={"gusts": args.gusts})
-    print(f"flying CableRendezvous-v0 with the LQR tracker, gusts: {args.gusts}")
+    print(f"flying {ENV_ID} with the LQR tracker, gusts: {args.gusts}")
     total_reward, frame_at = 0.0, None
     while True:
         action, _ = policy.predict(observation)
@@ -104,7 +104,7 @@ def solve(args) -> int:
         print(f"  {stage['node_count']:4d} {stage['status']:24} {stage['iterations']:10d} "
               f"{stage['build_time']:8.2f} {stage['solve_time']:8.2f}")
     check = solution.verify()
-    lowest = solution.states[:, 1].min() - (-1500.0)
+    lowest = solution.states[:, 1].min() - model.GROUND_HEIGHT
     print(f"\n{'':28}{'ours':>14}{'paper':>14}")
     print(f"{'final time t_f (s)':28}{solution.final_time:14.3f}{PAPER['final_time']:14.2f}")
     print(f"{'cost J':28}{solution.cost:14.7f}{PAPER['cost']:14.7f}")
@@ -126,6 +126,7 @@ def track(args) -> int:
     from baselines.experiment import PAPER, PAPER_AIRCRAFT_LAG, fly, nominal_flight, plot_paper_figures
     from baselines.lqr import LQRPolicy
     from baselines.policies import OpenLoopPolicy
+    from towcable_env import DELIVERY_ENV_ID, ENV_ID
 
     solution = _load_or_solve(args)
     if solution.touchdown != args.touchdown:
@@ -135,7 +136,7 @@ def track(args) -> int:
           f"{solution.touchdown})")
     soft = solution.touchdown == "soft"
     limited = soft and _limit(args) < float("inf")  # with the rates free and no limit the task is the rendezvous
-    env_id = "CableDelivery-v0" if limited else "CableRendezvous-v0"
+    env_id = DELIVERY_ENV_ID if limited else ENV_ID
     # The paper's instant push, so that its reproduction stays the paper's (docs/model.md).
     env_kwargs = {"aircraft_lag": PAPER_AIRCRAFT_LAG, **({"max_touchdown_speed": _limit(args)} if limited else {})}
     # The paper's tracker by default; a delivery's needs the terminal tip terms (it fails without them).
@@ -189,11 +190,15 @@ def delivery(args) -> int:
 def _delivery_baselines(args) -> None:
     from baselines.delivery import FIRST_SEED, delivery_baselines, delivery_policies, rows_csv, summarize
     from baselines.optimum_cache import nominal_optimum
+    from towcable_env import DELIVERY_ENV_ID
+    from towcable_env.delivery_env import DELIVERY_SPEED_LIMIT
     from towcable_env.files import write_text_atomically
 
-    soft = nominal_optimum(touchdown="soft", max_touchdown_speed=5.0)  # kept: the ladder above solved it
+    # the delivery's optimum: kept, the ladder above (TRADEOFF_LIMITS) solved it
+    soft = nominal_optimum(touchdown="soft", max_touchdown_speed=DELIVERY_SPEED_LIMIT)
     seeds = range(FIRST_SEED, FIRST_SEED + args.episodes)
-    print(f"\nthe baselines about the 5 m/s optimum in CableDelivery-v0: the paper's gusts, then random gusts on "
+    print(f"\nthe baselines about the {DELIVERY_SPEED_LIMIT:g} m/s optimum in {DELIVERY_ENV_ID}: the paper's gusts, "
+          f"then random gusts on "
           f"seeds {seeds.start}..{seeds.stop - 1}")
     rows = delivery_baselines(delivery_policies(soft, nmpc=not args.no_nmpc), seeds)
     summary = summarize(rows)
