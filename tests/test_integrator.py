@@ -5,8 +5,9 @@ from scipy.integrate import solve_ivp
 
 from towcable_env.env import CableRendezvousEnv
 from towcable_env.gusts import Gust, GustSchedule, wind_and_rate
-from towcable_env.integrator import MAX_RK4_STEP, rk4_step_batch, rk4_substeps
+from towcable_env.integrator import MAX_RK4_STEP, MIN_AIRCRAFT_LAG, rk4_step_batch, rk4_substeps
 from towcable_env.model import AIRCRAFT_LAG, CONTROL_BOUNDS, DEFAULT_PARAMS, INITIAL_STATE, STATE_SCALE, state_derivative, tip_position
+from towcable_env.turbulence import dryden_parameters, sample_turbulence
 
 
 def reference_trajectory(initial_state, controls, schedule, period, turbulence=None):
@@ -127,15 +128,35 @@ def test_env_episode_in_turbulence_agrees_with_solve_ivp(level, period):
 
 
 def test_a_vanishing_lag_is_the_instant_push():
-    """The lagged aircraft tends to the paper's instantly pushed one: through the paper's gusts and severe
-    turbulence, 20 s, the tip's distance from the instant flight falls with the lag (first order)."""
-    action = np.array([0.3, -0.2, 0.4], dtype=np.float32)
+    """The lagged model tends to the paper's instant push (the model, by solve_ivp, which resolves the lag's
+    transients): through the paper's gusts and severe turbulence under a varying control, 20 s, the tip's
+    distance from the instant flight falls with the lag, to first order."""
+    rng = np.random.default_rng(6)
+    controls = np.clip(rng.normal(0.0, 0.3, (20, 3)), -1, 1) * CONTROL_BOUNDS
+    parameters = dryden_parameters(1500.0, "severe")
     ends = {}
     for lag in (0.0, 1e-2, 1e-3):
-        env = CableRendezvousEnv(gusts="none", turbulence="severe", aircraft_lag=(lag, lag))
-        env.reset(seed=5, options={"gusts": "paper"})
-        for _ in range(200):
-            info = env.step(action)[4]
-        ends[lag] = info["tip_position"]
+        schedule = GustSchedule.paper(aircraft_lag=(lag, lag))
+        realization = sample_turbulence(np.random.default_rng(9), parameters, 25.0, aircraft_lag=(lag, lag))
+        ends[lag] = tip_position(reference_trajectory(INITIAL_STATE, controls, schedule, 1.0, realization)[-1])
     far, near = (np.linalg.norm(ends[lag] - ends[0.0]) for lag in (1e-2, 1e-3))
-    assert near < 0.05 and near < 0.2 * far, (far, near)
+    assert near < 0.2 * far and near < 0.05, (far, near)
+
+
+@pytest.mark.parametrize("lag", [(0.05, 1.0), (1.0, -1.0), (float("nan"), 1.0)])
+def test_a_lag_the_steps_cannot_resolve_is_refused(lag):
+    with pytest.raises(ValueError, match="aircraft_lag"):
+        CableRendezvousEnv(aircraft_lag=lag)
+
+
+def test_the_shortest_lag_is_resolved():
+    """At MIN_AIRCRAFT_LAG (0.1 s) the RK4 steps still agree with solve_ivp within 1e-3 m (reached 5e-4 m)."""
+    rng = np.random.default_rng(3)
+    actions = np.clip(rng.normal(0.0, 0.3, (300, 3)), -1, 1)
+    env = CableRendezvousEnv(gusts="none", aircraft_lag=(MIN_AIRCRAFT_LAG, MIN_AIRCRAFT_LAG), turbulence="severe")
+    env.reset(seed=0, options={"gusts": GustSchedule((*GustSchedule.paper().gusts, Gust((1.0, 2.0), 20.537, 4.21)))})
+    tips = [env.step(action.astype(np.float32))[4]["tip_position"] for action in actions]
+    controls = actions.astype(np.float32).astype(float) * CONTROL_BOUNDS
+    reference = reference_trajectory(INITIAL_STATE, controls, env.unwrapped.scenario.gusts, 0.1,
+                                     env.unwrapped.scenario.turbulence)
+    assert np.linalg.norm(np.array(tips) - tip_position(reference[1:]), axis=1).max() < 1e-3

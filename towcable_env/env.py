@@ -162,7 +162,7 @@ class CableRendezvousEnv(gym.Env):
     | `gust_sampler` | `GustSampler()` | 0-3 gusts, each component of the amplitude in ±4 m/s (the paper's reach 3.75), onsets 0-30 s, durations 3-10 s; a `GustSampler` or a dict of its fields |
     | `gust_shape` | `"half-sine"` | also `"full-sine"` and `"one-minus-cosine"` |
     | `turbulence` | `None` | Dryden turbulence added to the gusts: `"light"`, `"moderate"`, `"severe"`, or a dict of `level`, `sigma_u`, `sigma_w` (m/s), `length_u`, `length_w` (m), `knot_spacing` (s, 0.25; 0.25 / 2^r refines the same field) |
-    | `aircraft_lag` | `(33.0, 1.0)` | s, along x and y: the aircraft follows the wind through these first-order lags (docs/model.md); `(0, 0)` is the paper's instant push |
+    | `aircraft_lag` | `(33.0, 1.0)` | s, along x and y: the aircraft follows the wind through these first-order lags (docs/model.md); per axis 0 (the paper's instant push) or at least 0.1 s (two RK4 steps resolve the lag's transient) |
     | `capture_radius` | 5.0 | m |
     | `randomize_target`, `randomize_initial_state`, `randomize_physics` | `False` | `True` (the ranges above) or a dict of `(low, high)` ranges; physics scales the payload mass (0.8-1.2), both drag coefficients (0.8-1.2) and the air density (0.9-1.1) |
     | `params` | Table 1 | a `CableParams` or a dict of its fields |

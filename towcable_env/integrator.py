@@ -123,6 +123,10 @@ def _rk4_row(state, control, t, h, gust_rows, gust_codes, knots, row, spacing, l
 #: The longest RK4 step (s): stable and accurate to 1e-3 m over 30 s at the cable's shortest
 #: and longest (tests/test_integrator.py); longer control periods take more steps.
 MAX_RK4_STEP = 0.05
+#: The shortest nonzero lag of the aircraft to the wind (s): a gust's onset starts a transient that
+#: lasts about the lag, and two RK4 steps resolve it (within 5e-4 m of solve_ivp over 30 s at 0.1 s;
+#: 1e-3 m at 0.05 s, 9e-3 m at 0.02 s); 0 is the instant push, exact at the split onsets.
+MIN_AIRCRAFT_LAG = 2 * MAX_RK4_STEP
 
 
 def rk4_substeps(control_period: float) -> int:

@@ -15,6 +15,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .gusts import Gust, GustSampler, GustSchedule
+from .integrator import MIN_AIRCRAFT_LAG
 from .model import (AIRCRAFT_LAG, CABLE_LENGTH_RANGE, DEFAULT_PARAMS, GROUND_HEIGHT, INITIAL_STATE, MIN_ALTITUDE, SPEED_RANGE,
                     TARGET_POSITION, CableParams, tip_position)
 from .observation import (FEATURE_START, OBSERVATION_HIGH, OBSERVATION_LOW, OBSERVATION_NAMES,
@@ -72,6 +73,18 @@ def _known_fields(name: str, values: Mapping, cls) -> dict:
     if unknown:
         raise ValueError(f"{name} has unknown keys {unknown}; allowed: {allowed}")
     return dict(values)
+
+
+def _aircraft_lag(value) -> tuple[float, float]:
+    """The env's ``aircraft_lag``: per axis 0 (the instant push) or from MIN_AIRCRAFT_LAG s (what the RK4 steps
+    resolve) to 1e4 s."""
+    lags = real_pair(value, "aircraft_lag (s, along x and y; 0: the instant push)", minimum=0.0, maximum=1e4,
+                     ordered=False)
+    short = [lag for lag in lags if 0.0 < lag < MIN_AIRCRAFT_LAG]
+    if short:
+        raise ValueError(f"aircraft_lag must be 0 (the instant push) or at least {MIN_AIRCRAFT_LAG:g} s per axis "
+                         f"(a shorter lag's transient falls inside one RK4 step), got {value!r}")
+    return lags
 
 
 def check_initial_state(state, target, params: CableParams) -> np.ndarray:
@@ -192,8 +205,7 @@ class EnvConfig:
             reward_weights=weights,
             max_touchdown_speed=max_touchdown_speed,
             turbulence=turbulence,
-            aircraft_lag=real_pair(kwargs.get("aircraft_lag", AIRCRAFT_LAG), "aircraft_lag (s, along x and y; 0: "
-                                   "the instant push)", minimum=0.0, maximum=1e4, ordered=False),
+            aircraft_lag=_aircraft_lag(kwargs.get("aircraft_lag", AIRCRAFT_LAG)),
         )
 
     @property
