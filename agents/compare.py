@@ -59,7 +59,7 @@ from agents.episodes import (EPISODE_COLUMNS, SCENARIO_KWARGS, SUMMARY_COLUMNS, 
 from agents.statistics import mcnemar_exact, paired_difference
 from baselines.experiment import decorate_side_view
 from towcable_env import model as cable_model
-from towcable_env.files import write_rows_atomically
+from towcable_env.files import write_rows_atomically, write_text_atomically
 
 TRAINED_DIR = Path(__file__).resolve().parent / "trained"
 # The residual agents' base tracker: the optimum solved 30 m above the pull-out floor,
@@ -234,8 +234,8 @@ def compare(policies, episodes: int | None = None, seed: int | None = None, outp
     write_csv(paired, output_dir / "paired.csv", PAIRED_COLUMNS)
     table = markdown_table(rows)
     paired_table = paired_markdown_table(paired)
-    (output_dir / "comparison.md").write_text(table + "\n")
-    (output_dir / "paired.md").write_text(paired_table + "\n")
+    write_text_atomically(output_dir / "comparison.md", table + "\n")
+    write_text_atomically(output_dir / "paired.md", paired_table + "\n")
     print(table)
     print("\npaired on the same seeds (policy minus reference; 95 % intervals, exact McNemar p):\n")
     print(paired_table)
