@@ -28,7 +28,7 @@ import numpy as np
 
 from baselines import lgl
 from towcable_env import model
-from towcable_env.gusts import GUST_SHAPES, GustSchedule, gust_response, gust_response_after
+from towcable_env.gusts import GUST_SHAPES, GustSchedule, gust_response, gust_response_after, lagged_push
 from towcable_env.jit import with_callees
 
 __all__ = ["nondimensional_dynamics", "WindLayout", "Transcription", "transcribe", "CONSTRAINT_SETS", "TOUCHDOWNS"]
@@ -70,7 +70,8 @@ INITIAL_LAYER = 2.5
 # The gusts and the aircraft's response to them, as towcable_env.gusts writes them, on CasADi symbols
 # (their `math.` calls redirected).
 _casadi_math = types.SimpleNamespace(sin=casadi.sin, cos=casadi.cos, exp=casadi.exp, pi=math.pi)
-_gust_response_casadi = with_callees(gust_response, math=_casadi_math)
+_gust_response_casadi = with_callees(gust_response, math=_casadi_math,
+                                     lagged_push=with_callees(lagged_push, math=_casadi_math))
 _gust_response_after_casadi = with_callees(gust_response_after, math=_casadi_math)
 
 
@@ -148,14 +149,14 @@ def _segment_wind(times, rows, aircraft_lag):
     wind = [casadi.DM.zeros(1, times.shape[1]) for _ in range(2)]
     push = [casadi.DM.zeros(1, times.shape[1]) for _ in range(2)]
     for wx, wy, onset, duration, code, ended in rows:
-        for axis, amplitude in enumerate((wx, wy)):
-            if ended:
+        if ended:
+            for axis, amplitude in enumerate((wx, wy)):
                 push[axis] = push[axis] + amplitude * _gust_response_after_casadi(
                     int(code), times - onset, duration, aircraft_lag[axis])
-                continue
-            value, acceleration = _gust_response_casadi(int(code), times - onset, duration, aircraft_lag[axis])
-            wind[axis] = wind[axis] + amplitude * value
-            push[axis] = push[axis] + amplitude * acceleration
+            continue
+        value, *pushes = _gust_response_casadi(int(code), times - onset, duration, *aircraft_lag)
+        wind = [wind[0] + wx * value, wind[1] + wy * value]
+        push = [push[0] + wx * pushes[0], push[1] + wy * pushes[1]]
     return (casadi.vertcat(*wind) / model.SPEED_SCALE, casadi.vertcat(*push) / model.ACCELERATION_SCALE)
 
 

@@ -77,9 +77,9 @@ def test_the_aircraft_follows_a_gust_through_its_lag(shape, lag):
 @pytest.mark.parametrize("code", range(len(GUST_SHAPES)))
 def test_a_vanishing_lag_is_the_instant_push(code):
     for elapsed in (0.3, 2.0, 4.9):
-        instant = gust_response(code, elapsed, 5.0, 0.0)
-        np.testing.assert_allclose(gust_response(code, elapsed, 5.0, 1e-5), instant, atol=1e-4)
-        assert instant[1] == pytest.approx(gust_shape(code, elapsed / 5.0)[1] / 5.0)  # the wind's own rate
+        instant = gust_response(code, elapsed, 5.0, 0.0, 0.0)
+        np.testing.assert_allclose(gust_response(code, elapsed, 5.0, 1e-5, 1e-5), instant, atol=1e-4)
+        assert instant[1] == instant[2] == pytest.approx(gust_shape(code, elapsed / 5.0)[1] / 5.0)  # the wind's rate
 
 
 def test_next_breakpoint():

@@ -29,7 +29,7 @@ class EpisodeBatch:
         self.states = np.zeros((n, 10))
         self.tips = np.zeros((n, 4))
         self.targets = np.zeros((n, 2))
-        self.gust_rows = np.zeros((n, slots, 4))
+        self.gust_rows = np.zeros((n, slots, 6))  # towcable_env.gusts.wind_and_rate's rows
         self.gust_codes = np.zeros((n, slots), dtype=np.int64)
         # Turbulence knots per row, to the time limit: the wind (u, w) and the aircraft's lagged wind
         # (u_a, w_a); spacing 0: none in that row.

@@ -15,7 +15,7 @@ also after the gust has ended, while ``w_a`` relaxes; ``tau = 0`` is the instant
 (the wind's own rate), the paper's model. :func:`gust_response` solves the lag exactly.
 
 The scalar functions :func:`shape_coefficients`, :func:`gust_shape`, :func:`gust_response`,
-:func:`wind_and_rate` and :func:`next_breakpoint` are the one source of the wind; the
+:func:`gust_end_push`, :func:`wind_and_rate` and :func:`next_breakpoint` are the one source of the wind; the
 integrator compiles them with Numba, the transcription evaluates them on CasADi symbols.
 """
 from __future__ import annotations
@@ -48,28 +48,35 @@ def gust_shape(shape_code: int, phase: float) -> tuple[float, float]:
     return a0 + a1 * sine + b1 * cosine, omega * (a1 * cosine - b1 * sine)
 
 
-def gust_response(shape_code: int, elapsed: float, duration: float, lag: float) -> tuple[float, float]:
+def gust_response(shape_code: int, elapsed: float, duration: float, lag_x: float,
+                  lag_y: float) -> tuple[float, float, float]:
     """One gust of unit amplitude, ``elapsed`` s after its onset (``0 <= elapsed <= duration``): its wind
-    and the acceleration it gives an aircraft that follows the air through a first-order lag of ``lag`` s,
-    ``d(w_a)/dt = (w - w_a) / lag`` from ``w_a = 0`` at the onset (``lag = 0``: the wind's own rate).
+    and the acceleration it gives an aircraft that follows the air through a first-order lag per axis,
+    ``d(w_a)/dt = (w - w_a) / lag`` from ``w_a = 0`` at the onset (a lag of 0: the wind's own rate):
+    ``(value, push_x, push_y)``.
 
     Every shape is ``a0 + a1 sin(omega s) + b1 cos(omega s)`` with ``a0 + b1 = 0``, so the lag's response
     is the steady sinusoid plus the transient that starts it from rest (``docs/model.md``).
     """
     a0, a1, b1, omega = shape_coefficients(shape_code, duration)
     sine, cosine = math.sin(omega * elapsed), math.cos(omega * elapsed)
-    value = a0 + a1 * sine + b1 * cosine
+    return (a0 + a1 * sine + b1 * cosine, lagged_push(a1, b1, omega, sine, cosine, elapsed, lag_x),
+            lagged_push(a1, b1, omega, sine, cosine, elapsed, lag_y))
+
+
+def lagged_push(a1: float, b1: float, omega: float, sine: float, cosine: float, elapsed: float,
+                lag: float) -> float:
+    """:func:`gust_response`'s push on one axis, the shape's sine and cosine at ``elapsed`` given."""
     if lag <= 0.0:
-        return value, omega * (a1 * cosine - b1 * sine)
+        return omega * (a1 * cosine - b1 * sine)
     steady_sine = (a1 + lag * omega * b1) / (1.0 + (lag * omega) ** 2)
     steady_cosine = (b1 - lag * omega * a1) / (1.0 + (lag * omega) ** 2)
-    transient = math.exp(-elapsed / lag)
-    return value, omega * (steady_sine * cosine - steady_cosine * sine) - omega * steady_sine * transient
+    return omega * (steady_sine * cosine - steady_cosine * sine - steady_sine * math.exp(-elapsed / lag))
 
 
-def gust_response_after(shape_code: int, elapsed: float, duration: float, lag: float) -> float:
-    """The aircraft's acceleration ``elapsed >= duration`` s after the onset of a unit gust that has ended: its
-    lagged wind ``w_a`` relaxing to still air, ``-w_a(T) exp(-(t - T) / lag) / lag`` (0 without a lag)."""
+def gust_end_push(shape_code: int, duration: float, lag: float) -> float:
+    """The acceleration a unit gust gives the aircraft just after its end (0 without a lag): its lagged
+    wind ``w_a(T)`` relaxing to still air, ``-w_a(T) / lag``; after it, ``exp(-(t - T) / lag)`` times that."""
     if lag <= 0.0:
         return 0.0
     a0, a1, b1, omega = shape_coefficients(shape_code, duration)
@@ -77,21 +84,28 @@ def gust_response_after(shape_code: int, elapsed: float, duration: float, lag: f
     steady_cosine = (b1 - lag * omega * a1) / (1.0 + (lag * omega) ** 2)
     at_end = (a0 + steady_sine * math.sin(omega * duration) + steady_cosine * math.cos(omega * duration)
               + lag * omega * steady_sine * math.exp(-duration / lag))
-    return -at_end / lag * math.exp(-(elapsed - duration) / lag)
+    return -at_end / lag
+
+
+def gust_response_after(shape_code: int, elapsed: float, duration: float, lag: float) -> float:
+    """The aircraft's acceleration ``elapsed >= duration`` s after the onset of a unit gust that has ended."""
+    if lag <= 0.0:
+        return 0.0
+    return gust_end_push(shape_code, duration, lag) * math.exp(-(elapsed - duration) / lag)
 
 
 def wind_and_rate(time: float, gusts: np.ndarray, shapes: np.ndarray, active_time: float, lag_x: float,
                   lag_y: float) -> tuple[float, float, float, float]:
     """Sum of gusts at ``time``: ``(wx, wy, ax, ay)``, the wind and the acceleration it gives the aircraft.
 
-    ``gusts`` is an ``(n, 4)`` array of rows ``(Wx, Wy, t0, T)``; ``shapes`` the
-    matching shape codes (indices into :data:`GUST_SHAPES`). Rows with ``T = 0``
-    are unused slots. ``lag_x``, ``lag_y`` (s): the aircraft follows the wind through a
-    first-order lag per axis (:func:`gust_response`); with 0 the acceleration is the
-    wind's own rate. A gust blows when ``t0 <= active_time <= t0 + T`` and, with a lag,
-    still accelerates the aircraft after its end: the wind rate jumps at a gust's ends,
-    and an integrator that steps up to a jump evaluates the side its step lies on by
-    passing the step's midpoint.
+    ``gusts`` is an ``(n, 6)`` array of rows ``(Wx, Wy, t0, T, Ex, Ey)``, ``E`` the push each gust leaves
+    the aircraft with at its end (its amplitude times :func:`gust_end_push`, for these lags: kept in the
+    row because the kernel evaluates the tails at every RK4 stage); ``shapes`` the matching shape codes
+    (indices into :data:`GUST_SHAPES`). Rows with ``T = 0`` are unused slots. ``lag_x``, ``lag_y`` (s):
+    the aircraft follows the wind through a first-order lag per axis (:func:`gust_response`); with 0 the
+    acceleration is the wind's own rate. A gust blows when ``t0 <= active_time <= t0 + T`` and, with a
+    lag, still accelerates the aircraft after its end: the wind rate jumps at a gust's ends, and an
+    integrator that steps up to a jump evaluates the side its step lies on by passing the step's midpoint.
     """
     wx = wy = rate_x = rate_y = 0.0
     for k in range(gusts.shape[0]):
@@ -99,12 +113,13 @@ def wind_and_rate(time: float, gusts: np.ndarray, shapes: np.ndarray, active_tim
         if duration <= 0.0 or active_time < onset:
             continue
         elapsed = time - onset
-        if active_time > onset + duration:
-            rate_x += gusts[k, 0] * gust_response_after(shapes[k], elapsed, duration, lag_x)
-            rate_y += gusts[k, 1] * gust_response_after(shapes[k], elapsed, duration, lag_y)
+        if active_time > onset + duration:  # ended: the lagged wind relaxes
+            if lag_x > 0.0:
+                rate_x += gusts[k, 4] * math.exp(-(elapsed - duration) / lag_x)
+            if lag_y > 0.0:
+                rate_y += gusts[k, 5] * math.exp(-(elapsed - duration) / lag_y)
             continue
-        value, push_x = gust_response(shapes[k], elapsed, duration, lag_x)
-        _, push_y = gust_response(shapes[k], elapsed, duration, lag_y)
+        value, push_x, push_y = gust_response(shapes[k], elapsed, duration, lag_x, lag_y)
         wx += gusts[k, 0] * value
         wy += gusts[k, 1] * value
         rate_x += gusts[k, 0] * push_x
@@ -168,25 +183,29 @@ class GustSchedule:
         return rows, codes
 
     def as_arrays(self, max_gusts: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """``(rows, shape_codes)`` as :func:`wind_and_rate` takes them, padded to ``max_gusts``."""
+        """``(rows, shape_codes)`` as :func:`wind_and_rate` takes them (with this schedule's ``aircraft_lag``),
+        padded to ``max_gusts``."""
         size = len(self.gusts) if max_gusts is None else max_gusts
         if len(self.gusts) > size:
             raise ValueError(f"schedule has {len(self.gusts)} gusts, more than the {size} slots allowed")
-        rows = np.zeros((size, 4))
+        rows = np.zeros((size, 6))
         codes = np.zeros(size, dtype=np.int64)
         for k, gust in enumerate(self.gusts):
-            rows[k] = (*gust.amplitude, gust.onset, gust.duration)
-            codes[k] = GUST_SHAPES.index(gust.shape)
+            code = GUST_SHAPES.index(gust.shape)
+            ends = [amplitude * gust_end_push(code, gust.duration, lag)
+                    for amplitude, lag in zip(gust.amplitude, self.aircraft_lag)]
+            rows[k] = (*gust.amplitude, gust.onset, gust.duration, *ends)
+            codes[k] = code
         return rows, codes
 
     def wind(self, time: float) -> np.ndarray:
         """Wind velocity ``(wx, wy)`` at ``time`` (m/s)."""
         rows, codes = self.arrays
-        return np.array(wind_and_rate(float(time), rows, codes, float(time), 0.0, 0.0)[:2])
+        return np.array(wind_and_rate(float(time), rows, codes, float(time), *self.aircraft_lag)[:2])
 
     def wind_rate(self, time: float) -> np.ndarray:
         """Time derivative of the wind at ``time`` (m/s^2)."""
-        rows, codes = self.arrays
+        rows, codes = dataclasses.replace(self, aircraft_lag=(0.0, 0.0)).arrays
         return np.array(wind_and_rate(float(time), rows, codes, float(time), 0.0, 0.0)[2:])
 
     def aircraft_acceleration(self, time: float, active_time: float | None = None) -> np.ndarray:

@@ -29,7 +29,7 @@ import math
 import numba
 import numpy as np
 
-from .gusts import gust_response, gust_response_after, next_breakpoint, shape_coefficients, wind_and_rate
+from .gusts import gust_response, lagged_push, next_breakpoint, shape_coefficients, wind_and_rate
 from .jit import cached_njit, with_callees
 from .model import make_equations
 from .sincos import sincos
@@ -41,10 +41,8 @@ _equations_given_trig = numba.njit(error_model="numpy", inline="always")(make_eq
 _sincos = numba.njit(error_model="numpy", inline="always")(sincos)
 _shape_coefficients = _jit(shape_coefficients)
 # gusts.py's own functions, their callees bound to the compiled ones.
-_gust_response = _jit(with_callees(gust_response, shape_coefficients=_shape_coefficients))
-_gust_response_after = _jit(with_callees(gust_response_after, shape_coefficients=_shape_coefficients))
-compiled_wind_and_rate = _jit(with_callees(wind_and_rate, gust_response=_gust_response,
-                                           gust_response_after=_gust_response_after))
+_gust_response = _jit(with_callees(gust_response, shape_coefficients=_shape_coefficients, lagged_push=_jit(lagged_push)))
+compiled_wind_and_rate = _jit(with_callees(wind_and_rate, gust_response=_gust_response))
 compiled_turbulence_and_rate = numba.njit(error_model="numpy", inline="always")(turbulence_and_rate)
 _next_gust_edge = _jit(next_breakpoint)
 
@@ -255,7 +253,7 @@ def rk4_step_batch(states, controls, times, gust_rows, gust_codes, turbulence, s
     """Advance every row of ``states`` (n, 10) in place by ``period`` seconds.
 
     ``controls`` (n, 3) are held (SI); ``times`` (n,) the rows' times at the
-    start; ``gust_rows`` (n, G, 4) and ``gust_codes`` (n, G) their gusts
+    start; ``gust_rows`` (n, G, 6) and ``gust_codes`` (n, G) their gusts
     (:func:`towcable_env.gusts.wind_and_rate`); ``turbulence`` (n, M, 4) and
     ``spacings`` (n,) their turbulence knots (wind and the aircraft's lagged wind) and
     spacing (s; 0: none, :func:`towcable_env.turbulence.turbulence_and_rate`); ``lags``

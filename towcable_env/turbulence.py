@@ -339,8 +339,11 @@ def _phi_functions(z):
     """``(exp z, phi_1, phi_2, phi_3)``, ``phi_k(z) = sum_i z^i / (i + k)!``: by their series where ``|z| <= 1``
     (where the recurrence from ``exp z`` would cancel), by the recurrence elsewhere."""
     if abs(z) <= 1.0:
-        phi3 = _INVERSE_FACTORIALS[20]
-        for i in range(16, -1, -1):  # Horner on sum_i z^i / (i + 3)!, to 1e-17 at |z| = 1
+        # Horner on sum_i z^i / (i + 3)!, as many terms as leave under 1e-17: a lag much longer than the
+        # knots' spacing (33 s along the path) needs 6 of them, one of 1 s 12, |z| = 1 17.
+        top = 5 if abs(z) <= 0.01 else (11 if abs(z) <= 0.3 else 16)
+        phi3 = _INVERSE_FACTORIALS[top + 3]
+        for i in range(top - 1, -1, -1):
             phi3 = _INVERSE_FACTORIALS[i + 3] + z * phi3
         phi2 = 0.5 + z * phi3
         phi1 = 1.0 + z * phi2
