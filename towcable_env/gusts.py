@@ -205,7 +205,7 @@ class GustSchedule:
 
     def wind_rate(self, time: float) -> np.ndarray:
         """Time derivative of the wind at ``time`` (m/s^2)."""
-        rows, codes = dataclasses.replace(self, aircraft_lag=(0.0, 0.0)).arrays
+        rows, codes = self.arrays  # with lags 0 the rows' end pushes are not read
         return np.array(wind_and_rate(float(time), rows, codes, float(time), 0.0, 0.0)[2:])
 
     def aircraft_acceleration(self, time: float, active_time: float | None = None) -> np.ndarray:

@@ -311,8 +311,7 @@ def sample_turbulence(rng: np.random.Generator, parameters: DrydenParameters, du
     aircraft_lag = real_pair(aircraft_lag, "aircraft_lag (s, per axis x, y)", minimum=0.0, ordered=False)
     refinements = _refinements(spacing)
     base = KNOT_SPACING if refinements is not None else spacing
-    count = turbulence_knot_count(duration, spacing) if refinements is None else (
-        int(math.ceil(real_number(duration, "turbulence duration (s)", above=0.0) / KNOT_SPACING)) + 3)
+    count = turbulence_knot_count(duration, base)  # a refined field's coarse knots, bridged below
     u, w = _discretized(parameters, float(base))
     states = _realization_states(rng.standard_normal((count, 3)), *u[:3], *w[:3])  # one draw of every knot's noise
     for level in range(refinements or 0):
