@@ -56,7 +56,7 @@ import towcable_env  # noqa: F401
 from agents.env_ids import DEFAULT_ENV_ID
 from agents.episodes import (EPISODE_COLUMNS, SCENARIO_KWARGS, SUMMARY_COLUMNS, EpisodeResults, episode_env,
                              run_episodes)
-from agents.statistics import mcnemar_exact, paired_difference
+from agents.statistics import paired_columns
 from baselines.experiment import decorate_side_view
 from towcable_env import model as cable_model
 from towcable_env.files import write_rows_atomically, write_text_atomically
@@ -260,16 +260,10 @@ def paired_row(result: EpisodeResults, reference: EpisodeResults) -> dict:
     if result.scenario != reference.scenario or not np.array_equal(result.seeds, reference.seeds):
         raise ValueError(f"paired comparison needs the same scenario and seeds: {result.policy!r} on "
                          f"{result.scenario!r} against {reference.policy!r} on {reference.scenario!r}")
-    test = mcnemar_exact(result.success, reference.success)
-    cost = paired_difference(result.cost_J, reference.cost_J)
-    miss = paired_difference(result.miss, reference.miss)
     return {"scenario": result.scenario, "policy": result.policy, "reference": reference.policy,
-            "pairs": test.pairs, "success_rate": float(result.success.mean()),
-            "reference_success_rate": float(reference.success.mean()), "success_diff": test.difference,
-            "policy_only": test.first_only, "reference_only": test.second_only, "mcnemar_p": test.p_value,
-            "cost_J_diff_mean": cost.mean, "cost_J_diff_low": cost.low, "cost_J_diff_high": cost.high,
-            "miss_diff_mean_m": miss.mean, "miss_diff_low_m": miss.low, "miss_diff_high_m": miss.high,
-            "miss_pairs": miss.pairs}
+            "success_rate": float(result.success.mean()), "reference_success_rate": float(reference.success.mean()),
+            **paired_columns(result.success, reference.success, result.miss, reference.miss, result.cost_J,
+                             reference.cost_J)}
 
 
 def paired_comparisons(results, reference: str | None = None) -> list[dict]:

@@ -65,7 +65,7 @@ import numpy as np
 
 from agents.env_ids import DEFAULT_ENV_ID
 from agents.episodes import SCENARIO_KWARGS, episode_env, run_episodes
-from agents.statistics import mcnemar_exact, paired_difference, wilson_interval
+from agents.statistics import paired_columns, wilson_interval
 from towcable_env.files import write_rows_atomically, write_text_atomically
 
 __all__ = ["LEVELS", "PHYSICS", "DEFAULT_EPISODES", "DEFAULT_SEED", "EPISODE_COLUMNS", "PAIRED_COLUMNS",
@@ -400,13 +400,10 @@ def _paired(group, base, label, reference, cell) -> dict:
                          f"{len(seeds) != len(set(seeds))}); pairing needs the same seeds once each")
     mine = sorted(group, key=lambda r: r["seed"])
     theirs = sorted(base, key=lambda r: r["seed"])
-    test = mcnemar_exact([r["success"] for r in mine], [r["success"] for r in theirs])
-    miss = paired_difference([r["miss_m"] for r in mine], [r["miss_m"] for r in theirs])
-    cost = paired_difference([r["cost_J"] for r in mine], [r["cost_J"] for r in theirs])
-    return {"reference": reference, "pairs": test.pairs, "success_diff": test.difference,
-            "policy_only": test.first_only, "reference_only": test.second_only, "mcnemar_p": test.p_value,
-            "miss_diff_mean_m": miss.mean, "miss_diff_low_m": miss.low, "miss_diff_high_m": miss.high,
-            "cost_J_diff_mean": cost.mean, "cost_J_diff_low": cost.low, "cost_J_diff_high": cost.high}
+    columns = paired_columns([r["success"] for r in mine], [r["success"] for r in theirs],
+                             [r["miss_m"] for r in mine], [r["miss_m"] for r in theirs],
+                             [r["cost_J"] for r in mine], [r["cost_J"] for r in theirs])
+    return {"reference": reference, **{name: columns[name] for name in PAIRED_COLUMNS if name != "reference"}}
 
 
 def summarize(rows, reference: str | None = None) -> list[dict]:

@@ -6,6 +6,8 @@
   a two-sided binomial test (p = 1/2) on the discordant pairs.
 - :func:`paired_difference`: the mean of paired differences ``values - reference`` with a
   paired-t confidence interval (``scipy.stats.ttest_rel(...).confidence_interval()``).
+- :func:`paired_columns`: both for one policy against a reference (success, miss and cost J), as the
+  comparison's and the robustness study's tables report them.
 """
 from __future__ import annotations
 
@@ -14,7 +16,8 @@ import dataclasses
 import numpy as np
 from scipy import stats
 
-__all__ = ["McNemarResult", "PairedDifference", "mcnemar_exact", "paired_difference", "wilson_interval"]
+__all__ = ["McNemarResult", "PairedDifference", "mcnemar_exact", "paired_columns", "paired_difference",
+           "wilson_interval"]
 
 
 def _check_confidence(confidence: float) -> float:
@@ -112,3 +115,18 @@ def paired_difference(values, reference, confidence: float = 0.95) -> PairedDiff
         return PairedDifference(mean, mean, mean, int(differences.size))
     interval = stats.ttest_rel(values, reference).confidence_interval(confidence)
     return PairedDifference(mean, float(interval.low), float(interval.high), int(differences.size))
+
+
+def paired_columns(success, reference_success, miss, reference_miss, cost_J, reference_cost_J) -> dict:
+    """One policy against a reference on the same episodes, in the same order: the exact McNemar test of the
+    successes and the paired differences of miss (m) and cost J, as table columns (``pairs``,
+    ``success_diff``, ``policy_only``, ``reference_only``, ``mcnemar_p``, ``miss_diff_*_m``, ``miss_pairs``,
+    ``cost_J_diff_*``)."""
+    test = mcnemar_exact(success, reference_success)
+    miss = paired_difference(miss, reference_miss)
+    cost = paired_difference(cost_J, reference_cost_J)
+    return {"pairs": test.pairs, "success_diff": test.difference, "policy_only": test.first_only,
+            "reference_only": test.second_only, "mcnemar_p": test.p_value,
+            "miss_diff_mean_m": miss.mean, "miss_diff_low_m": miss.low, "miss_diff_high_m": miss.high,
+            "miss_pairs": miss.pairs,
+            "cost_J_diff_mean": cost.mean, "cost_J_diff_low": cost.low, "cost_J_diff_high": cost.high}
