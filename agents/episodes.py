@@ -195,8 +195,10 @@ def run_episodes(policy, seeds, options=None, env_kwargs=None, label="policy", s
     while active.any():
         rows = np.flatnonzero(active)
         started = time.perf_counter()
+        # A privileged policy (a ceiling: baselines.episodic.EpisodicPolicy.privileged) is told the scenarios.
+        truth = {"scenarios": [scenarios[i] for i in rows]} if getattr(policy, "privileged", False) else {}
         action, state = policy.predict(obs[rows], state=None if policy_state is None else policy_state[rows],
-                                       episode_start=episode_start[rows], deterministic=True)
+                                       episode_start=episode_start[rows], deterministic=True, **truth)
         decision_seconds += time.perf_counter() - started
         episode_start[rows] = False
         if state is not None:

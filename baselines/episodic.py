@@ -16,6 +16,11 @@ controller.
 
 A subclass provides :meth:`EpisodicPolicy.start` (a controller for an episode's first
 observation) and :meth:`EpisodicPolicy.act` (its control for an observation).
+
+A *privileged* policy (``privileged = True``: a ceiling, not a controller one could fly)
+is also told each episode's :class:`towcable_env.scenario.Scenario`: ``predict`` then
+takes ``scenarios`` (one per row; :func:`agents.episodes.run_episodes` passes the vector
+env's) and :meth:`EpisodicPolicy.start` gets the row's as ``scenario``.
 """
 from __future__ import annotations
 
@@ -31,6 +36,9 @@ __all__ = ["EpisodicPolicy"]
 class EpisodicPolicy:
     """Base of the per-episode baselines; ``control_period`` is the environment's (s)."""
 
+    #: Whether :meth:`predict` needs each episode's scenario (the future, or the truth a controller cannot see).
+    privileged = False
+
     def __init__(self, control_period: float = 0.1):
         self.control_period = real_number(control_period, "control_period (s)", above=0.0)
         self.reset()
@@ -44,8 +52,9 @@ class EpisodicPolicy:
 
     # -- what a subclass provides ---------------------------------------------
 
-    def start(self, state: np.ndarray, time: float, target: np.ndarray):
-        """A controller for an episode observed first in SI ``state`` at ``time`` (s), flying to ``target``."""
+    def start(self, state: np.ndarray, time: float, target: np.ndarray, **scenario):
+        """A controller for an episode observed first in SI ``state`` at ``time`` (s), flying to ``target``
+        (a privileged policy's also gets ``scenario=``, the episode's :class:`~towcable_env.scenario.Scenario`)."""
         raise NotImplementedError
 
     def act(self, controller, state: np.ndarray, time: float, target: np.ndarray) -> np.ndarray:
@@ -54,20 +63,31 @@ class EpisodicPolicy:
 
     # -- SB3's predict ---------------------------------------------------------
 
-    def _new_id(self, state, time, target) -> int:
+    def _new_id(self, state, time, target, scenario) -> int:
         identifier = self._next_id
         self._next_id += 1
-        self.controllers[identifier] = self.start(state, time, target)
+        extra = {"scenario": scenario} if self.privileged else {}
+        self.controllers[identifier] = self.start(state, time, target, **extra)
         return identifier
 
-    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True, scenarios=None):
         """Action(s) for observation(s) ``(17,)`` or ``(n, 17)``; returns ``(action, state)``, ``state`` the ids.
 
-        ``deterministic`` is accepted and ignored (the baselines are deterministic).
+        ``deterministic`` is accepted and ignored (the baselines are deterministic). ``scenarios``: each row's
+        :class:`~towcable_env.scenario.Scenario`, required by a privileged policy (``ValueError`` without),
+        ignored by the others.
         """
         observation = checked_observations(observation)
         batch = np.atleast_2d(observation)
         n = batch.shape[0]
+        if self.privileged:
+            if scenarios is None:
+                raise ValueError(f"{type(self).__name__} is privileged: predict needs each row's scenario "
+                                 "(scenarios=, e.g. a vector env's envs.scenarios; agents.episodes.run_episodes "
+                                 "passes them)")
+            scenarios = list(scenarios) if observation.ndim == 2 else [scenarios]
+            if len(scenarios) != n:
+                raise ValueError(f"scenarios must hold one scenario per observation ({n}), got {len(scenarios)}")
         if state is None:
             self._row_ids += [-1] * (n - len(self._row_ids))
             ids = np.array(self._row_ids[:n], dtype=np.int64)
@@ -86,7 +106,8 @@ class EpisodicPolicy:
                 if known:  # its episode is over
                     del self.controllers[int(ids[i])]
                     del self._last_times[int(ids[i])]
-                ids[i] = self._new_id(states[i], float(times[i]), targets[i])
+                ids[i] = self._new_id(states[i], float(times[i]), targets[i],
+                                      scenarios[i] if self.privileged else None)
             self._last_times[int(ids[i])] = float(times[i])
             controls[i] = self.act(self.controllers[int(ids[i])], states[i], float(times[i]), targets[i])
         if state is None:

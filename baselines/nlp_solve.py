@@ -64,11 +64,16 @@ def starting_point(transcription: Transcription, initial_time: float, initial_st
     return transcription.pack(states_nd, controls_nd, duration / model.TIME_SCALE)
 
 
-def solve_transcription(transcription: Transcription, bounds: dict, z0):
-    """IPOPT on ``transcription`` from ``z0`` within ``bounds`` (:meth:`Transcription.bounds`): its result,
-    its statistics (``return_status``, ``iter_count``, ...) and the solve's wall time (s)."""
+def solve_transcription(transcription: Transcription, bounds: dict, z0, parameters=None):
+    """IPOPT on ``transcription`` from ``z0`` within ``bounds`` (:meth:`Transcription.bounds`), a parametric
+    NLP's ``parameters`` (:meth:`Transcription.parameters`): its result, its statistics (``return_status``,
+    ``iter_count``, ...) and the solve's wall time (s)."""
+    if transcription.parametric == (parameters is None):
+        raise ValueError("a parametric NLP is solved with its parameters, another without: got "
+                         f"parametric={transcription.parametric}, parameters={parameters!r}")
+    extra = {} if parameters is None else {"p": parameters}
     start = time.perf_counter()
-    result = transcription.solver(x0=z0, **bounds)
+    result = transcription.solver(x0=z0, **bounds, **extra)
     stats = transcription.solver.stats()
     return result, stats, time.perf_counter() - start
 

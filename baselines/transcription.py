@@ -14,8 +14,20 @@ wind enters each segment as the smooth sum of the gusts active there
 symbols). The last segment ends at the free final time; the wind at its nodes
 depends on it.
 
-The equations of motion are :func:`towcable_env.model.state_derivative`, called
-once on CasADi symbols; nothing here restates them.
+A *parametric* NLP (``parametric=True``, what an adaptive receding-horizon controller
+re-solves) takes :data:`PARAMETER_NAMES` as CasADi parameters instead of constants: the
+payload-mass and drag-factor scales an estimator identifies, the wind it estimates now
+(held over the horizon: a random walk's prediction) with the aircraft's lagged wind, which
+relaxes towards it, ``w_a(s) = w - (w - w_a(0)) exp(-s / tau)``, so the aircraft is pushed
+by ``(w - w_a(0)) exp(-s / tau) / tau`` (docs/model.md's lag, solved exactly), and the
+target. Its ``terminal="penalty"`` ends the flight with a weighted penalty on the tip's
+distance from the target and on the final rates instead of hard terminal conditions,
+the paper's "final state penalty term in the cost function", so that a re-solve from a
+state the wind has pushed stays feasible.
+
+The equations of motion are :func:`towcable_env.model.state_derivative` (or, with
+parameters as symbols, :func:`towcable_env.model.casadi_equations`), called once on
+CasADi symbols; nothing here restates them.
 """
 from __future__ import annotations
 
@@ -31,9 +43,19 @@ from towcable_env import model
 from towcable_env.gusts import GUST_SHAPES, GustSchedule, gust_response, gust_response_after, lagged_push
 from towcable_env.jit import with_callees
 
-__all__ = ["nondimensional_dynamics", "WindLayout", "Transcription", "transcribe", "CONSTRAINT_SETS", "TOUCHDOWNS"]
+__all__ = ["nondimensional_dynamics", "parametric_dynamics", "WindLayout", "Transcription", "transcribe",
+           "CONSTRAINT_SETS", "TOUCHDOWNS", "TERMINALS", "PARAMETER_NAMES", "DEFAULT_TERMINAL_WEIGHTS"]
 
 CONSTRAINT_SETS = ("operational", "paper")
+#: How a plan's terminal conditions are imposed: as constraints, or as a weighted penalty (parametric NLPs).
+TERMINALS = ("hard", "penalty")
+#: A parametric NLP's parameters, in order (wind in units of 65 m/s, target in units of 1000 m).
+PARAMETER_NAMES = ("payload_mass_scale", "drag_scale", "wind_x", "wind_y", "aircraft_wind_x", "aircraft_wind_y",
+                   "target_x", "target_y")
+#: ``terminal="penalty"``'s weights (non-dimensional): on the tip's squared distance from the target (units of
+#: 1000 m: a 1 m miss costs 1e-6 times the weight, 0.01 here, against J ~ 3) and on the final link and reel
+#: rates squared.
+DEFAULT_TERMINAL_WEIGHTS = (1e4, 10.0)
 #: How the flight ends: the paper's (tip on the target, link and reel rates zero: the tip
 #: crosses the ground at the aircraft's speed) or a delivery (tip on the target, its
 #: ground-frame speed bounded, the rates free).
@@ -92,6 +114,28 @@ def nondimensional_dynamics(params: model.CableParams, wind: bool = False) -> ca
     f = model.state_derivative(x * scale, u * model.ACCELERATION_SCALE, w * model.SPEED_SCALE,
                                wd * model.ACCELERATION_SCALE, params=params)
     return casadi.Function("f_nd_wind", [x, u, w, wd], [f * model.TIME_SCALE / scale], ["x", "u", "w", "wd"], ["f"])
+
+
+def parametric_dynamics(params: model.CableParams) -> casadi.Function:
+    """``f_nd(x_nd, u_nd, w_nd, wd_nd, scales)``: :func:`nondimensional_dynamics` with the wind, the payload
+    mass and both drag factors of ``params`` multiplied by ``scales = (payload_mass_scale, drag_scale)``
+    (symbols: what an estimator identifies, :mod:`baselines.estimation`)."""
+    x = casadi.SX.sym("x", model.STATE_DIM)
+    u = casadi.SX.sym("u", model.CONTROL_DIM)
+    w = casadi.SX.sym("w", 2)
+    wd = casadi.SX.sym("wd", 2)
+    scales = casadi.SX.sym("scales", 2)
+    p = [float(v) for v in params.as_vector()]
+    names = model.PARAM_VECTOR_NAMES
+    p[names.index("mp")] = p[names.index("mp")] * scales[0]
+    for name in ("cable_drag_factor", "payload_drag_factor"):
+        p[names.index(name)] = p[names.index(name)] * scales[1]
+    scale = model.STATE_SCALE
+    f = casadi.vertcat(*model.casadi_equations()(
+        casadi.vertcat(*[x[i] * scale[i] for i in range(model.STATE_DIM)]), u * model.ACCELERATION_SCALE,
+        w * model.SPEED_SCALE, wd * model.ACCELERATION_SCALE, p))
+    return casadi.Function("f_nd_parametric", [x, u, w, wd, scales], [f * model.TIME_SCALE / scale],
+                           ["x", "u", "w", "wd", "scales"], ["f"])
 
 
 def tip_nd(state, lower_link):
@@ -160,6 +204,19 @@ def _segment_wind(times, rows, aircraft_lag):
     return (casadi.vertcat(*wind) / model.SPEED_SCALE, casadi.vertcat(*push) / model.ACCELERATION_SCALE)
 
 
+def _held_wind(times, wind, aircraft_wind, aircraft_lag):
+    """A held wind (2 x 1, units of 65 m/s) and the push it gives the aircraft (2 x k, units of V0^2/L) at
+    ``times`` (1 x k, s after now), its lagged wind ``aircraft_wind`` now relaxing towards it (lag 0: none)."""
+    push = []
+    for axis, lag in enumerate(aircraft_lag):
+        if lag > 0.0:
+            gap = (wind[axis] - aircraft_wind[axis]) * model.SPEED_SCALE  # m/s
+            push.append(gap / lag * casadi.exp(-times / lag) / model.ACCELERATION_SCALE)
+        else:
+            push.append(casadi.MX.zeros(1, times.shape[1]))
+    return wind, casadi.vertcat(*push)
+
+
 @dataclasses.dataclass
 class Transcription:
     """One NLP: its mesh, its solver; initial state and target enter only as bounds.
@@ -169,6 +226,8 @@ class Transcription:
     quadrature weights, concatenated), ``fixed_durations`` (s, every segment but the
     last), ``wind`` (a :class:`WindLayout` or None). The unknowns ``z`` are the
     non-dimensional states (10 per node), controls (3 per node) and the time to go.
+    ``parametric``: the NLP takes :data:`PARAMETER_NAMES` (:meth:`parameters` makes the vector), its
+    aircraft pushed through ``aircraft_lag``; ``terminal``: one of :data:`TERMINALS`.
     """
 
     segment_node_counts: tuple
@@ -180,6 +239,25 @@ class Transcription:
     params: model.CableParams
     wind: WindLayout | None = None
     touchdown: str = "fly-through"
+    parametric: bool = False
+    terminal: str = "hard"
+    aircraft_lag: tuple = (0.0, 0.0)
+
+    def parameters(self, target, payload_mass_scale: float = 1.0, drag_scale: float = 1.0, wind=(0.0, 0.0),
+                   aircraft_wind=(0.0, 0.0)) -> np.ndarray:
+        """The parameter vector (:data:`PARAMETER_NAMES`) of a parametric NLP, from SI values: the scales, the
+        wind and the aircraft's lagged wind now (m/s), the target (m)."""
+        if not self.parametric:
+            raise ValueError("this NLP is not parametric (transcribe(..., parametric=True))")
+        values = np.array([payload_mass_scale, drag_scale, *np.asarray(wind, dtype=float) / model.SPEED_SCALE,
+                           *np.asarray(aircraft_wind, dtype=float) / model.SPEED_SCALE,
+                           *np.asarray(target, dtype=float) / model.LENGTH_SCALE], dtype=float)
+        if values.shape != (len(PARAMETER_NAMES),) or not np.all(np.isfinite(values)):
+            raise ValueError(f"parameters must be finite: scales, wind (2), aircraft_wind (2), target (2); got "
+                             f"{dict(zip(PARAMETER_NAMES, values))}")
+        if values[0] <= 0.0 or values[1] <= 0.0:
+            raise ValueError(f"payload_mass_scale and drag_scale must be > 0, got {values[0]!r}, {values[1]!r}")
+        return values
 
     @property
     def node_count(self) -> int:
@@ -235,7 +313,7 @@ class Transcription:
         state_lower = np.full((n, 10), -np.inf)
         state_upper = np.full((n, 10), np.inf)
         state_lower[0] = state_upper[0] = np.asarray(initial_state, dtype=float) / model.STATE_SCALE
-        if self.touchdown == "fly-through":
+        if self.touchdown == "fly-through" and self.terminal == "hard":
             state_lower[-1, 7:] = state_upper[-1, 7:] = 0.0  # theta1d = theta2d = ld = 0 at t_f
         if self.constraints == "operational":
             state_lower[1:, 1] = floor / L
@@ -250,8 +328,10 @@ class Transcription:
 
         tip_target = np.asarray(target, dtype=float) / L
         continuity = np.zeros(10 * (len(self.segment_node_counts) - 1))
-        lbg = [np.zeros(10 * n), continuity, tip_target]
-        ubg = [np.zeros(10 * n), continuity, tip_target]
+        # A penalty ending puts the tip on the ground (its height, as a constraint) and the rest in the cost.
+        end = tip_target if self.terminal == "hard" else tip_target[1:]
+        lbg = [np.zeros(10 * n), continuity, end]
+        ubg = [np.zeros(10 * n), continuity, end]
         if self.touchdown == "soft":  # |v_tip(t_f)|^2 <= v_max^2
             lbg.append(np.zeros(1))
             ubg.append(np.array([(max_touchdown_speed / model.SPEED_SCALE) ** 2]))
@@ -274,13 +354,32 @@ class Transcription:
 
 
 def transcribe(segment_node_counts, constraints: str, params: model.CableParams, ipopt_options: dict,
-               wind: WindLayout | None = None, touchdown: str = "fly-through") -> Transcription:
+               wind: WindLayout | None = None, touchdown: str = "fly-through", *, parametric: bool = False,
+               terminal: str = "hard", aircraft_lag=(0.0, 0.0),
+               terminal_weights=DEFAULT_TERMINAL_WEIGHTS) -> Transcription:
     """Write the rendezvous NLP on LGL segments of ``segment_node_counts`` (one count per segment).
 
     ``wind``: the layout of a known wind (its edges fix every segment but the free one,
     which ends at t_f); None: no wind. ``touchdown``: one of :data:`TOUCHDOWNS`; the free
-    segment is split at :func:`free_fractions` of its duration.
+    segment is split at :func:`free_fractions` of its duration. ``parametric``: the scales, the
+    wind now and the target as parameters (the module's docstring), the aircraft's lags
+    ``aircraft_lag`` (s, x and y; 0: no push from a held wind); ``terminal``: one of :data:`TERMINALS`
+    (``"penalty"``: parametric, fly-through only, ``terminal_weights`` on the tip's squared miss and the
+    final rates squared).
     """
+    if terminal not in TERMINALS:
+        raise ValueError(f"terminal must be one of {TERMINALS}, got {terminal!r}")
+    if parametric and wind is not None:
+        raise ValueError("a parametric NLP holds its wind as parameters: give no known wind (wind=None)")
+    if terminal == "penalty" and (not parametric or touchdown != "fly-through"):
+        raise ValueError(f"terminal='penalty' is for a parametric fly-through NLP, got parametric={parametric!r}, "
+                         f"touchdown={touchdown!r}")
+    lags = tuple(float(lag) for lag in aircraft_lag)
+    if len(lags) != 2 or any(not math.isfinite(lag) or lag < 0.0 for lag in lags):
+        raise ValueError(f"aircraft_lag must be two lags >= 0 (s), got {aircraft_lag!r}")
+    weights_terminal = tuple(float(w) for w in terminal_weights)
+    if len(weights_terminal) != 2 or any(not math.isfinite(w) or w <= 0.0 for w in weights_terminal):
+        raise ValueError(f"terminal_weights must be two weights > 0, got {terminal_weights!r}")
     counts = tuple(int(c) for c in segment_node_counts)
     fractions = free_fractions(touchdown)
     edge_count = 0 if wind is None else len(wind.edges)
@@ -301,6 +400,7 @@ def transcribe(segment_node_counts, constraints: str, params: model.CableParams,
     X = casadi.reshape(z[: 10 * n], 10, n)
     U = casadi.reshape(z[10 * n : 13 * n], 3, n)
     t_f = z[-1]
+    P = casadi.MX.sym("p", len(PARAMETER_NAMES) if parametric else 0)
 
     # Dynamics, collocated at every node of every segment: D X = (h / 2) f(X, U, wind),
     # i.e. X D^T in CasADi's column-per-node layout; f is mapped over the nodes.
@@ -308,6 +408,7 @@ def transcribe(segment_node_counts, constraints: str, params: model.CableParams,
     column = 0
     f_plain = nondimensional_dynamics(params)
     f_wind = nondimensional_dynamics(params, wind=True) if wind is not None else None
+    f_parametric = parametric_dynamics(params) if parametric else None
     # Each segment's start (SI) and length (non-dimensional): the fixed ones between the wind's
     # edges, then the parts of the free one, which ends at t_f.
     free = t_f - sum(fixed_durations) / T
@@ -320,7 +421,12 @@ def transcribe(segment_node_counts, constraints: str, params: model.CableParams,
         last = k == len(sizes) - 1
         h = lengths[k]
         derivatives.append(casadi.vec(casadi.mtimes(Xk, lgl.differentiation_matrix(nodes).T)))
-        if wind is None:
+        if parametric:
+            times = starts[k] + (casadi.DM(nodes).T + 1.0) * (h * T) / 2.0  # s after the initial time, 1 x size
+            w, wd = _held_wind(times, P[2:4], P[4:6], lags)
+            dynamics.append(casadi.vec(h / 2 * f_parametric.map(size)(Xk, Uk, casadi.repmat(w, 1, size), wd,
+                                                                      casadi.repmat(P[0:2], 1, size))))
+        elif wind is None:
             dynamics.append(casadi.vec(h / 2 * f_plain.map(size)(Xk, Uk)))
         else:
             times = starts[k] + (casadi.DM(nodes).T + 1.0) * (h * T) / 2.0  # SI, 1 x size
@@ -335,7 +441,8 @@ def transcribe(segment_node_counts, constraints: str, params: model.CableParams,
 
     # Boundary conditions: X[:, 0] and the final rates are fixed by bounds; the tip
     # at t_f is on the target.
-    groups = [derivative_at_nodes - dynamics_at_nodes, *continuity, tip_nd(X[:, -1], lower_link)]
+    tip_end = tip_nd(X[:, -1], lower_link)
+    groups = [derivative_at_nodes - dynamics_at_nodes, *continuity, tip_end if terminal == "hard" else tip_end[1]]
     if touchdown == "soft":  # the tip's ground-frame speed at t_f, squared (units of 65 m/s)
         _, _, tip_vx, tip_vy = model.tip_kinematics_casadi(X[:, -1], lower_link)
         groups.append(tip_vx**2 + tip_vy**2)
@@ -357,6 +464,9 @@ def transcribe(segment_node_counts, constraints: str, params: model.CableParams,
 
     # Objective (paper eq. 10, docs/model.md's units): t_f + 1/2 int |u|^2 dt, LGL quadrature.
     objective = t_f + sum(efforts[1:], efforts[0])
+    if terminal == "penalty":  # the paper's "final state penalty term": the miss along x and the final rates
+        objective = (objective + weights_terminal[0] * (tip_end[0] - P[6]) ** 2
+                     + weights_terminal[1] * casadi.sumsqr(X[7:, -1]))
 
     # The Jacobian, assembled per group: CasADi colours a Jacobian as a whole, and
     # the dense D X term would force ~N directional derivatives through the mapped
@@ -366,12 +476,13 @@ def transcribe(segment_node_counts, constraints: str, params: model.CableParams,
         casadi.jacobian(derivative_at_nodes, z) - casadi.jacobian(dynamics_at_nodes, z),
         *[casadi.jacobian(group, z) for group in groups[1:]],
     )
-    p = casadi.MX.sym("p", 0)
-    jac_g = casadi.Function("nlp_jac_g", [z, p], [constraint_vector, jacobian], ["x", "p"], ["g", "jac_g_x"])
+    jac_g = casadi.Function("nlp_jac_g", [z, P], [constraint_vector, jacobian], ["x", "p"], ["g", "jac_g_x"])
 
     options = {"print_time": False, "jac_g": jac_g}
     options.update({f"ipopt.{key}": value for key, value in ipopt_options.items()})
     name = "rendezvous_" + "_".join(str(c) for c in counts)
-    solver = casadi.nlpsol(name, "ipopt", {"x": z, "f": objective, "g": constraint_vector}, options)
+    if parametric:
+        name += f"_parametric_{terminal}"
+    solver = casadi.nlpsol(name, "ipopt", {"x": z, "p": P, "f": objective, "g": constraint_vector}, options)
     return Transcription(counts, np.concatenate([m[0] for m in meshes]), np.concatenate([m[1] for m in meshes]),
-                         fixed_durations, solver, constraints, params, wind, touchdown)
+                         fixed_durations, solver, constraints, params, wind, touchdown, parametric, terminal, lags)

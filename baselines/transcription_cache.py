@@ -23,14 +23,17 @@ _TRANSCRIPTION_CACHE_SIZE = 64  # wind-split meshes are built per gust schedule
 
 
 def cached_transcription(segment_node_counts, constraints, params, ipopt_options, wind=None,
-                         touchdown="fly-through") -> tuple[Transcription, float]:
-    """The NLP on these segments and the time its build took (when it was built)."""
-    key = (tuple(segment_node_counts), constraints, params, repr(sorted(ipopt_options.items())), wind, touchdown)
+                         touchdown="fly-through", **parametric) -> tuple[Transcription, float]:
+    """The NLP on these segments and the time its build took (when it was built); ``parametric``:
+    :func:`~baselines.transcription.transcribe`'s keyword arguments (``parametric``, ``terminal``, ...)."""
+    key = (tuple(segment_node_counts), constraints, params, repr(sorted(ipopt_options.items())), wind, touchdown,
+           repr(sorted(parametric.items())))
     if key in _TRANSCRIPTIONS:
         _TRANSCRIPTIONS.move_to_end(key)
     else:
         start = time.perf_counter()
-        transcription = transcribe(segment_node_counts, constraints, params, ipopt_options, wind, touchdown)
+        transcription = transcribe(segment_node_counts, constraints, params, ipopt_options, wind, touchdown,
+                                   **parametric)
         _TRANSCRIPTIONS[key] = transcription, time.perf_counter() - start
         while len(_TRANSCRIPTIONS) > _TRANSCRIPTION_CACHE_SIZE:
             _TRANSCRIPTIONS.popitem(last=False)

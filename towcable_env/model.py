@@ -228,7 +228,11 @@ equations_math = make_equations(math.sin, math.cos, math.sqrt)[0]
 equations_numpy = make_equations(np.sin, np.cos, np.sqrt)[0]
 
 
-def _casadi_equations():
+@functools.lru_cache(maxsize=None)
+def casadi_equations():
+    """:func:`make_equations`' ``equations`` over CasADi's functions: ``(state, control, wind, wind_rate, p)``
+    with any of them symbolic, ``p`` a :data:`PARAM_VECTOR_NAMES` vector (symbols too, where an estimator or a
+    parametric NLP takes the parameters as unknowns); returns the 10 components as a tuple."""
     import casadi
 
     return make_equations(casadi.sin, casadi.cos, casadi.sqrt)[0]
@@ -258,7 +262,7 @@ def state_derivative(state, control, wind=(0.0, 0.0), wind_rate=(0.0, 0.0), para
     if _is_casadi(state, control, wind, wind_rate):
         import casadi
 
-        result = _casadi_equations()(state, control, wind, wind_rate, p)
+        result = casadi_equations()(state, control, wind, wind_rate, p)
         return casadi.vertcat(*result)
 
     state = _as_float_array(state, "state", STATE_DIM)

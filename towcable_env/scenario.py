@@ -233,6 +233,16 @@ class Scenario:
     params: CableParams
     turbulence: TurbulenceRealization | None = None
 
+    def wind_and_rate(self, time: float) -> np.ndarray:
+        """``(wx, wy, a_x, a_y)`` at ``time`` (s): the wind the env's ``info["wind"]`` reports (gusts plus
+        turbulence, m/s) and the acceleration it gives the aircraft (m/s^2) through ``gusts.aircraft_lag``.
+        The present only: what a controller that senses the air perfectly knows (``baselines.mpc``'s oracle)."""
+        time = float(time)
+        value = np.concatenate([self.gusts.wind(time), self.gusts.aircraft_acceleration(time)])
+        if self.turbulence is not None:
+            value += self.turbulence.wind_and_rate(time)
+        return value
+
 
 def _gust_schedule(value: Any, shape: str) -> GustSchedule:
     if isinstance(value, GustSchedule):
