@@ -1,13 +1,15 @@
-"""Time the receding-horizon baseline and the clairvoyant optimum beside the LQR tracker.
+"""Time the receding-horizon baselines, the estimator and the clairvoyant optimum beside the LQR tracker.
 
 Run by hand:  python benchmarks/bench_mpc.py  [--episodes 3] [--resolves 40]
 
 In one process, BLAS pinned to one thread (the machine is shared): one warm re-solve
 of the remaining problem at N = 20, 30, 50 from states along a flown episode, warm
 from the shifted previous plan (median and p95 of ``--resolves`` each); whole NMPC
-episodes (N = 30, every 1 s); the clairvoyant optimum of those episodes (kept optima
-not reused: a fresh cache directory); and the LQR tracker's episodes on the same seeds,
-the peer every figure is set against.
+episodes (N = 30, every 1 s) and their decision times; the estimator's update
+(:class:`baselines.estimation.WindParameterEKF`) along a flown episode; the adaptive NMPC's
+episodes and decision times (both terminal variants); the clairvoyant optimum of those
+episodes (kept optima not reused: a fresh cache directory); and the LQR tracker's episodes
+on the same seeds, the peer every figure is set against.
 """
 import os
 
@@ -30,14 +32,25 @@ def fly(policy, seed: int):
     env = gym.make("CableRendezvous-v0")
     observation, info = env.reset(seed=seed)
     states, times = [env.unwrapped.state], [0.0]
+    decisions, actions = [], []
     started = time.perf_counter()
     while True:
+        decided = time.perf_counter()
         action, _ = policy.predict(observation)
+        decisions.append(time.perf_counter() - decided)
+        actions.append(np.clip(action, -1.0, 1.0))
         observation, _, terminated, truncated, info = env.step(action)
         states.append(env.unwrapped.state)
         times.append(info["time"])
         if terminated or truncated:
+            fly.decisions, fly.actions = decisions, np.array(actions)  # the last episode's decision times (s), actions
             return time.perf_counter() - started, info, np.array(states), np.array(times), env.unwrapped.scenario
+
+
+def decision_line(decisions) -> str:
+    decisions = np.asarray(decisions)
+    return (f"decisions median {1e3 * np.median(decisions):.2f} ms, p95 {1e3 * np.percentile(decisions, 95):.1f} ms, "
+            f"max {1e3 * decisions.max():.0f} ms")
 
 
 def main() -> None:
@@ -79,12 +92,44 @@ def main() -> None:
               f"median {np.median(iterations):.0f} iterations (build {problem.build_time:.2f} s)")
 
     nmpc = NMPCPolicy()
-    episodes = [fly(nmpc, seed) for seed in seeds]
+    episodes, decisions = [], []
+    for seed in seeds:
+        episodes.append(fly(nmpc, seed))
+        decisions += fly.decisions
+        if len(episodes) == 1:
+            first_actions = fly.actions
     nmpc_episode = float(np.mean([e[0] for e in episodes]))
     statistics = nmpc.solve_statistics()
     print(f"NMPC (N = 30, every 1 s): {nmpc_episode:.2f} s per episode, {nmpc_episode / lqr_episode:.0f}x the "
           f"tracker's; re-solves median {statistics['median_solve_s']:.3f} s, p95 {statistics['p95_solve_s']:.3f} s, "
-          f"{statistics['failures']} failed; misses {[round(e[1]['miss_distance'], 4) for e in episodes]} m")
+          f"{statistics['failures']} failed; {decision_line(decisions)}; misses "
+          f"{[round(e[1]['miss_distance'], 4) for e in episodes]} m")
+
+    from baselines.adaptive_mpc import AdaptiveNMPCPolicy
+    from baselines.estimation import WindParameterEKF
+    from towcable_env.model import CONTROL_BOUNDS
+
+    # The estimator along the first NMPC episode, fed the controls NMPC applied (a wrong control reads as wind).
+    _, _, states, times, _ = episodes[0]
+    estimator = WindParameterEKF()
+    estimator.reset(states[0], times[0])
+    controls = first_actions * CONTROL_BOUNDS
+    for k in range(1, len(times)):
+        estimator.update(states[k], times[k], np.clip(controls[k - 1], -CONTROL_BOUNDS, CONTROL_BOUNDS))
+    updates = np.asarray(estimator.update_seconds)
+    print(f"estimator (EKF, wind and scales): update median {1e6 * np.median(updates):.0f} us, "
+          f"p95 {1e6 * np.percentile(updates, 95):.0f} us over {updates.size} updates")
+    for terminal in ("hard", "penalty"):
+        adaptive = AdaptiveNMPCPolicy(terminal=terminal)
+        runs, decisions = [], []
+        for seed in seeds:
+            runs.append(fly(adaptive, seed))
+            decisions += fly.decisions
+        episode = float(np.mean([r[0] for r in runs]))
+        statistics = adaptive.solve_statistics()
+        print(f"adaptive NMPC ({terminal} ending, N = 30, every 1 s, LQR between): {episode:.2f} s per episode, "
+              f"{episode / nmpc_episode:.2f}x NMPC's; re-solves median {statistics['median_solve_s']:.3f} s, "
+              f"{statistics['failures']} failed; {decision_line(decisions)}")
 
     durations = []
     for episode in episodes:

@@ -130,6 +130,42 @@ class CableParams:
 
 PARAM_VECTOR_NAMES = ("g", "mu", "mp", "l2", "cable_drag_factor", "payload_drag_factor", "eps")
 DEFAULT_PARAMS = CableParams()
+# Where the payload's mass and the two drag factors sit in the vector: what the physics randomization scales
+# (towcable_env.scenario) and what an estimator can identify of it (baselines.estimation).
+MASS_INDEX = PARAM_VECTOR_NAMES.index("mp")
+DRAG_INDICES = (PARAM_VECTOR_NAMES.index("cable_drag_factor"), PARAM_VECTOR_NAMES.index("payload_drag_factor"))
+
+
+def scaled_parameter_vector(params: CableParams, payload_mass_scale, drag_scale):
+    """``params.as_vector()`` (:data:`PARAM_VECTOR_NAMES`) with the payload mass times
+    ``payload_mass_scale`` and both drag factors times ``drag_scale``; CasADi symbols give a CasADi vector."""
+    vector = params.as_vector()
+    entries = [float(v) for v in vector]
+    entries[MASS_INDEX] = vector[MASS_INDEX] * payload_mass_scale
+    for index in DRAG_INDICES:
+        entries[index] = vector[index] * drag_scale
+    if any(type(e).__module__.startswith("casadi") for e in entries):
+        import casadi
+
+        return casadi.vertcat(*entries)
+    return np.array(entries, dtype=float)
+
+
+def true_scales(params: CableParams, nominal: CableParams = DEFAULT_PARAMS) -> tuple[float, float]:
+    """``(payload_mass_scale, drag_scale)`` of ``params`` against ``nominal``: what the observations can identify
+    of the physics randomization (``baselines.estimation``; the drag factors' scale is ``drag_scale *
+    air_density_scale`` of the randomization). ``ValueError`` if the two
+    drag factors are not scaled alike or anything else differs (no two scales then describe ``params``)."""
+    if not isinstance(params, CableParams) or not isinstance(nominal, CableParams):
+        raise ValueError(f"params and nominal must be towcable_env.model.CableParams, got {params!r}, {nominal!r}")
+    vector, base = params.as_vector(), nominal.as_vector()
+    mass, drag = vector[MASS_INDEX] / base[MASS_INDEX], vector[DRAG_INDICES[0]] / base[DRAG_INDICES[0]]
+    if not np.allclose(scaled_parameter_vector(nominal, mass, drag), vector, rtol=1e-12, atol=0.0):
+        raise ValueError(f"params {params!r} differ from the nominal {nominal!r} by more than a payload-mass "
+                         f"scale and one drag-factor scale")
+    return float(mass), float(drag)
+
+
 
 
 def make_equations(sin, cos, sqrt):
