@@ -1,7 +1,8 @@
 """A Monte-Carlo robustness study: every policy on the same seeded episodes, from calm air to severe turbulence.
 
     towcable robustness [--episodes 200] [--seed 3000] [--levels none light moderate severe]
-                        [--physics off on] [--reference LABEL] [--processes N] [--no-nmpc] [--model PATH ...]
+                        [--physics off on] [--reference LABEL] [--ceiling LABEL] [--rows NAME ...]
+                        [--processes N | --ray ADDRESS] [--no-nmpc] [--model PATH ...]
                         [--no-shipped] [--output-dir outputs/robustness]
 
 A *cell* is a turbulence level (``none``, or Dryden's ``light``, ``moderate``, ``severe``:
@@ -20,8 +21,27 @@ the physics and the rest of :data:`agents.episodes.SCENARIO_KWARGS`), so every p
 the same episodes. Labels must be distinct (two ``--model`` files with the same stem are a
 ``ValueError``).
 
+*Optional rows* (``--rows NAME ...``, ``extra_policies=``) come after those: each name of
+:data:`OPTIONAL_ROWS` is a factory that returns ``(label, policy)``, called in every process
+that flies the row (its module imported there, lazily), such as the clairvoyant replay, the
+ceiling of every policy. A privileged policy (``privileged = True``,
+:class:`baselines.episodic.EpisodicPolicy`) is told each episode's scenario by the runner. A
+row's name goes into its jobs' keys, and the selection into the key of each process's
+policies, so a kept file is reused only for the row that flew it. A policy's ``repr`` is its
+settings in the key: one that holds a memory address (``object.__repr__``) is a
+``ValueError``, since no run could ever reuse its files.
+
 The (policy, cell) jobs of at most 25 episodes run in worker processes (spawned, one BLAS
-and one torch thread each) with a progress bar over the episodes. Every finished job is
+and one torch thread each) with a progress bar over the episodes, or, with ``--ray ADDRESS``
+(``ray_address=``), as one Ray task each (one CPU, its worker started the same way) on the
+cluster ``ray.init(address=ADDRESS)`` reaches: ``auto`` a running cluster, ``local`` a new
+one on this machine, ``HOST:PORT`` or ``ray://HOST:PORT`` a remote head (Ray's own meanings;
+an already initialized Ray is used as it is). Ray is not a dependency: it is the ``rllib``
+extra (``pip install -e '.[rllib]'``, in an environment of its own: Ray pins its own
+Gymnasium), imported only then. A cluster's nodes need the same towcable, code and
+``--model`` paths: each job checks its key against the study's (:func:`run_job`), so a node
+with other code or another model file fails its jobs rather than fly other episodes. Both
+ways keep the same files and rows. Every finished job is
 kept in ``<output-dir>/cells/`` as ``<label>__<cell>__<first>-<stop>__<key>.csv``, where
 ``<key>`` is 16 hex digits of the SHA-256 of the job's key (:func:`job_key`, kept beside it as
 the ``.json`` of the same name): the label, the cell, the seeds, the env id and keyword
@@ -40,8 +60,12 @@ miss and touchdown-speed median and 95th percentile, mean cost J, touchdowns; an
 by seed against the reference policy, ``--reference`` or by default NMPC's label (without
 NMPC: the first policy, the open loop), the exact McNemar p-value of the successes with the
 discordant counts and the mean paired differences, policy minus reference, of miss and of
-cost J with their 95 % paired-t intervals, :mod:`agents.statistics`), ``robustness.md`` (the
-success table, then the paired table), ``episodes.csv`` (one row per episode) and
+cost J with their 95 % paired-t intervals, :mod:`agents.statistics`; and ``gap_closed``, the
+fraction of the gap from the reference to the ceiling that the policy closes,
+:func:`gap_closed`, the ceiling ``--ceiling LABEL`` or by default the clairvoyant replay's
+row when flown, else none and the column empty), ``robustness.md`` (the success table, the
+gap table when there is a ceiling, then the paired table), ``episodes.csv`` (one row per
+episode) and
 ``robustness.png`` (success rate against the turbulence level, one curve per policy, one
 panel per physics setting).
 """
@@ -69,9 +93,10 @@ from agents.statistics import paired_columns, wilson_interval
 from towcable_env.files import write_rows_atomically, write_text_atomically
 
 __all__ = ["LEVELS", "PHYSICS", "DEFAULT_EPISODES", "DEFAULT_SEED", "EPISODE_COLUMNS", "PAIRED_COLUMNS",
-           "SUMMARY_COLUMNS", "cell_name", "cell_kwargs", "policy_labels", "policy_settings", "source_sha256",
-           "job_key", "key_digest", "study_reference", "run_job", "robustness_study", "summarize", "markdown_table",
-           "paired_markdown_table", "plot_success", "main"]
+           "CEILING_COLUMNS", "SUMMARY_COLUMNS", "OPTIONAL_ROWS", "CEILING_ROW", "RAY_MISSING", "policy_row", "check_rows", "cell_name",
+           "cell_kwargs", "policy_labels", "policy_settings", "source_sha256", "job_key", "key_digest",
+           "study_reference", "study_ceiling", "run_job", "robustness_study", "gap_closed", "summarize",
+           "markdown_table", "gap_markdown_table", "paired_markdown_table", "plot_success", "main"]
 
 LEVELS = ("none", "light", "moderate", "severe")
 PHYSICS = ("off", "on")
@@ -86,9 +111,11 @@ EPISODE_COLUMNS = ("policy", "turbulence", "physics", "seed", "success", "miss_m
 PAIRED_COLUMNS = ("reference", "pairs", "success_diff", "policy_only", "reference_only", "mcnemar_p",
                   "miss_diff_mean_m", "miss_diff_low_m", "miss_diff_high_m", "cost_J_diff_mean", "cost_J_diff_low",
                   "cost_J_diff_high")
+#: Against the ceiling (:func:`gap_closed`); empty without one.
+CEILING_COLUMNS = ("ceiling", "gap_closed")
 SUMMARY_COLUMNS = ("policy", "turbulence", "physics", "episodes", "successes", "success_rate", "success_ci_low",
                    "success_ci_high", "miss_median_m", "miss_p95_m", "touchdown_speed_median_m_s",
-                   "touchdown_speed_p95_m_s", "cost_J_mean", "touchdowns", *PAIRED_COLUMNS)
+                   "touchdown_speed_p95_m_s", "cost_J_mean", "touchdowns", *PAIRED_COLUMNS, *CEILING_COLUMNS)
 
 _ROOT = Path(__file__).resolve().parent.parent
 #: What determines an episode besides the key's other entries: every module of these packages, these files of
@@ -118,6 +145,49 @@ def _slug(label: str) -> str:
     return re.sub(r"[^A-Za-z0-9]+", "-", label).strip("-").lower()
 
 
+def policy_row(label: str, target: str, **kwargs) -> tuple[str, object]:
+    """``(label, policy)``, the policy ``target`` (``"module:Class"``, imported now) built with ``kwargs``: the
+    factory of most :data:`OPTIONAL_ROWS` (``functools.partial(policy_row, label, target, **kwargs)``)."""
+    import importlib
+
+    module, _, name = target.partition(":")
+    try:
+        factory = getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError) as error:
+        raise ImportError(f"the study's row {label!r} needs {target} (module:class), which cannot be imported: "
+                          f"{error}") from error
+    return label, factory(**kwargs)
+
+
+#: The study's optional rows by name (``--rows NAME ...``): each a factory returning ``(label, policy)``, called in
+#: every process that flies the row (a module-level callable or a ``functools.partial`` of one: the worker
+#: processes and Ray's import it by name). Flown after the default policies, in the order selected.
+OPTIONAL_ROWS: dict = {
+    "clairvoyant": functools.partial(policy_row, "clairvoyant replay", "baselines.clairvoyant:ClairvoyantPolicy"),
+    "oracle": functools.partial(policy_row, "oracle NMPC", "baselines.adaptive_mpc:OracleNMPCPolicy"),
+    "adaptive-hard": functools.partial(policy_row, "adaptive NMPC (hard terminal)", "baselines.adaptive_mpc:AdaptiveNMPCPolicy",
+                                       terminal="hard"),
+    "adaptive-penalty": functools.partial(policy_row, "adaptive NMPC (terminal penalty)",
+                                          "baselines.adaptive_mpc:AdaptiveNMPCPolicy", terminal="penalty"),
+}
+#: The optional row whose label is the default ceiling (:func:`study_ceiling`) when it is flown.
+CEILING_ROW = "clairvoyant"
+
+
+def check_rows(rows) -> tuple[str, ...]:
+    """The optional rows' names as a tuple; ``ValueError`` for a name not in :data:`OPTIONAL_ROWS` or repeated."""
+    if isinstance(rows, str):
+        rows = (rows,)
+    rows = tuple(rows)
+    unknown = [name for name in rows if name not in OPTIONAL_ROWS]
+    if unknown:
+        raise ValueError(f"optional rows must be among {sorted(OPTIONAL_ROWS)}, got {unknown[0]!r}")
+    repeated = sorted({name for name in rows if rows.count(name) > 1})
+    if repeated:
+        raise ValueError(f"optional rows must not repeat, got {repeated} more than once")
+    return rows
+
+
 _POLICIES: dict = {}
 
 
@@ -129,17 +199,29 @@ def _model_stamps(models: tuple, include_shipped: bool) -> tuple:
     return tuple((str(p), p.stat().st_mtime_ns, p.stat().st_size) if p.is_file() else (str(p),) for p in paths)
 
 
-def _policies(models: tuple, include_shipped: bool, include_nmpc: bool) -> dict:
-    """This process's policies by label, built once per set of model files (trackers, nominal optima and agents
-    are loaded on first use; a model file rewritten since is loaded again).
+def _built(models: tuple, include_shipped: bool, include_nmpc: bool, rows: tuple = ()) -> tuple[dict, dict]:
+    """This process's policies by label and the optional row's name by label, built once per set of model files
+    and rows (trackers, nominal optima and agents are loaded on first use; a model file rewritten since is loaded
+    again).
 
-    ``ValueError`` if two share a label, or a kept file's name (its label's slug).
+    ``ValueError`` if two share a label, or a kept file's name (its label's slug), or a row's factory does not
+    return ``(label, policy)``.
     """
-    key = (models, include_shipped, include_nmpc, _model_stamps(models, include_shipped))
+    rows = check_rows(rows)
+    key = (models, include_shipped, include_nmpc, rows, _model_stamps(models, include_shipped))
     if key not in _POLICIES:
         from agents.compare import default_policies
 
         policies = default_policies(models, include_shipped=include_shipped, include_nmpc=include_nmpc)
+        row_names = {}
+        for name in rows:
+            built = OPTIONAL_ROWS[name]()
+            if not (isinstance(built, tuple) and len(built) == 2 and isinstance(built[0], str)
+                    and hasattr(built[1], "predict")):
+                raise ValueError(f"optional row {name!r}'s factory must return (label, policy with predict), got "
+                                 f"{built!r}")
+            policies.append(built)
+            row_names[built[0]] = name
         labels = [label for label, _ in policies]
         repeated = sorted({label for label in labels if labels.count(label) > 1})
         if repeated:
@@ -150,29 +232,48 @@ def _policies(models: tuple, include_shipped: bool, include_nmpc: bool) -> dict:
         if shared:
             raise ValueError(f"policy labels {shared} share the kept files' name {_slug(shared[0])!r}; rename a "
                              "--model file")
-        _POLICIES[key] = dict(policies)
+        _POLICIES[key] = (dict(policies), row_names)
     return _POLICIES[key]
 
 
-def policy_labels(models=(), include_shipped: bool = True, include_nmpc: bool = True) -> list[str]:
+def _policies(models: tuple, include_shipped: bool, include_nmpc: bool, rows: tuple = ()) -> dict:
+    """This process's policies by label (:func:`_built`)."""
+    return _built(models, include_shipped, include_nmpc, rows)[0]
+
+
+def policy_labels(models=(), include_shipped: bool = True, include_nmpc: bool = True,
+                  extra_policies=()) -> list[str]:
     """The labels of the policies a study flies, in order (building them: agents are loaded)."""
-    return list(_policies(tuple(str(m) for m in models), include_shipped, include_nmpc))
+    return list(_policies(tuple(str(m) for m in models), include_shipped, include_nmpc, check_rows(extra_policies)))
 
 
 def study_reference(reference: str | None = None, models=(), include_shipped: bool = True,
-                    include_nmpc: bool = True) -> str:
+                    include_nmpc: bool = True, extra_policies=()) -> str:
     """The label the study pairs every policy against: ``reference`` (a label or a unique part of one,
     :func:`agents.compare.resolve_reference`), else NMPC's, else (NMPC left out) the first policy's."""
     from agents.compare import resolve_reference
 
-    policies = _policies(tuple(str(m) for m in models), include_shipped, include_nmpc)
+    policies = _policies(tuple(str(m) for m in models), include_shipped, include_nmpc, check_rows(extra_policies))
     labels = list(policies)
     if reference is not None:
         return resolve_reference(labels, reference)
     from baselines.mpc import NMPCPolicy
 
-    nmpc = [label for label, policy in policies.items() if isinstance(policy, NMPCPolicy)]
+    nmpc = [label for label, policy in policies.items() if type(policy) is NMPCPolicy]  # nominal, not a subclass
     return nmpc[0] if nmpc else labels[0]
+
+
+def study_ceiling(ceiling: str | None = None, models=(), include_shipped: bool = True, include_nmpc: bool = True,
+                  extra_policies=()) -> str | None:
+    """The label of the study's ceiling (:func:`gap_closed`): ``ceiling`` (a label or a unique part of one), else
+    the :data:`CEILING_ROW` row's label when it is among ``extra_policies``, else ``None`` (no ceiling)."""
+    from agents.compare import resolve_reference
+
+    rows = check_rows(extra_policies)
+    policies, row_names = _built(tuple(str(m) for m in models), include_shipped, include_nmpc, rows)
+    if ceiling is not None:
+        return resolve_reference(list(policies), ceiling)
+    return next((label for label, name in row_names.items() if name == CEILING_ROW), None)
 
 
 def policy_settings(policy) -> dict:
@@ -182,7 +283,11 @@ def policy_settings(policy) -> dict:
     digest = getattr(policy, "model_sha256", None)
     if digest is not None:
         return {"class": kind, "model_sha256": digest}
-    return {"class": kind, "repr": repr(policy)}
+    text = repr(policy)
+    if re.search(r" at 0x[0-9a-fA-F]+", text):
+        raise ValueError(f"{kind}'s repr {text!r} holds a memory address, not its settings: a policy of the study "
+                         "needs a __repr__ of its constructor's settings (its kept files' key)")
+    return {"class": kind, "repr": text}
 
 
 @functools.lru_cache(maxsize=None)
@@ -211,13 +316,17 @@ def _versions() -> dict:
             **{name: version(name) for name in KEY_PACKAGES}}
 
 
-def job_key(label: str, policy, level: str, physics: str, seeds) -> dict:
-    """Everything that determines a job's rows (see the module's docstring); ``ValueError`` if ``policy`` is an
+def job_key(label: str, policy, level: str, physics: str, seeds, row: str | None = None) -> dict:
+    """Everything that determines a job's rows (see the module's docstring), with ``row``, the name of the
+    optional row (:data:`OPTIONAL_ROWS`) that built the policy, if one did; ``ValueError`` if ``policy`` is an
     agent of another env than the rendezvous."""
     env_id, env_kwargs = episode_env(policy, DEFAULT_ENV_ID, cell_kwargs(level, physics))
-    return {"format": CELLS_FORMAT, "label": label, "turbulence": level, "physics": physics,
-            "seeds": [int(s) for s in seeds], "env_id": env_id, "env_kwargs": env_kwargs,
-            "policy": policy_settings(policy), "versions": _versions(), "sources_sha256": source_sha256()}
+    key = {"format": CELLS_FORMAT, "label": label, "turbulence": level, "physics": physics,
+           "seeds": [int(s) for s in seeds], "env_id": env_id, "env_kwargs": env_kwargs,
+           "policy": policy_settings(policy), "versions": _versions(), "sources_sha256": source_sha256()}
+    if row is not None:  # absent for the default policies, whose kept files keep their keys
+        key["row"] = row
+    return key
 
 
 def _key_json(key: dict) -> str:
@@ -253,14 +362,16 @@ class _Job:
 
 
 def run_job(label: str, level: str, physics: str, seeds, models=(), include_shipped=True,
-            include_nmpc=True, digest: str | None = None) -> list[dict]:
+            include_nmpc=True, digest: str | None = None, extra_policies=()) -> list[dict]:
     """One policy on one cell: a row per episode (``EPISODE_COLUMNS``).
 
     ``digest``: the study's :func:`key_digest` of this job; ``ValueError`` if this process's policy gives
     another (its model file or the code changed since the study keyed it).
     """
-    policy = _policies(tuple(models), include_shipped, include_nmpc)[label]
-    if digest is not None and key_digest(job_key(label, policy, level, physics, seeds)) != digest:
+    policies, row_names = _built(tuple(models), include_shipped, include_nmpc, check_rows(extra_policies))
+    policy = policies[label]
+    if digest is not None and key_digest(job_key(label, policy, level, physics, seeds,
+                                                 row_names.get(label))) != digest:
         raise ValueError(f"{label!r} on {cell_name(level, physics)}: the policy this process loaded is not the one "
                          "the study keyed (its model file, its settings or the code changed during the study)")
     if hasattr(policy, "reset"):
@@ -284,6 +395,58 @@ def _worker_start() -> None:
     torch.set_num_threads(1)
 
 
+_RAY_WORKER_STARTED = False
+
+
+def _ray_run_job(*arguments) -> list[dict]:
+    """:func:`run_job` as a Ray task: the worker started as :func:`_worker_start` on its first task."""
+    global _RAY_WORKER_STARTED
+    if not _RAY_WORKER_STARTED:
+        _worker_start()
+        _RAY_WORKER_STARTED = True
+    return run_job(*arguments)
+
+
+#: What ``--ray`` says where Ray is not installed.
+RAY_MISSING = ("--ray (ray_address=) needs Ray, which is not installed in this environment: install towcable's "
+               "rllib extra, pip install -e '.[rllib]' (in an environment of its own: Ray pins its own Gymnasium)")
+
+
+def _import_ray():
+    try:
+        import ray
+    except ImportError as error:
+        raise ImportError(RAY_MISSING) from error
+    return ray
+
+
+def _run_on_ray(ray, address: str, jobs, arguments, keep, failures) -> None:
+    """Every job as a Ray task of one CPU on the cluster at ``address`` (an initialized Ray as it is), each kept
+    as it finishes; a job's error, unwrapped from Ray's, goes to ``failures``."""
+    started = not ray.is_initialized()
+    if started:
+        ray.init(address=address)
+    try:
+        task = ray.remote(num_cpus=1, max_retries=0)(_ray_run_job)
+        # The slowest jobs (NMPC) first, so that they do not finish last alone.
+        ordered = sorted(jobs, key=lambda job: "NMPC" not in job.label)
+        pending = {task.remote(*arguments(job)): job for job in ordered}
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for reference in done:
+                job = pending.pop(reference)
+                try:
+                    job_rows = ray.get(reference)
+                except Exception as error:  # reported with its job after the others, as the job raised it
+                    cause = getattr(error, "cause", None)
+                    failures.append((job, cause if isinstance(cause, Exception) else error))
+                    continue
+                keep(job, job_rows)
+    finally:
+        if started:
+            ray.shutdown()
+
+
 def _read_cell(path: Path) -> list[dict]:
     with path.open(newline="") as handle:
         rows = list(csv.DictReader(handle))
@@ -299,10 +462,14 @@ def _read_cell(path: Path) -> list[dict]:
 def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPISODES, seed: int = DEFAULT_SEED,
                      models=(), include_shipped: bool = True, include_nmpc: bool = True,
                      processes: int | None = None, output_dir="outputs/robustness",
-                     progress: bool = True) -> list[dict]:
+                     progress: bool = True, ray_address: str | None = None, extra_policies=()) -> list[dict]:
     """Fly every (policy, cell) not yet kept in ``output_dir/cells`` under its key; return every episode's row.
 
-    ``RuntimeError`` after the other jobs if any job raised (each failed job named; the finished kept).
+    ``extra_policies``: names of :data:`OPTIONAL_ROWS`, flown after the default policies. ``ray_address``: run
+    the jobs on that Ray cluster (``"local"``, ``"auto"``, an address: ``ray.init``'s) instead of ``processes``
+    local workers (giving both is a ``ValueError``; ``ImportError`` before any episode where Ray is not
+    installed). ``RuntimeError`` after the other jobs if any job raised (each failed job named; the finished
+    kept).
     """
     from tqdm.auto import tqdm
 
@@ -313,9 +480,19 @@ def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPI
     for level in levels:
         for setting in physics:
             cell_kwargs(level, setting)
+    rows_selected = check_rows(extra_policies)
+    ray = None
+    if ray_address is not None:
+        if not isinstance(ray_address, str) or not ray_address.strip():
+            raise ValueError(f"ray_address must be a Ray address ('local', 'auto', HOST:PORT or ray://HOST:PORT), "
+                             f"got {ray_address!r}")
+        if processes is not None:
+            raise ValueError(f"give processes ({processes!r}) or ray_address ({ray_address!r}), not both: on Ray "
+                             "each job is a task of one CPU on the cluster")
+        ray = _import_ray()
     models = tuple(str(m) for m in models)
     seeds = range(int(seed), int(seed) + int(episodes))
-    policies = _policies(models, include_shipped, include_nmpc)
+    policies, row_names = _built(models, include_shipped, include_nmpc, rows_selected)
     cells_dir = Path(output_dir) / "cells"
     cells_dir.mkdir(parents=True, exist_ok=True)
     # Jobs of at most CHUNK episodes, so that the workers share the slow policies evenly.
@@ -325,7 +502,8 @@ def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPI
         for level in levels:
             for setting in physics:
                 for chunk in chunks:
-                    job = _Job(label, level, setting, chunk, job_key(label, policy, level, setting, chunk), cells_dir)
+                    key = job_key(label, policy, level, setting, chunk, row_names.get(label))
+                    job = _Job(label, level, setting, chunk, key, cells_dir)
                     if job.path.exists():
                         rows += _read_cell(job.path)
                     else:
@@ -347,10 +525,13 @@ def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPI
 
     def arguments(job):
         return (job.label, job.level, job.physics, job.seeds, models, include_shipped, include_nmpc,
-                key_digest(job.key))
+                key_digest(job.key), rows_selected)
 
     try:
-        if processes <= 1 or len(jobs) <= 1:
+        if ray is not None:
+            if jobs:
+                _run_on_ray(ray, ray_address, jobs, arguments, keep, failures)
+        elif processes <= 1 or len(jobs) <= 1:
             for job in jobs:
                 try:
                     job_rows = run_job(*arguments(job))
@@ -406,15 +587,32 @@ def _paired(group, base, label, reference, cell) -> dict:
     return {"reference": reference, **{name: columns[name] for name in PAIRED_COLUMNS if name != "reference"}}
 
 
-def summarize(rows, reference: str | None = None) -> list[dict]:
+def gap_closed(success: float, reference: float, ceiling: float) -> float:
+    """The fraction of the gap from the reference's success rate to the ceiling's that ``success`` closes,
+    ``(success - reference) / (ceiling - reference)``: 0 at the reference, 1 at the ceiling, negative below the
+    reference; NaN where the ceiling is no higher nor lower than the reference (no gap to close)."""
+    gap = ceiling - reference
+    return (success - reference) / gap if gap != 0 else math.nan
+
+
+def summarize(rows, reference: str | None = None, ceiling: str | None = None) -> list[dict]:
     """Per policy and cell (``SUMMARY_COLUMNS``); with ``reference`` (a policy's label), each policy paired by seed
     against it in every cell (``PAIRED_COLUMNS``; ``ValueError`` if the seeds differ or it flew none there),
-    else those columns empty."""
+    else those columns empty; with ``ceiling`` too (a policy's label), each policy's :func:`gap_closed` of the
+    success rate in every cell (``CEILING_COLUMNS``; ``ValueError`` if the ceiling flew none there), else those
+    columns empty."""
     groups: dict = {}
     for row in rows:
         groups.setdefault((row["policy"], row["turbulence"], row["physics"]), []).append(row)
-    if reference is not None and not any(label == reference for label, _, _ in groups):
-        raise ValueError(f"reference {reference!r} is none of the policies {list(dict.fromkeys(g[0] for g in groups))}")
+    labels = list(dict.fromkeys(g[0] for g in groups))
+    if reference is not None and reference not in labels:
+        raise ValueError(f"reference {reference!r} is none of the policies {labels}")
+    if ceiling is not None:
+        if ceiling not in labels:
+            raise ValueError(f"ceiling {ceiling!r} is none of the policies {labels}")
+        if reference is None:
+            raise ValueError(f"the ceiling {ceiling!r} needs a reference: the gap closed is measured from it")
+    rates = {group: sum(r["success"] for r in members) / len(members) for group, members in groups.items()}
     summary = []
     for (label, level, setting), group in groups.items():
         successes = sum(r["success"] for r in group)
@@ -428,7 +626,7 @@ def summarize(rows, reference: str | None = None) -> list[dict]:
             "touchdown_speed_median_m_s": _percentile(speeds, 50), "touchdown_speed_p95_m_s": _percentile(speeds, 95),
             "cost_J_mean": float(np.mean([r["cost_J"] for r in group])),
             "touchdowns": sum(r["touchdown"] for r in group),
-            **dict.fromkeys(PAIRED_COLUMNS),
+            **dict.fromkeys(PAIRED_COLUMNS), **dict.fromkeys(CEILING_COLUMNS),
         }
         if reference is not None:
             entry["reference"] = reference
@@ -438,6 +636,13 @@ def summarize(rows, reference: str | None = None) -> list[dict]:
                     raise ValueError(f"the reference {reference!r} flew no episode in {cell_name(level, setting)}, "
                                      f"where {label!r} flew {len(group)}")
                 entry.update(_paired(group, base, label, reference, (level, setting)))
+            if ceiling is not None:
+                if (ceiling, level, setting) not in rates:
+                    raise ValueError(f"the ceiling {ceiling!r} flew no episode in {cell_name(level, setting)}, "
+                                     f"where {label!r} flew {len(group)}")
+                entry["ceiling"] = ceiling
+                entry["gap_closed"] = gap_closed(entry["success_rate"], rates[(reference, level, setting)],
+                                                 rates[(ceiling, level, setting)])
         summary.append(entry)
     return summary
 
@@ -459,11 +664,34 @@ def markdown_table(summary) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _gap_text(entry) -> str:
+    value = entry["gap_closed"]
+    if value is None:
+        return ""
+    return "no gap" if math.isnan(value) else f"{value:+.2f}"
+
+
+def gap_markdown_table(summary) -> str:
+    """The fraction of the gap from the reference to the ceiling closed (:func:`gap_closed`) per policy, a column
+    per cell (``no gap`` where the ceiling's success equals the reference's); empty cells without a ceiling."""
+    cells = list(dict.fromkeys((s["turbulence"], s["physics"]) for s in summary))
+    labels = list(dict.fromkeys(s["policy"] for s in summary))
+    lookup = {(s["policy"], s["turbulence"], s["physics"]): s for s in summary}
+    header = "| policy | " + " | ".join(f"{level}, physics {setting}" for level, setting in cells) + " |"
+    lines = [header, "|---" * (len(cells) + 1) + "|"]
+    for label in labels:
+        entries = ["" if lookup.get((label, *cell)) is None else _gap_text(lookup[(label, *cell)]) for cell in cells]
+        lines.append(f"| {label} | " + " | ".join(entries) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def paired_markdown_table(summary) -> str:
     """Each policy against the reference per cell: successes, their difference, the discordant pairs, the exact
-    McNemar p and the paired differences of miss and J (policy minus reference, 95 % intervals)."""
+    McNemar p, the paired differences of miss and J (policy minus reference, 95 % intervals) and the fraction of
+    the gap to the ceiling closed (empty without a ceiling)."""
     header = ("policy", "cell", "reference", "pairs", "success (policy / reference)", "difference",
-              "discordant (policy only / reference only)", "McNemar p", "Δ miss (m) [95 % CI]", "Δ cost J [95 % CI]")
+              "discordant (policy only / reference only)", "McNemar p", "Δ miss (m) [95 % CI]", "Δ cost J [95 % CI]",
+              "gap closed")
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lookup = {(s["policy"], s["turbulence"], s["physics"]): s for s in summary}
     for s in summary:
@@ -476,7 +704,8 @@ def paired_markdown_table(summary) -> str:
             f"{100 * s['success_diff']:+.1f} pp", f"{s['policy_only']} / {s['reference_only']}",
             f"{s['mcnemar_p']:.2g}",
             f"{s['miss_diff_mean_m']:+.2f} [{s['miss_diff_low_m']:+.2f}, {s['miss_diff_high_m']:+.2f}]",
-            f"{s['cost_J_diff_mean']:+.4f} [{s['cost_J_diff_low']:+.4f}, {s['cost_J_diff_high']:+.4f}]"]) + " |")
+            f"{s['cost_J_diff_mean']:+.4f} [{s['cost_J_diff_low']:+.4f}, {s['cost_J_diff_high']:+.4f}]",
+            _gap_text(s)]) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -517,20 +746,26 @@ def main(args) -> int:
 
     started = time.perf_counter()
     include_shipped, include_nmpc = not args.no_shipped, not args.no_nmpc
-    # Resolved before any episode, so that a bad --reference costs nothing.
-    reference = study_reference(getattr(args, "reference", None), args.model, include_shipped, include_nmpc)
+    extra = check_rows(getattr(args, "rows", None) or ())
+    # Resolved before any episode, so that a bad --reference or --ceiling costs nothing.
+    reference = study_reference(getattr(args, "reference", None), args.model, include_shipped, include_nmpc, extra)
     if getattr(args, "reference", None) is None and not include_nmpc:
         print(f"paired statistics against {reference!r}, the first policy (NMPC left out; --reference LABEL "
               "picks another)")
+    ceiling = study_ceiling(getattr(args, "ceiling", None), args.model, include_shipped, include_nmpc, extra)
     rows = robustness_study(args.levels, args.physics, args.episodes, args.seed, args.model,
                             include_shipped=include_shipped, include_nmpc=include_nmpc,
                             processes=args.processes, output_dir=args.output_dir,
-                            progress=not args.no_progress_bar)
-    summary = summarize(rows, reference)
+                            progress=not args.no_progress_bar, ray_address=getattr(args, "ray", None),
+                            extra_policies=extra)
+    summary = summarize(rows, reference, ceiling)
     directory = Path(args.output_dir)
     write_rows_atomically(directory / "episodes.csv", rows, EPISODE_COLUMNS)
     write_rows_atomically(directory / "robustness.csv", summary, SUMMARY_COLUMNS)
     table = markdown_table(summary)
+    if ceiling is not None:
+        table += (f"\nFraction of the gap in success from {reference} to the ceiling, {ceiling}, closed (0 at the "
+                  f"reference, 1 at the ceiling):\n\n" + gap_markdown_table(summary))
     paired = (f"Paired against {reference} on the same seeds (policy minus reference; 95 % intervals, exact "
               f"McNemar p):\n\n" + paired_markdown_table(summary))
     write_text_atomically(directory / "robustness.md", table + "\n" + paired)

@@ -1,9 +1,11 @@
 """The robustness study: its cells, its kept results (resumable, keyed), its paired statistics, tables and figure."""
 import csv
+import functools
 import json
 import math
 import re
 import shutil
+import sys
 from pathlib import Path
 
 import pytest
@@ -218,3 +220,123 @@ def test_a_job_checks_its_key_against_the_studys():
     with pytest.raises(ValueError, match="'LQR' on none_physics-off: the policy this process loaded is not the one"):
         robustness.run_job("LQR", "none", "off", range(3000, 3002), include_shipped=False, include_nmpc=False,
                            digest="0" * 16)
+
+
+# -- optional rows, the ceiling and the gap closed ------------------------------------------------------------------
+#: A stand-in for a row of the study's registry: a tracker with its margin, built by the registry's own factory.
+MARGIN_ROW = functools.partial(robustness.policy_row, "LQR (5 m margin)", "baselines.scenario_policies:ScenarioPolicy",
+                               kind="lqr", safety_margin=5.0)
+
+
+def test_the_gap_closed_from_the_reference_to_the_ceiling():
+    successes = {"ref": [1, 1, 0, 0, 0], "ceil": [1, 1, 1, 1, 1], "a": [1, 1, 1, 0, 0], "b": [1, 0, 0, 0, 0]}
+    calm = [_row(label, "none", "off", seed, bool(flag)) for label, flags in successes.items()
+            for seed, flag in enumerate(flags)]
+    # In severe air the ceiling does no better than the reference: no gap to close.
+    severe = [_row(label, "severe", "off", seed, seed < (1 if label == "a" else 2)) for label in successes
+              for seed in range(5)]
+    summary = summarize(calm + severe, reference="ref", ceiling="ceil")
+    gap = {(s["policy"], s["turbulence"]): s["gap_closed"] for s in summary}
+    assert gap[("a", "none")] == pytest.approx((0.6 - 0.4) / (1.0 - 0.4))
+    assert gap[("b", "none")] == pytest.approx((0.2 - 0.4) / (1.0 - 0.4))  # below the reference: negative
+    assert gap[("ref", "none")] == 0.0 and gap[("ceil", "none")] == 1.0
+    assert all(math.isnan(gap[(label, "severe")]) for label in successes)
+    assert {s["ceiling"] for s in summary} == {"ceil"} and tuple(summary[0]) == robustness.SUMMARY_COLUMNS
+    table = robustness.gap_markdown_table(summary)
+    assert "| a | +0.33 | no gap |" in table and "| b | -0.33 | no gap |" in table
+    paired = robustness.paired_markdown_table(summary)
+    assert re.search(r"\| a \| none, physics off \| ref \| 5 \|.* \| \+0\.33 \|$", paired, re.M)
+
+    plain = summarize(calm, reference="ref")  # no ceiling: the columns empty
+    assert all(s["gap_closed"] is None and s["ceiling"] is None for s in plain)
+    assert "| a |  |" in robustness.gap_markdown_table(plain)
+    with pytest.raises(ValueError, match="ceiling 'oracle' is none of the policies"):
+        summarize(calm, reference="ref", ceiling="oracle")
+    with pytest.raises(ValueError, match="the ceiling 'ceil' needs a reference"):
+        summarize(calm, ceiling="ceil")
+    with pytest.raises(ValueError, match="the ceiling 'ceil' flew no episode in severe_physics-off"):
+        summarize(calm + [r for r in severe if r["policy"] != "ceil"], reference="ref", ceiling="ceil")
+
+
+def test_bad_optional_rows_and_ray_options_raise():
+    with pytest.raises(ValueError, match=r"optional rows must be among \[.*'clairvoyant'.*\], got 'ceiling'"):
+        robustness_study(**CALM, extra_policies=["ceiling"])
+    with pytest.raises(ValueError, match="optional rows must not repeat"):
+        robustness.check_rows(["oracle", "oracle"])
+    with pytest.raises(ValueError, match="give processes .1. or ray_address .'local'., not both"):
+        robustness_study(**CALM, ray_address="local")
+    with pytest.raises(ValueError, match="ray_address must be a Ray address"):
+        robustness_study(**dict(CALM, processes=None), ray_address=" ")
+    with pytest.raises(SystemExit):  # argparse: --processes and --ray exclude each other
+        cli.main(["robustness", "--processes", "2", "--ray", "local"])
+
+
+def test_without_ray_the_study_says_to_install_the_rllib_extra(tmp_path, monkeypatch):
+    flown = _spy_on_jobs(monkeypatch)
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError, installed or not
+    with pytest.raises(ImportError, match=re.escape("pip install -e '.[rllib]'")):
+        robustness_study(**dict(CALM, processes=None), ray_address="local", output_dir=tmp_path)
+    assert flown == [] and not (tmp_path / "cells").exists()
+
+
+def test_an_optional_row_is_flown_after_the_others_and_keyed_by_its_name(tmp_path, monkeypatch):
+    monkeypatch.setitem(robustness.OPTIONAL_ROWS, "margin", MARGIN_ROW)
+    flown = _spy_on_jobs(monkeypatch)
+    study = dict(CALM, output_dir=tmp_path)
+    robustness_study(**study)
+    flown.clear()
+    rows = robustness_study(**study, extra_policies=["margin"])
+    assert flown == [("LQR (5 m margin)", [3000, 3001])]  # the default policies' kept files reused
+    assert list(dict.fromkeys(r["policy"] for r in rows)) == ["open loop", "LQR", "LQR (5 m margin)"]
+    keys = {json.loads(p.read_text())["label"]: json.loads(p.read_text()) for p in (tmp_path / "cells").glob("*.json")}
+    assert keys["LQR (5 m margin)"]["row"] == "margin" and "row" not in keys["LQR"]
+    assert keys["LQR (5 m margin)"]["policy"]["repr"].startswith("ScenarioPolicy(kind='lqr', safety_margin=5")
+    # The job checks its key with the row's name in it: a worker that built it under no row would refuse.
+    digest = robustness.key_digest(keys["LQR (5 m margin)"])
+    assert len(robustness.run_job("LQR (5 m margin)", "none", "off", range(3000, 3002), (), False, False, digest,
+                                  ["margin"])) == 2
+    flown.clear()
+    robustness_study(**study, extra_policies=["margin"])
+    assert flown == []
+
+
+def test_a_policy_whose_repr_is_an_address_is_refused(monkeypatch):
+    class Bare:
+        def predict(self, observation, **kwargs):
+            raise AssertionError("flown")
+
+    monkeypatch.setitem(robustness.OPTIONAL_ROWS, "bare", lambda: ("bare", Bare()))
+    with pytest.raises(ValueError, match="repr .* holds a memory address"):
+        robustness_study(**CALM, extra_policies=["bare"], output_dir="unused")
+    monkeypatch.setitem(robustness.OPTIONAL_ROWS, "broken", lambda: Bare())
+    with pytest.raises(ValueError, match="optional row 'broken''s factory must return .label, policy"):
+        robustness.policy_labels(include_shipped=False, include_nmpc=False, extra_policies=["broken"])
+
+
+def test_the_ceiling_defaults_to_the_clairvoyant_row(monkeypatch):
+    monkeypatch.setitem(robustness.OPTIONAL_ROWS, "clairvoyant", MARGIN_ROW)  # a stand-in under the ceiling's name
+    monkeypatch.setitem(robustness.OPTIONAL_ROWS, "margin", MARGIN_ROW)
+    plain = dict(include_shipped=False, include_nmpc=False)
+    assert robustness.study_ceiling(**plain) is None
+    assert robustness.study_ceiling(**plain, extra_policies=["margin"]) is None  # the same policy, another name
+    assert robustness.study_ceiling(**plain, extra_policies=["clairvoyant"]) == "LQR (5 m margin)"
+    assert robustness.study_ceiling("open", **plain) == "open loop"
+    with pytest.raises(ValueError, match="reference 'oracle' matches none"):
+        robustness.study_ceiling("oracle", **plain)
+
+
+def test_robustness_cli_writes_the_gap_closed(tmp_path, monkeypatch):
+    monkeypatch.setitem(robustness.OPTIONAL_ROWS, "margin", MARGIN_ROW)
+    assert cli.main(["robustness", "--episodes", "3", "--levels", "none", "--physics", "off", "--no-nmpc",
+                     "--no-shipped", "--processes", "1", "--rows", "margin", "--ceiling", "margin",
+                     "--no-progress-bar", "--output-dir", str(tmp_path)]) == 0
+    with open(tmp_path / "robustness.csv") as handle:
+        summary = {row["policy"]: row for row in csv.DictReader(handle)}
+    assert set(summary) == {"open loop", "LQR", "LQR (5 m margin)"}
+    rate = {label: float(row["success_rate"]) for label, row in summary.items()}
+    for label, row in summary.items():
+        assert row["ceiling"] == "LQR (5 m margin)" and row["reference"] == "open loop"
+        expected = robustness.gap_closed(rate[label], rate["open loop"], rate["LQR (5 m margin)"])
+        assert (row["gap_closed"] == "nan") if math.isnan(expected) else float(row["gap_closed"]) == expected
+    text = (tmp_path / "robustness.md").read_text()
+    assert "Fraction of the gap in success from open loop to the ceiling, LQR (5 m margin), closed" in text

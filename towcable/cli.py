@@ -401,12 +401,24 @@ def build_parser() -> argparse.ArgumentParser:
                                    default=["none", "light", "moderate", "severe"])
     robustness_parser.add_argument("--physics", nargs="+", choices=("off", "on"), default=["off", "on"],
                                    help="physics randomization off, on or both (default: both)")
-    robustness_parser.add_argument("--processes", type=positive_int, default=None,
-                                   help="worker processes (default: the CPU count)")
+    where = robustness_parser.add_mutually_exclusive_group()
+    where.add_argument("--processes", type=positive_int, default=None,
+                       help="worker processes (default: the CPU count)")
+    where.add_argument("--ray", default=None, metavar="ADDRESS",
+                       help="run the jobs on a Ray cluster instead, one task of one CPU each: ray.init(address=...), "
+                            "'auto' a running cluster, 'local' a new one here, HOST:PORT or ray://HOST:PORT "
+                            "(needs the rllib extra: pip install -e '.[rllib]')")
     robustness_parser.add_argument("--reference", default=None, metavar="LABEL",
                                    help="pair every policy with this one (a label or a unique part of one) per cell: "
                                         "exact McNemar p and paired differences of miss and J (default: NMPC; "
                                         "with --no-nmpc the first policy, the open loop)")
+    robustness_parser.add_argument("--rows", nargs="+", default=[], metavar="NAME",
+                                   help="optional rows after the default policies, by name (agents.robustness."
+                                        "OPTIONAL_ROWS: clairvoyant, oracle, adaptive-hard, adaptive-penalty, ...)")
+    robustness_parser.add_argument("--ceiling", default=None, metavar="LABEL",
+                                   help="the row whose success is the ceiling of the gap_closed column, (success - "
+                                        "reference) / (ceiling - reference), a label or a unique part of one "
+                                        "(default: the clairvoyant replay when flown, else no ceiling)")
     robustness_parser.add_argument("--no-nmpc", action="store_true", help="leave NMPC out (about 2 s an episode)")
     robustness_parser.add_argument("--no-shipped", action="store_true", help="leave out agents/trained/ppo.zip, sac.zip")
     robustness_parser.add_argument("--model", nargs="*", default=[], help="more SB3 model files (.zip)")
