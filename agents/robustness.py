@@ -165,10 +165,13 @@ def policy_row(label: str, target: str, **kwargs) -> tuple[str, object]:
 OPTIONAL_ROWS: dict = {
     "clairvoyant": functools.partial(policy_row, "clairvoyant replay", "baselines.clairvoyant:ClairvoyantPolicy"),
     "oracle": functools.partial(policy_row, "oracle NMPC", "baselines.adaptive_mpc:OracleNMPCPolicy"),
-    "adaptive-hard": functools.partial(policy_row, "adaptive NMPC (hard terminal)", "baselines.adaptive_mpc:AdaptiveNMPCPolicy",
-                                       terminal="hard"),
+    "adaptive-hard": functools.partial(policy_row, "adaptive NMPC (hard terminal)",
+                                       "baselines.adaptive_mpc:AdaptiveNMPCPolicy", terminal="hard"),
     "adaptive-penalty": functools.partial(policy_row, "adaptive NMPC (terminal penalty)",
                                           "baselines.adaptive_mpc:AdaptiveNMPCPolicy", terminal="penalty"),
+    # The back-off measured against the plain NMPC's fixed 1 m margin (issue 17).
+    "adaptive-1m": functools.partial(policy_row, "adaptive NMPC (hard terminal, 1 m margin)",
+                                     "baselines.adaptive_mpc:AdaptiveNMPCPolicy", terminal="hard", back_off=0.0),
 }
 #: The optional row whose label is the default ceiling (:func:`study_ceiling`) when it is flown.
 CEILING_ROW = "clairvoyant"

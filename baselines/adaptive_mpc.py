@@ -18,8 +18,8 @@ each a standard remedy (offset-free MPC: Pannocchia et al., 2015):
 * **Its floors back off.** The altitude and pull-out floors of each re-solve sit
   ``safety_margin + back_off * sigma_w`` metres above docs/model.md's 100 m, ``sigma_w`` the
   running RMS (m/s) of the estimated vertical wind's change over one re-solve period: the
-  air's roughness as the controller sees it (``back_off`` in seconds: 0 gives the fixed
-  1 m margin of the plain NMPC).
+  air's roughness as the controller sees it (``back_off`` in seconds, :data:`DEFAULT_BACK_OFF`;
+  0 gives the fixed 1 m margin of the plain NMPC). In calm air only the gusts raise it.
 
 ``terminal="penalty"`` ends every plan with the paper's final-state penalty instead of hard
 terminal conditions, so that a re-solve from where the air pushed the flight stays feasible.
@@ -51,9 +51,12 @@ from baselines.transcription import DEFAULT_TERMINAL_WEIGHTS, TERMINALS, paramet
 from towcable_env import model
 from towcable_env.validation import real_number
 
-__all__ = ["Belief", "PlanTracker", "AdaptiveNMPCPolicy", "OracleNMPCPolicy", "TIMEOUT_STATUS"]
+__all__ = ["Belief", "PlanTracker", "AdaptiveNMPCPolicy", "OracleNMPCPolicy", "TIMEOUT_STATUS", "DEFAULT_BACK_OFF"]
 
 TIMEOUT_STATUS = "Maximum_WallTime_Exceeded"
+#: The floors' back-off per m/s of the vertical air's roughness (s): on seeds 7000-7011 (used by no study), severe
+#: turbulence with physics randomized, 9 of 12 episodes succeeded with it, 6 of 12 with the fixed 1 m margin.
+DEFAULT_BACK_OFF = 3.0
 # Beyond the plan's end the tracker holds its last gain this long (s): the tip may not be down yet.
 _TAIL = 5.0
 
@@ -189,11 +192,13 @@ class AdaptiveNMPCPolicy(EpisodicPolicy):
     autopilot's gust rejection);
     ``terminal``: ``"hard"`` or ``"penalty"`` (``terminal_weights``); ``feedback``: ``"lqr"`` (the tracker)
     or ``"none"`` (the plan's held control, as the plain NMPC); ``aircraft_lag``: the env's (s, x and y);
-    ``estimator_options`` go to :class:`baselines.estimation.WindParameterEKF`.
+    ``estimator_options`` go to :class:`baselines.estimation.WindParameterEKF` (default ``turbulence="moderate"``:
+    the controller does not know the air it flies in).
     """
 
     def __init__(self, node_count: int = 30, *, resolve_period: float = 1.0, deadline: float | None = None,
-                 safety_margin: float = DEFAULT_SAFETY_MARGIN, back_off: float = 0.0, min_horizon: float = 0.5,
+                 safety_margin: float = DEFAULT_SAFETY_MARGIN, back_off: float = DEFAULT_BACK_OFF,
+                 min_horizon: float = 0.5,
                  terminal: str = "hard", terminal_weights=DEFAULT_TERMINAL_WEIGHTS, feedback: str = "lqr",
                  control_period: float = 0.1, aircraft_lag=model.AIRCRAFT_LAG, estimator_options: dict | None = None,
                  cancel_push: bool = True):
@@ -208,7 +213,9 @@ class AdaptiveNMPCPolicy(EpisodicPolicy):
         self.back_off = real_number(back_off, "back_off (s)", minimum=0.0)
         self.terminal, self.feedback, self.cancel_push = terminal, feedback, bool(cancel_push)
         self.aircraft_lag = tuple(float(lag) for lag in aircraft_lag)
-        self.estimator_options = dict(estimator_options or {})
+        # One estimator for every air it may meet: its wind's process noise is moderate turbulence's (with
+        # calm air's it took the severe cell's wind for the payload's mass, by 60 % on seed 7002).
+        self.estimator_options = {"turbulence": "moderate", **dict(estimator_options or {})}
         self.problem = RendezvousProblem(node_count, safety_margin=self.safety_margin,
                                          ipopt_options={"max_wall_time": self.deadline}, parametric=True,
                                          terminal=terminal, aircraft_lag=self.aircraft_lag,

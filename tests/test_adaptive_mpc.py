@@ -111,3 +111,16 @@ def test_bad_arguments():
     uneven = dataclasses.replace(model.DEFAULT_PARAMS, cable_drag_coefficient=2.0)
     with pytest.raises(ValueError, match="more than a payload-mass scale"):
         true_scales(uneven)
+
+
+def test_study_rows_build_with_settings_for_keys():
+    """The robustness study's optional rows (agents.robustness.OPTIONAL_ROWS) build these policies, each keyed by
+    its settings: the back-off row against the 1 m margin differs only in back_off."""
+    from agents.robustness import OPTIONAL_ROWS
+
+    built = {name: OPTIONAL_ROWS[name]()[1] for name in ("oracle", "adaptive-hard", "adaptive-penalty", "adaptive-1m")}
+    assert [policy.privileged for policy in built.values()] == [True, False, False, False]
+    assert built["adaptive-penalty"].terminal == "penalty" and built["adaptive-hard"].terminal == "hard"
+    assert built["adaptive-1m"].back_off == 0.0 < built["adaptive-hard"].back_off
+    assert repr(built["adaptive-1m"]).replace("back_off=0", "back_off=3") == repr(built["adaptive-hard"])
+    assert all("0x" not in repr(policy) for policy in built.values())
