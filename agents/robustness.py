@@ -47,8 +47,9 @@ kept in ``<output-dir>/cells/`` as ``<label>__<cell>__<first>-<stop>__<key>.csv`
 the ``.json`` of the same name): the label, the cell, the seeds, the env id and keyword
 arguments flown, the policy's settings (an agent: its model file's SHA-256; a baseline: its
 class and ``repr``), towcable's version, the SHA-256 of the sources that determine an
-episode (:func:`source_sha256`: ``towcable_env/``, ``baselines/``, the episode runner, the
-agents' loading and the shipped optima) and the versions of Python and of the numerical
+episode (:func:`source_sha256`: ``towcable_env/``, the episode runner, the agents' loading,
+the policy's own module and every project module those import, closed over the imports, and
+the shipped optima: a change to another baseline's module keeps a policy's rows) and the versions of Python and of the numerical
 packages. A run reuses a kept file only under the same key, so a retrained model, a changed
 env argument or changed code flies its jobs again (and the file it replaces is removed); an
 interrupted study resumes where it stopped. A job that raises does not stop the others: the
@@ -74,6 +75,7 @@ from __future__ import annotations
 import concurrent.futures
 import csv
 import dataclasses
+import ast
 import functools
 import hashlib
 import json
@@ -94,7 +96,7 @@ from towcable_env.files import write_rows_atomically, write_text_atomically
 
 __all__ = ["LEVELS", "PHYSICS", "DEFAULT_EPISODES", "DEFAULT_SEED", "EPISODE_COLUMNS", "PAIRED_COLUMNS",
            "CEILING_COLUMNS", "SUMMARY_COLUMNS", "OPTIONAL_ROWS", "CEILING_ROW", "RAY_MISSING", "policy_row", "check_rows", "cell_name",
-           "cell_kwargs", "policy_labels", "policy_settings", "source_sha256", "job_key", "key_digest",
+           "cell_kwargs", "policy_labels", "policy_settings", "source_files", "source_sha256", "job_key", "key_digest",
            "study_reference", "study_ceiling", "run_job", "robustness_study", "gap_closed", "summarize",
            "markdown_table", "gap_markdown_table", "paired_markdown_table", "plot_success", "main"]
 
@@ -120,7 +122,9 @@ SUMMARY_COLUMNS = ("policy", "turbulence", "physics", "episodes", "successes", "
 _ROOT = Path(__file__).resolve().parent.parent
 #: What determines an episode besides the key's other entries: every module of these packages, these files of
 #: agents/ (the runner, the env ids, the agents' loading and residual base) and the shipped optima it tracks.
-SOURCE_PACKAGES = ("towcable_env", "baselines")
+SOURCE_PACKAGES = ("towcable_env",)
+#: The project's packages, whose modules an episode's sources are followed into (:func:`source_files`).
+PROJECT_PACKAGES = ("towcable_env", "baselines", "agents", "towcable")
 SOURCE_FILES = ("agents/episodes.py", "agents/env_ids.py", "agents/loading.py", "agents/residual.py")
 SOURCE_GLOBS = ("agents/trained/solution*.npz",)
 #: The packages whose versions go into the key (the numerics of the dynamics, the solver, the agents).
@@ -293,13 +297,63 @@ def policy_settings(policy) -> dict:
     return {"class": kind, "repr": text}
 
 
-@functools.lru_cache(maxsize=None)
-def source_sha256() -> str:
-    """The SHA-256 of the sources that determine an episode (:data:`SOURCE_PACKAGES`, :data:`SOURCE_FILES`,
-    :data:`SOURCE_GLOBS`): each file's path and bytes, in path order. Once per process."""
+def _module_file(name: str) -> Path | None:
+    """The project's file of module ``name`` (a module or a package's ``__init__``), None outside the project."""
+    if name.split(".")[0] not in PROJECT_PACKAGES:
+        return None
+    base = _ROOT.joinpath(*name.split("."))
+    for path in (base.with_suffix(".py"), base / "__init__.py"):
+        if path.is_file():
+            return path
+    return None
+
+
+def _imports(path: Path) -> set[str]:
+    """Every project module ``path`` imports anywhere (at its top or inside a function: the lazy imports too),
+    and every package above each."""
+    parts = path.relative_to(_ROOT).with_suffix("").parts
+    package = parts[:-1]  # a module's package; an __init__'s own
+    names = set()
+    for node in ast.walk(ast.parse(path.read_bytes())):
+        if isinstance(node, ast.Import):
+            names |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            base = list(package[:len(package) - node.level + 1]) if node.level else []
+            module = ".".join([*base, *(node.module.split(".") if node.module else [])])
+            names.add(module)
+            names |= {f"{module}.{alias.name}" for alias in node.names}  # `from baselines import lgl`
+    found = set()
+    for name in names:
+        pieces = name.split(".")
+        found |= {".".join(pieces[:k]) for k in range(1, len(pieces) + 1)}
+    return {name for name in found if _module_file(name) is not None}
+
+
+def source_files(roots) -> list[Path]:
+    """The sources that determine an episode flown by a policy of module(s) ``roots``: every module of
+    :data:`SOURCE_PACKAGES` (the env), :data:`SOURCE_FILES` (the runner), ``roots``, and every project module
+    any of them imports (closed over imports, lazy ones too: an import anywhere in a file), and the files of
+    :data:`SOURCE_GLOBS`; in path order."""
     paths = {path for package in SOURCE_PACKAGES for path in (_ROOT / package).rglob("*.py")}
     paths |= {_ROOT / name for name in SOURCE_FILES}
+    paths |= {path for path in map(_module_file, roots) if path is not None}
+    pending = sorted(paths)
+    while pending:
+        for name in _imports(pending.pop()):
+            path = _module_file(name)
+            if path not in paths:
+                paths.add(path)
+                pending.append(path)
     paths |= {path for pattern in SOURCE_GLOBS for path in _ROOT.glob(pattern)}
+    return sorted(paths)
+
+
+@functools.lru_cache(maxsize=None)
+def source_sha256(roots: tuple = ()) -> str:
+    """The SHA-256 of :func:`source_files` of ``roots`` (module names): each file's path and bytes, in path
+    order. Once per process and roots. A change to a module no policy of ``roots`` imports (another
+    baseline's) leaves it, and so the kept rows of those policies, as they were."""
+    paths = source_files(tuple(roots))
     digest = hashlib.sha256()
     for path in sorted(paths):
         digest.update(path.relative_to(_ROOT).as_posix().encode() + b"\0")
@@ -326,7 +380,8 @@ def job_key(label: str, policy, level: str, physics: str, seeds, row: str | None
     env_id, env_kwargs = episode_env(policy, DEFAULT_ENV_ID, cell_kwargs(level, physics))
     key = {"format": CELLS_FORMAT, "label": label, "turbulence": level, "physics": physics,
            "seeds": [int(s) for s in seeds], "env_id": env_id, "env_kwargs": env_kwargs,
-           "policy": policy_settings(policy), "versions": _versions(), "sources_sha256": source_sha256()}
+           "policy": policy_settings(policy), "versions": _versions(),
+            "sources_sha256": source_sha256((type(policy).__module__,))}
     if row is not None:  # absent for the default policies, whose kept files keep their keys
         key["row"] = row
     return key

@@ -62,7 +62,8 @@ def test_study_flies_every_policy_and_resumes_from_its_kept_cells(tmp_path, monk
     assert (key["label"], key["seeds"], key["env_id"]) == ("LQR", [3000, 3001], "CableRendezvous-v0")
     assert key["env_kwargs"]["turbulence"] == "moderate" and key["env_kwargs"]["randomize_physics"] is False
     assert key["policy"]["repr"].startswith("ScenarioPolicy(kind='lqr'")
-    assert key["sources_sha256"] == robustness.source_sha256() and key["versions"]["towcable"]
+    assert key["sources_sha256"] == robustness.source_sha256(("baselines.scenario_policies",))
+    assert key["versions"]["towcable"]
 
     def must_not_run(*args, **kwargs):
         raise AssertionError("a kept cell was flown again")
@@ -340,3 +341,20 @@ def test_robustness_cli_writes_the_gap_closed(tmp_path, monkeypatch):
         assert (row["gap_closed"] == "nan") if math.isnan(expected) else float(row["gap_closed"]) == expected
     text = (tmp_path / "robustness.md").read_text()
     assert "Fraction of the gap in success from open loop to the ceiling, LQR (5 m margin), closed" in text
+
+
+def test_sources_of_a_policy_are_its_import_closure():
+    """A policy's key hashes the env, the runner and the project modules its own module imports (lazily too),
+    so that adding another baseline does not make its kept rows stale; and nothing it imports is left out."""
+    names = lambda roots: {p.relative_to(robustness._ROOT).as_posix() for p in robustness.source_files(roots)}  # noqa: E731
+    nmpc, adaptive = names(("baselines.mpc",)), names(("baselines.adaptive_mpc",))
+    assert {"baselines/mpc.py", "baselines/transcription.py", "baselines/lgl.py", "towcable_env/kernel.py",
+            "agents/episodes.py"} <= nmpc
+    assert "baselines/adaptive_mpc.py" not in nmpc and "baselines/estimation.py" not in nmpc
+    assert {"baselines/adaptive_mpc.py", "baselines/estimation.py", "baselines/mpc.py"} - adaptive == {"baselines/mpc.py"}
+    assert robustness.source_sha256(("baselines.mpc",)) != robustness.source_sha256(("baselines.adaptive_mpc",))
+    # Closed: every project module any listed file imports is listed.
+    for path in robustness.source_files(("baselines.adaptive_mpc",)):
+        if path.suffix == ".py":
+            assert {robustness._module_file(name) for name in robustness._imports(path)} <= set(
+                robustness.source_files(("baselines.adaptive_mpc",)))
