@@ -96,7 +96,7 @@ from towcable_env.files import write_rows_atomically, write_text_atomically
 
 __all__ = ["LEVELS", "PHYSICS", "DEFAULT_EPISODES", "DEFAULT_SEED", "EPISODE_COLUMNS", "PAIRED_COLUMNS",
            "CEILING_COLUMNS", "SUMMARY_COLUMNS", "OPTIONAL_ROWS", "CEILING_ROW", "RAY_MISSING", "policy_row", "check_rows", "cell_name",
-           "cell_kwargs", "policy_labels", "policy_settings", "source_files", "source_sha256", "job_key", "key_digest",
+           "cell_kwargs", "policy_labels", "policy_settings", "source_files", "source_sha256", "code_bytes", "job_key", "key_digest",
            "study_reference", "study_ceiling", "run_job", "robustness_study", "gap_closed", "summarize",
            "markdown_table", "gap_markdown_table", "paired_markdown_table", "plot_success", "main"]
 
@@ -350,15 +350,31 @@ def source_files(roots) -> list[Path]:
 
 @functools.lru_cache(maxsize=None)
 def source_sha256(roots: tuple = ()) -> str:
-    """The SHA-256 of :func:`source_files` of ``roots`` (module names): each file's path and bytes, in path
-    order. Once per process and roots. A change to a module no policy of ``roots`` imports (another
-    baseline's) leaves it, and so the kept rows of those policies, as they were."""
+    """The SHA-256 of :func:`source_files` of ``roots`` (module names): each file's path and its code
+    (:func:`code_bytes`), in path order. Once per process and roots. A change to a module no policy of
+    ``roots`` imports (another baseline's), or to a docstring or comment, leaves it, and so the kept rows of
+    those policies, as they were."""
     paths = source_files(tuple(roots))
     digest = hashlib.sha256()
     for path in sorted(paths):
         digest.update(path.relative_to(_ROOT).as_posix().encode() + b"\0")
-        digest.update(hashlib.sha256(path.read_bytes()).digest())
+        digest.update(hashlib.sha256(code_bytes(path)).digest())
     return digest.hexdigest()
+
+
+def code_bytes(path: Path) -> bytes:
+    """What of a file determines an episode: a Python module's syntax tree without its docstrings (comments
+    are not in it), any other file's bytes (the shipped optima)."""
+    if path.suffix != ".py":
+        return path.read_bytes()
+    tree = ast.parse(path.read_bytes())
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if (isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and body
+                and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
+                and isinstance(body[0].value.value, str)):
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree, include_attributes=False).encode()
 
 
 @functools.lru_cache(maxsize=None)

@@ -358,3 +358,14 @@ def test_sources_of_a_policy_are_its_import_closure():
         if path.suffix == ".py":
             assert {robustness._module_file(name) for name in robustness._imports(path)} <= set(
                 robustness.source_files(("baselines.adaptive_mpc",)))
+
+
+def test_code_bytes_ignore_docstrings_and_comments(tmp_path):
+    """A kept row survives a docstring or a comment edited, not a changed line of code."""
+    path = tmp_path / "module.py"
+    path.write_text('"""Module doc."""\ndef f(x):\n    """Doc."""\n    return x + 1  # why\n')
+    before = robustness.code_bytes(path)
+    path.write_text('"""Another doc."""\ndef f(x):\n    """Other."""\n    # a comment\n    return x + 1\n')
+    assert robustness.code_bytes(path) == before
+    path.write_text('"""Module doc."""\ndef f(x):\n    """Doc."""\n    return x + 2\n')
+    assert robustness.code_bytes(path) != before
