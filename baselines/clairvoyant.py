@@ -1,21 +1,34 @@
-"""The clairvoyant optimum: the best flight of one episode, its gusts known in advance.
+"""The clairvoyant optimum: the best flight of one episode, its whole wind known in advance.
 
 No policy that sees only the present can do better than the optimum that knows the
-episode's whole wind beforehand, so its cost ``J*`` is a per-episode lower bound and
-``J - J*`` (regret) says how far a policy is from the best flight of that very episode,
-where the success rate cannot tell policies apart.
+episode's whole wind and its physics beforehand, so its cost ``J*`` is a per-episode
+reference (regret ``J - J*`` says how far a policy is from the best flight of that very
+episode, where the success rate cannot tell policies apart) and its replay's success is
+the ceiling of any policy.
 
 ``scenario`` is what the environment exposes as ``env.unwrapped.scenario`` (the vector
 env: ``envs.scenarios[i]``): a :class:`towcable_env.scenario.Scenario` with the initial
-state, the target, the gust schedule and the physical parameters. The optimum is
-:func:`baselines.pseudospectral.solve_rendezvous` with ``wind=scenario.gusts``: the mesh
-split into LGL segments at the gusts' onsets and ends (one polynomial across a gust's
-kink misses by metres when replayed), started from the episode's calm-air optimum.
+state, the target, the gust schedule, the physical parameters (randomized physics
+included: the optimum plans with the true ones) and the turbulence realization. The
+optimum is :func:`baselines.pseudospectral.solve_rendezvous`:
+
+* without turbulence, ``wind=scenario.gusts``: the mesh split into LGL segments at the
+  gusts' onsets and ends (one polynomial across a gust's kink misses by metres when
+  replayed), started from the episode's calm-air optimum;
+* with turbulence, ``wind=KnownWind.of(scenario)`` (:mod:`baselines.known_wind`): also an
+  edge every ``segment_spacing`` (3) s, each segment seeing the realization projected onto
+  its polynomials, started from the optimum of the episode's gusts alone. Refined 1.5x
+  (2 s, 135 nodes), J* moved by 1e-5 to 7e-4 in light and moderate turbulence (seeds
+  3000-3002, physics off and on) and by 1e-3 to 6e-3 in severe (tested on two light and
+  moderate episodes). One core, one episode (nominal, gust-only and turbulent solves): a
+  median of 5-21 s, a mean of 6-26 s, at most 128 s, per study cell (seeds 3000-3019).
 
 By default it is docs/model.md's problem exactly (``safety_margin=0``: the 100 m floors
-themselves), so that ``J*`` is a true lower bound for any policy the environment counts
-as flying legally; its replay rides the pull-out bound and may fail that check while
-still touching the target.
+themselves, the paper's terminal rates), so that ``J*`` bounds the policies the
+environment counts as flying legally; its replay rides the pull-out bound and fails that
+check (a touchdown 0.02 m from the target, failed: seed 3001, moderate). The replay
+(:class:`ClairvoyantPolicy`) flies :func:`clairvoyant_plan`, the optimum 1 m above the
+floors (5e-4 more J), warm from J*'s.
 
     >>> env = gym.make("CableRendezvous-v0"); env.reset(seed=1000)      # doctest: +SKIP
     >>> best = clairvoyant_optimum(env.unwrapped.scenario)              # doctest: +SKIP
@@ -24,67 +37,147 @@ still touching the target.
 from __future__ import annotations
 
 import concurrent.futures
+import dataclasses
 import functools
 import multiprocessing
 import os
+import warnings
 
+import numpy as np
 from tqdm.auto import tqdm
 
+from baselines.episodic import EpisodicPolicy
+from baselines.known_wind import DEFAULT_SEGMENT_SPACING, MIN_SEGMENT_SPACING, KnownWind
 from baselines.nlp_solve import SolverError
-from baselines.optimum_cache import kept_optimum, nominal_key, nominal_optimum
+from baselines.lqr import LQRTracker
+from baselines.optimum_cache import kept_optimum, nominal_key, nominal_optimum, solve_key
+from baselines.policies import held_control
 from baselines.solution import RendezvousSolution
 from baselines.worker_processes import worker_initializer
+from towcable_env import model
 from towcable_env.scenario import Scenario
-from towcable_env.validation import integer
+from towcable_env.validation import integer, real_number
 
-__all__ = ["clairvoyant_optimum", "clairvoyant_costs", "DEFAULT_NODE_COUNT"]
+__all__ = ["clairvoyant_optimum", "clairvoyant_key", "clairvoyant_plan", "clairvoyant_costs", "ClairvoyantPolicy",
+           "ClairvoyantController", "DEFAULT_NODE_COUNT", "DEFAULT_SEGMENT_SPACING", "DEFAULT_FLOWN_MARGIN", "TURBULENT_IPOPT_OPTIONS",
+           "TRACKINGS"]
 
 #: Nodes of the wind-split mesh (each segment at least 20): J* moved by less than 1e-5
 #: from 90 to 135 nodes on the random-gust seeds 1000-1005.
 DEFAULT_NODE_COUNT = 90
 #: The coarser meshes of the continuation start (then ``node_count``).
 CONTINUATION_NODE_COUNTS = (30, 60)
+#: IPOPT's options on a turbulent mesh (over the solver's defaults): MUMPS with the QAMD ordering, where
+#: the default AMD took 168 iterations and 67 s on a 462-node mesh, QAMD 57 iterations and 10 s.
+TURBULENT_IPOPT_OPTIONS = {"mumps_pivot_order": 6}
 
 
 def _check_scenario(scenario) -> Scenario:
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario must be a towcable_env.scenario.Scenario (env.unwrapped.scenario), got "
                          f"{type(scenario).__name__}")
-    if scenario.turbulence is not None:
-        raise ValueError("the clairvoyant optimum knows the gusts, not turbulence: this scenario has a Dryden "
-                         "realization (make the env without turbulence)")
     return scenario
 
 
-def clairvoyant_optimum(scenario: Scenario, *, node_count: int = DEFAULT_NODE_COUNT, safety_margin: float = 0.0,
-                        cache: bool = True) -> RendezvousSolution:
-    """The optimum of ``scenario`` with its gusts and parameters known; ``.cost`` is J*.
-
-    The best of several starts, each warm from a calm-air optimum (solved with the
-    scenario's parameters): ``node_count`` nodes from the optimum of the same start and
-    target; the continuation 30 -> 60 -> ``node_count`` from it; and, for a start other
-    than the default one, ``node_count`` nodes from the default start's optimum. The
-    wind-split problem has local optima: on the random start of seed 2022 these three
-    ended at J 3.148, 2.952 and 3.000, while NMPC flew it for 3.039. ``cache``: keep
-    the result (in memory and on disk, :mod:`baselines.optimum_cache`) and reuse a kept
-    one. Raises :class:`~baselines.pseudospectral.SolverError` when every start fails.
-    """
-    scenario = _check_scenario(scenario)
-    node_count = integer(node_count, "node_count", minimum=3)
+def _gust_request(scenario: Scenario, node_count: int, safety_margin: float) -> tuple[list, dict, dict]:
+    """How the optimum of a scenario without turbulence is solved: its starts, the functions that give the
+    optima they start from (by key), and the arguments common to the starts."""
     # The starts name their calm-air optima by key (kept_optimum solves those on a miss only).
     nominal = nominal_key(scenario.initial_state, scenario.target, scenario.params, safety_margin=safety_margin)
     default = nominal_key(params=scenario.params, safety_margin=safety_margin)
+    shipped = nominal_key(safety_margin=safety_margin)  # the default start's, with the model's own parameters
     starts = [dict(guess=nominal, node_counts=(int(node_count),))]
     if node_count > CONTINUATION_NODE_COUNTS[-1]:
         starts.append(dict(guess=nominal, node_counts=CONTINUATION_NODE_COUNTS + (int(node_count),)))
     if default != nominal:
         starts.append(dict(guess=default, node_counts=(int(node_count),)))
+    if shipped not in (nominal, default):
+        starts.append(dict(guess=shipped, node_counts=(int(node_count),)))
     guesses = {nominal: functools.partial(nominal_optimum, scenario.initial_state, scenario.target, scenario.params,
                                           safety_margin=safety_margin),
-               default: functools.partial(nominal_optimum, params=scenario.params, safety_margin=safety_margin)}
-    return kept_optimum("clairvoyant", starts, guesses=guesses, cache=cache, initial_state=scenario.initial_state,
-                        target=scenario.target, params=scenario.params, wind=scenario.gusts, progress=False,
-                        safety_margin=float(safety_margin))
+               default: functools.partial(nominal_optimum, params=scenario.params, safety_margin=safety_margin),
+               shipped: functools.partial(nominal_optimum, safety_margin=safety_margin)}
+    common = dict(initial_state=scenario.initial_state, target=scenario.target, params=scenario.params,
+                  wind=scenario.gusts, progress=False, safety_margin=float(safety_margin))
+    return starts, guesses, common
+
+
+def _request(scenario: Scenario, node_count: int, safety_margin: float,
+             segment_spacing: float) -> tuple[list, dict, dict]:
+    """How :func:`clairvoyant_optimum` solves ``scenario``: with turbulence, one start warm from the optimum of
+    its gusts alone (the same scenario without turbulence), on the turbulent mesh."""
+    if scenario.turbulence is None:
+        return _gust_request(scenario, node_count, safety_margin)
+    gusts_only = dataclasses.replace(scenario, turbulence=None)
+    starts, _, common = _gust_request(gusts_only, node_count, safety_margin)
+    calm_key = solve_key("clairvoyant", starts, **common)
+    guesses = {calm_key: functools.partial(clairvoyant_optimum, gusts_only, node_count=node_count,
+                                           safety_margin=safety_margin)}
+    starts = [dict(guess=calm_key, node_counts=(int(node_count),), ipopt_options=dict(TURBULENT_IPOPT_OPTIONS))]
+    common = {**common, "wind": KnownWind.of(scenario, segment_spacing)}
+    return starts, guesses, common
+
+
+def clairvoyant_key(scenario: Scenario, *, node_count: int = DEFAULT_NODE_COUNT, safety_margin: float = 0.0,
+                    segment_spacing: float = DEFAULT_SEGMENT_SPACING) -> str:
+    """The key :func:`clairvoyant_optimum` keeps this optimum under (nothing is solved)."""
+    starts, _, common = _request(_check_scenario(scenario), integer(node_count, "node_count", minimum=3),
+                                 safety_margin, _spacing(segment_spacing))
+    return solve_key("clairvoyant", starts, **common)
+
+
+def _spacing(value) -> float:
+    return real_number(value, "segment_spacing (s, between the turbulent mesh's regular edges)",
+                       minimum=MIN_SEGMENT_SPACING)
+
+
+def clairvoyant_optimum(scenario: Scenario, *, node_count: int = DEFAULT_NODE_COUNT, safety_margin: float = 0.0,
+                        cache: bool = True, segment_spacing: float = DEFAULT_SEGMENT_SPACING) -> RendezvousSolution:
+    """The optimum of ``scenario`` with its gusts, turbulence and parameters known; ``.cost`` is J*.
+
+    Without turbulence, the best of several starts, each warm from a calm-air optimum
+    (solved with the scenario's parameters): ``node_count`` nodes from the optimum of the
+    same start and target; the continuation 30 -> 60 -> ``node_count`` from it; and, for a
+    start other than the default one, ``node_count`` nodes from the default start's
+    optimum. The wind-split problem has local optima: on the random start of seed 2022
+    these three ended at J 3.148, 2.952 and 3.000, while NMPC flew it for 3.039.
+
+    With turbulence, the mesh of :class:`~baselines.known_wind.KnownWind` (an edge every
+    ``segment_spacing`` s besides the gusts', each segment ``MIN_SEGMENT_NODES`` nodes or its
+    share of ``node_count``, the turbulence projected onto each segment's polynomials), one
+    start warm from the optimum of the scenario's gusts alone, IPOPT with
+    :data:`TURBULENT_IPOPT_OPTIONS`. ``solution.wind`` is that KnownWind. ``cache``: keep the
+    result (in memory and on disk, :mod:`baselines.optimum_cache`) and reuse a kept one.
+    Raises :class:`~baselines.pseudospectral.SolverError` when every start fails.
+    """
+    scenario = _check_scenario(scenario)
+    node_count = integer(node_count, "node_count", minimum=3)
+    real_number(safety_margin, "safety_margin (m)", minimum=0.0)
+    starts, guesses, common = _request(scenario, node_count, safety_margin, _spacing(segment_spacing))
+    return kept_optimum("clairvoyant", starts, guesses=guesses, cache=cache, **common)
+
+
+def clairvoyant_plan(scenario: Scenario, *, safety_margin: float = 1.0, node_count: int = DEFAULT_NODE_COUNT,
+                     segment_spacing: float = DEFAULT_SEGMENT_SPACING, cache: bool = True) -> RendezvousSolution:
+    """The plan :class:`ClairvoyantPolicy` flies: the clairvoyant optimum ``safety_margin`` m (default 1) above
+    the floors, warm from J*'s (:func:`clairvoyant_optimum` at margin 0, solved or read), on its mesh; if that
+    start fails, :func:`clairvoyant_optimum`'s own starts at this margin. Kept like the optimum."""
+    scenario = _check_scenario(scenario)
+    node_count = integer(node_count, "node_count", minimum=3)
+    margin = real_number(safety_margin, "safety_margin (m)", minimum=0.0)
+    spacing = _spacing(segment_spacing)
+    if margin == 0.0:
+        return clairvoyant_optimum(scenario, node_count=node_count, segment_spacing=spacing, cache=cache)
+    bound = clairvoyant_key(scenario, node_count=node_count, segment_spacing=spacing)
+    _, _, common = _request(scenario, node_count, margin, spacing)
+    options = {"ipopt_options": dict(TURBULENT_IPOPT_OPTIONS)} if scenario.turbulence is not None else {}
+    guesses = {bound: functools.partial(clairvoyant_optimum, scenario, node_count=node_count, segment_spacing=spacing)}
+    try:
+        return kept_optimum("clairvoyant-plan", [dict(guess=bound, node_counts=(node_count,), **options)],
+                            guesses=guesses, cache=cache, **common)
+    except SolverError:
+        return clairvoyant_optimum(scenario, node_count=node_count, safety_margin=margin, segment_spacing=spacing,
+                                   cache=cache)
 
 
 def _cost_of(scenario: Scenario, node_count: int, safety_margin: float) -> dict:
@@ -121,3 +214,105 @@ def clairvoyant_costs(scenarios, *, processes: int | None = None, progress: bool
                     results[futures[future]] = future.result()
                     bar.update(1)
     return results
+
+
+# ---------------------------------------------------------------------------
+# The replay: the ceiling of every policy
+
+
+#: How :class:`ClairvoyantPolicy` flies its plan.
+TRACKINGS = ("open-loop", "lqr")
+#: The flown plan's margin (m) above docs/model.md's 100 m floors (J* itself is the optimum at 0).
+DEFAULT_FLOWN_MARGIN = 1.0
+#: How close (in units of each state's scale, docs/model.md) the first observation must be to the scenario's
+#: initial state (the observation is float32), and the target to the scenario's.
+START_TOLERANCE = 1e-5
+
+
+@dataclasses.dataclass
+class ClairvoyantController:
+    """One episode's plan (None where its solve failed: then ``status`` says why), and its tracker."""
+
+    plan: RendezvousSolution | None
+    tracker: object = None
+    status: str = "Solve_Succeeded"
+
+
+class ClairvoyantPolicy(EpisodicPolicy):
+    """Each episode's clairvoyant optimum, flown: the ceiling of any policy (privileged: told the scenario).
+
+    At an episode's start it solves (or reads the kept) :func:`clairvoyant_optimum` of the
+    scenario it is given, at ``safety_margin`` (m, default :data:`DEFAULT_FLOWN_MARGIN`) above the
+    floors, and flies it: ``tracking="open-loop"`` (default) holds the plan's mean control over
+    each control period (:func:`baselines.policies.held_control`), ``"lqr"`` adds the paper's LQR
+    feedback about the plan (:class:`baselines.lqr.LQRTracker`, the true parameters; its
+    linearization is the calm-air one). The plan knows the whole wind, so open loop it lands where
+    the optimizer said, up to the wind its mesh does not resolve (:mod:`baselines.known_wind`).
+
+    Why a margin: J* (``safety_margin=0``, :func:`clairvoyant_costs`) is the optimum of
+    docs/model.md's problem with the 100 m floors themselves, so its plan ends on the pull-out bound
+    to IPOPT's tolerance and its replay fails the environment's exact check about half the time;
+    the flown plan keeps 1 m from it, which costs about 5e-4 of J.
+
+    Where a solve fails the episode is not flown with anything else: ``on_failure="record"``
+    (default) flies zero control (the episode fails), warns, and appends ``{"status", "message",
+    "scenario"}`` to :attr:`failures`; ``"raise"`` raises the
+    :class:`~baselines.pseudospectral.SolverError`. A first observation that is not the scenario's
+    initial state at 0 s (or whose target is not the scenario's) is a ``ValueError``.
+    """
+
+    privileged = True
+
+    def __init__(self, control_period: float = 0.1, *, safety_margin: float = DEFAULT_FLOWN_MARGIN,
+                 tracking: str = "open-loop", node_count: int = DEFAULT_NODE_COUNT,
+                 segment_spacing: float = DEFAULT_SEGMENT_SPACING, on_failure: str = "record"):
+        if tracking not in TRACKINGS:
+            raise ValueError(f"tracking must be one of {TRACKINGS}, got {tracking!r}")
+        if on_failure not in ("record", "raise"):
+            raise ValueError(f"on_failure must be 'record' or 'raise', got {on_failure!r}")
+        self.safety_margin = real_number(safety_margin, "safety_margin (m)", minimum=0.0)
+        self.tracking = tracking
+        self.node_count = integer(node_count, "node_count", minimum=3)
+        self.segment_spacing = _spacing(segment_spacing)
+        self.on_failure = on_failure
+        self.failures: list[dict] = []
+        super().__init__(control_period)
+
+    def plan(self, scenario: Scenario) -> RendezvousSolution:
+        """The plan this policy flies in ``scenario`` (:func:`clairvoyant_plan` at its margin, kept)."""
+        return clairvoyant_plan(scenario, node_count=self.node_count, safety_margin=self.safety_margin,
+                                segment_spacing=self.segment_spacing)
+
+    def start(self, state, time, target, scenario=None) -> ClairvoyantController:
+        scenario = _check_scenario(scenario)
+        if abs(time) > 1e-9 or np.any(np.abs(state - scenario.initial_state) > START_TOLERANCE * model.STATE_SCALE):
+            raise ValueError(f"the clairvoyant replay flies an episode from its start: the first observation (t = "
+                             f"{time:g} s) must be the scenario's initial state {scenario.initial_state.tolist()}, "
+                             f"got {np.asarray(state).tolist()}")
+        if np.any(np.abs(target - scenario.target) > START_TOLERANCE * model.LENGTH_SCALE):
+            raise ValueError(f"the observed target {np.asarray(target).tolist()} is not the scenario's "
+                             f"{scenario.target.tolist()}")
+        try:
+            plan = self.plan(scenario)
+        except SolverError as error:
+            if self.on_failure == "raise":
+                raise
+            self.failures.append({"status": error.status, "message": str(error), "scenario": scenario})
+            warnings.warn(f"the clairvoyant optimum failed ({error}); this episode flies zero control",
+                          RuntimeWarning, stacklevel=2)
+            return ClairvoyantController(None, status=error.status)
+        tracker = LQRTracker(plan) if self.tracking == "lqr" else None
+        return ClairvoyantController(plan, tracker)
+
+    def act(self, controller: ClairvoyantController, state, time, target) -> np.ndarray:
+        if controller.plan is None:
+            return np.zeros(model.CONTROL_DIM)
+        nominal = held_control(controller.plan, time, self.control_period)
+        if controller.tracker is None:
+            return nominal
+        return controller.tracker.control(state, time, nominal_control=nominal)
+
+    def __repr__(self) -> str:
+        return (f"ClairvoyantPolicy(safety_margin={self.safety_margin:g}, tracking={self.tracking!r}, "
+                f"node_count={self.node_count}, segment_spacing={self.segment_spacing:g}, "
+                f"control_period={self.control_period:g}, on_failure={self.on_failure!r})")

@@ -9,7 +9,9 @@ directory keeps them across processes (``TOWCABLE_CACHE_DIR``, else
 A file is named by its key (:func:`solve_key`): the SHA-256 of every input of the solve.
 That is each start's arguments of :func:`~baselines.pseudospectral.solve_rendezvous`
 with its defaults filled in (the continuation's node counts, the final-time guesses, the
-constraints, initial state and time, target, parameters, wind, touchdown, speed limit
+constraints, initial state and time, target, parameters, wind (a turbulence realization by
+the SHA-256 of its knots with their shape, spacing and lags, :meth:`~baselines.known_wind.KnownWind.key_fields`),
+touchdown, speed limit
 and margin, safety margin and IPOPT options; a start warm from another kept optimum
 enters by that optimum's key), whether the first success or the cheapest start is kept,
 the solver's own settings (:func:`~baselines.solver_defaults.solver_settings`: IPOPT's
@@ -37,6 +39,7 @@ from pathlib import Path
 import casadi
 import numpy as np
 
+from baselines.known_wind import KnownWind
 from baselines.nlp_solve import SolverError
 from baselines.pseudospectral import solve_rendezvous
 from baselines.solution import RendezvousSolution
@@ -51,7 +54,8 @@ __all__ = ["CACHE_FORMAT_VERSION", "SOLVER_MODULES", "cache_directory", "code_fi
 #: The version of the keys and files: raised when either changes meaning, so that older files are misses.
 CACHE_FORMAT_VERSION = 2
 #: The modules whose code runs in a solve (a module the solver comes to use belongs here).
-SOLVER_MODULES = ("towcable_env.model", "towcable_env.gusts", "towcable_env.jit", "baselines.lgl",
+SOLVER_MODULES = ("towcable_env.model", "towcable_env.gusts", "towcable_env.turbulence", "towcable_env.jit",
+                  "baselines.lgl", "baselines.known_wind",
                   "baselines.transcription", "baselines.pseudospectral", "baselines.solution",
                   "baselines.solver_defaults", "baselines.solve_validation", "baselines.transcription_cache",
                   "baselines.nlp_solve", "baselines.worker_processes")
@@ -87,6 +91,8 @@ def _plain(value):
     """``value`` as JSON values: floats with all their digits (``repr``), dataclasses as their fields."""
     if isinstance(value, RendezvousSolution):
         raise ValueError("a solution enters a key by its own key (a str), not by its values")
+    if isinstance(value, KnownWind):  # its realization by the SHA-256 of its knots, with their spacing and lags
+        return _plain({"known_wind": value.key_fields()})
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         return _plain(dataclasses.asdict(value))
     if isinstance(value, dict):

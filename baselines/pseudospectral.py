@@ -25,12 +25,14 @@ the worker processes (:mod:`baselines.worker_processes`) and the re-solved probl
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from typing import Any
 
 from tqdm.auto import tqdm
 
+from baselines.known_wind import KnownWind
 from baselines.nlp_solve import SolverError, guess_duration, solution_from, solve_transcription, starting_point
 from baselines.rendezvous_problem import RendezvousProblem
 from baselines.solution import RendezvousSolution
@@ -175,7 +177,7 @@ def solve_rendezvous(
     ipopt_options: dict[str, Any] | None = None,
     safety_margin: float = DEFAULT_SAFETY_MARGIN,
     initial_time: float = 0.0,
-    wind: GustSchedule | None = None,
+    wind: GustSchedule | KnownWind | None = None,
     guess: RendezvousSolution | None = None,
     touchdown: str = "fly-through",
     max_touchdown_speed: float | None = None,
@@ -205,7 +207,9 @@ def solve_rendezvous(
     the solution's times are absolute. ``wind``: a gust schedule known in advance; the
     mesh is split into LGL segments at the gusts' onsets and ends inside the flight,
     N shared among them by duration, states continuous across the edges (re-split and
-    re-solved when the optimum's final time moves past an edge). ``guess``: a previous
+    re-solved when the optimum's final time moves past an edge). A
+    :class:`~baselines.known_wind.KnownWind` adds a turbulence realization: the mesh is also
+    split every ``wind.segment_spacing`` s (:class:`~baselines.transcription.WindLayout`). ``guess``: a previous
     solution; it replaces the multi-start (``final_time_guesses`` is then not used), is
     evaluated at the new nodes (shifted to ``initial_time``) and solved with IPOPT's
     warm-start options.
@@ -219,10 +223,15 @@ def solve_rendezvous(
     Raises :class:`SolverError` if no start succeeds; ``ValueError`` for invalid
     arguments.
     """
+    turbulent = None
+    if isinstance(wind, KnownWind):  # gusts and turbulence; without turbulence, its gusts alone
+        turbulent, wind = (wind, None) if wind.turbulence is not None else (None, wind.gusts)
     problem, guesses = validated_start_problem(node_counts, constraints, target, initial_state, final_time_guesses,
                                                params, processes, progress, ipopt_options, safety_margin,
                                                initial_time, wind, guess, touchdown, max_touchdown_speed,
                                                speed_margin)
+    if turbulent is not None:
+        problem = dataclasses.replace(problem, wind=turbulent)
     processes = 1 if processes is None else min(processes, len(guesses))
     bar = tqdm(total=len(guesses) * len(problem.node_counts), desc="rendezvous stages", disable=not progress)
     try:

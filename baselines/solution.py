@@ -17,6 +17,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from baselines import lgl
+from baselines.known_wind import KnownWind
 from towcable_env import model
 from towcable_env.gusts import Gust, GustSchedule
 from towcable_env.validation import real_number
@@ -24,18 +25,22 @@ from towcable_env.validation import real_number
 __all__ = ["RendezvousSolution"]
 
 
-def _gusts_to_json(wind: GustSchedule | None) -> str:
+def _gusts_to_json(wind: GustSchedule | KnownWind | None) -> str:
     if wind is None:
         return "null"
+    if isinstance(wind, KnownWind):
+        return json.dumps(wind.as_dict())
     return json.dumps({"gusts": [dataclasses.asdict(gust) for gust in wind.gusts],
                        "aircraft_lag": list(wind.aircraft_lag)})
 
 
-def _gusts_from_json(text: str) -> GustSchedule | None:
+def _gusts_from_json(text: str) -> GustSchedule | KnownWind | None:
     """The wind :func:`_gusts_to_json` wrote (older files: a list of gusts, felt instantly)."""
     value = json.loads(text)
     if value is None:
         return None
+    if isinstance(value, dict) and value.get("kind") == "known_wind":
+        return KnownWind.from_dict(value)
     rows, lag = (value, (0.0, 0.0)) if isinstance(value, list) else (value["gusts"], tuple(value["aircraft_lag"]))
     return GustSchedule(tuple(Gust(tuple(row["amplitude"]), row["onset"], row["duration"], row["shape"])
                               for row in rows), lag)
@@ -57,7 +62,8 @@ class RendezvousSolution:
 
     ``cost = cost_time + cost_effort`` (docs/model.md's units) of the flight from
     ``initial_time``: its time term is ``(t_f - t_0) / (L/V0)``. ``wind``: the gusts the
-    optimizer knew (None: calm air). ``touchdown``: ``"fly-through"`` (the paper's terminal
+    optimizer knew (None: calm air), or a :class:`~baselines.known_wind.KnownWind` (gusts and
+    a turbulence realization, saved with the file). ``touchdown``: ``"fly-through"`` (the paper's terminal
     rates) or ``"soft"`` (the tip's speed at t_f at most ``max_touchdown_speed``, m/s). ``stages``: one dict per mesh of the best start
     (``node_count, status, iterations, build_time, solve_time``; ``build_time`` is that
     NLP's, built once per process and reused by later starts and solves;
@@ -82,7 +88,7 @@ class RendezvousSolution:
     params: model.CableParams = dataclasses.field(default_factory=model.CableParams, repr=False)
     initial_time: float = 0.0
     segment_starts: np.ndarray = dataclasses.field(default_factory=lambda: np.array([0]), repr=False)
-    wind: GustSchedule | None = dataclasses.field(default=None, repr=False)
+    wind: GustSchedule | KnownWind | None = dataclasses.field(default=None, repr=False)
     touchdown: str = "fly-through"
     max_touchdown_speed: float | None = None  # the speed bound met at t_f (m/s; inf: none), soft only; None: fly-through
 
@@ -133,7 +139,8 @@ class RendezvousSolution:
 
         DOP853 with relative tolerance ``rtol`` (absolute ``rtol`` times each
         state's scale) from the initial state at ``initial_time``, segment by segment,
-        in the wind the optimizer knew. Returns
+        in the wind the optimizer knew (a turbulence realization exactly, its own
+        function between knots). Returns
 
         * ``error_percent``: per state, the largest difference from the
           pseudospectral states at the nodes, in percent of that state's range

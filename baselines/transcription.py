@@ -39,6 +39,7 @@ import casadi
 import numpy as np
 
 from baselines import lgl
+from baselines.known_wind import KnownWind
 from towcable_env import model
 from towcable_env.gusts import GUST_SHAPES, GustSchedule, gust_response, gust_response_after, lagged_push
 from towcable_env.jit import with_callees
@@ -125,11 +126,7 @@ def parametric_dynamics(params: model.CableParams) -> casadi.Function:
     w = casadi.SX.sym("w", 2)
     wd = casadi.SX.sym("wd", 2)
     scales = casadi.SX.sym("scales", 2)
-    p = [float(v) for v in params.as_vector()]
-    names = model.PARAM_VECTOR_NAMES
-    p[names.index("mp")] = p[names.index("mp")] * scales[0]
-    for name in ("cable_drag_factor", "payload_drag_factor"):
-        p[names.index(name)] = p[names.index(name)] * scales[1]
+    p = model.scaled_parameter_vector(params, scales[0], scales[1])
     scale = model.STATE_SCALE
     f = casadi.vertcat(*model.casadi_equations()(
         casadi.vertcat(*[x[i] * scale[i] for i in range(model.STATE_DIM)]), u * model.ACCELERATION_SCALE,
@@ -153,18 +150,30 @@ class WindLayout:
     gust rows ``(Wx, Wy, onset, duration, shape code, ended)`` acting throughout segment ``k``:
     blowing (``ended`` 0) or, with an aircraft lag, ended but still accelerating the
     aircraft while its lagged wind relaxes (``ended`` 1). ``aircraft_lag``: the wind's.
+    ``turbulence``: a :class:`baselines.known_wind.KnownWind` whose realization every segment
+    adds (None: gusts only); its mesh also has an edge every ``segment_spacing`` s from
+    ``initial_time``, less those within a quarter spacing of a gust's edge.
     """
 
     initial_time: float
     edges: tuple
     active: tuple
     aircraft_lag: tuple = (0.0, 0.0)
+    turbulence: KnownWind | None = None
 
     @classmethod
-    def of(cls, wind: GustSchedule, initial_time: float, final_time: float) -> "WindLayout":
-        """The layout of ``wind`` over ``(initial_time, final_time)``."""
+    def of(cls, wind: GustSchedule | KnownWind, initial_time: float, final_time: float) -> "WindLayout":
+        """The layout of ``wind`` (gusts, or gusts and turbulence) over ``(initial_time, final_time)``."""
         margin = 1e-6
+        turbulent = wind if isinstance(wind, KnownWind) and wind.turbulence is not None else None
+        if isinstance(wind, KnownWind):
+            wind = wind.gusts
         candidates = {edge for gust in wind.gusts for edge in (gust.onset, gust.onset + gust.duration)}
+        if turbulent is not None:
+            spacing = turbulent.segment_spacing
+            regular = initial_time + spacing * np.arange(1, int((final_time - initial_time) / spacing) + 2)
+            candidates |= {float(edge) for edge in regular
+                           if not any(abs(edge - gust_edge) < 0.25 * spacing for gust_edge in candidates)}
         # The hanging cable's fast start needs nodes of its own (one global mesh clusters
         # them there by itself): an edge INITIAL_LAYER after the start, unless a gust's is near.
         if not any(abs(edge - initial_time - INITIAL_LAYER) < 1.0 for edge in candidates):
@@ -180,16 +189,19 @@ class WindLayout:
                  int(middle > gust.onset + gust.duration))
                 for gust in wind.gusts
                 if gust.onset <= middle and (lagged or middle <= gust.onset + gust.duration)))
-        return cls(float(initial_time), tuple(float(e) for e in edges), tuple(active), tuple(wind.aircraft_lag))
+        return cls(float(initial_time), tuple(float(e) for e in edges), tuple(active), tuple(wind.aircraft_lag),
+                   turbulent)
 
-    def matches(self, wind: GustSchedule, final_time: float) -> bool:
+    def matches(self, wind: GustSchedule | KnownWind, final_time: float) -> bool:
         """Whether ``final_time`` leaves the same edges inside the horizon (else re-split and re-solve)."""
         return self == WindLayout.of(wind, self.initial_time, final_time)
 
 
-def _segment_wind(times, rows, aircraft_lag):
+def _segment_wind(times, rows, aircraft_lag, turbulence=None):
     """Wind (2 x k, units of 65 m/s) and the acceleration it gives the aircraft (2 x k, units of V0^2/L)
-    at SI ``times`` (1 x k), the gust ``rows`` of a :class:`WindLayout` segment."""
+    at SI ``times`` (1 x k), the gust ``rows`` of a :class:`WindLayout` segment, plus the ``turbulence``
+    of its :class:`~baselines.known_wind.KnownWind` (None: none): constants from the exact realization
+    at a fixed segment's nodes (numbers), its interpolant at the free segment's (symbols)."""
     wind = [casadi.DM.zeros(1, times.shape[1]) for _ in range(2)]
     push = [casadi.DM.zeros(1, times.shape[1]) for _ in range(2)]
     for wx, wy, onset, duration, code, ended in rows:
@@ -201,6 +213,10 @@ def _segment_wind(times, rows, aircraft_lag):
         value, *pushes = _gust_response_casadi(int(code), times - onset, duration, *aircraft_lag)
         wind = [wind[0] + wx * value, wind[1] + wy * value]
         push = [push[0] + wx * pushes[0], push[1] + wy * pushes[1]]
+    if turbulence is not None:
+        air = turbulence.segment_turbulence(times)  # (u, w, a_u, a_w) x k, SI
+        wind = [wind[0] + air[0, :], wind[1] + air[1, :]]
+        push = [push[0] + air[2, :], push[1] + air[3, :]]
     return (casadi.vertcat(*wind) / model.SPEED_SCALE, casadi.vertcat(*push) / model.ACCELERATION_SCALE)
 
 
@@ -430,7 +446,8 @@ def transcribe(segment_node_counts, constraints: str, params: model.CableParams,
             dynamics.append(casadi.vec(h / 2 * f_plain.map(size)(Xk, Uk)))
         else:
             times = starts[k] + (casadi.DM(nodes).T + 1.0) * (h * T) / 2.0  # SI, 1 x size
-            w, wd = _segment_wind(times, wind.active[min(k, len(wind.active) - 1)], wind.aircraft_lag)
+            w, wd = _segment_wind(times, wind.active[min(k, len(wind.active) - 1)], wind.aircraft_lag,
+                                  wind.turbulence)
             dynamics.append(casadi.vec(h / 2 * f_wind.map(size)(Xk, Uk, w, wd)))
         if not last:
             continuity.append(Xk[:, -1] - X[:, column + size])

@@ -1,11 +1,19 @@
 """The clairvoyant optimum of one episode (``baselines/clairvoyant.py``) and the public scenarios."""
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import towcable_env  # noqa: F401
-from baselines.clairvoyant import clairvoyant_costs, clairvoyant_optimum
+from baselines import clairvoyant
+from baselines.clairvoyant import (ClairvoyantPolicy, clairvoyant_costs, clairvoyant_key, clairvoyant_optimum,
+                                   clairvoyant_plan)
+from baselines.known_wind import KnownWind
+from baselines.nlp_solve import SolverError
 from baselines.scenario_policies import ScenarioPolicy
+from baselines.solution import RendezvousSolution
+from towcable_env.gusts import GustSchedule
 from towcable_env.vector_env import CableRendezvousVectorEnv
 
 SEED = 1003  # one gust (0.5 s of solving)
@@ -78,3 +86,133 @@ def _any_scenario():
 def test_scenario_policy_flies_a_random_target_and_start():
     info = _fly(ScenarioPolicy("lqr"), 2001, randomize_target=True, randomize_initial_state=True, gusts="none")
     assert info["is_success"] and info["miss_distance"] < 0.05
+
+
+# -- turbulence known in advance ---------------------------------------------------------
+
+TURBULENT = {"light": 3001, "moderate": 3002}  # one gust each; J* in 2-4 s, its 1.5x refinement in 7-10 s
+
+
+def _turbulent_scenario(level, seed=None):
+    env = gym.make("CableRendezvous-v0", turbulence=level)
+    env.reset(seed=TURBULENT[level] if seed is None else seed)
+    return env.unwrapped.scenario
+
+
+def _fly_scenario(policy, level, seed):
+    env = gym.make("CableRendezvous-v0", turbulence=level)
+    observation, info = env.reset(seed=seed)
+    scenario = env.unwrapped.scenario
+    while True:
+        action, _ = policy.predict(observation, scenarios=scenario)
+        observation, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            return info
+
+
+@pytest.fixture(scope="module")
+def turbulent():
+    scenario = _turbulent_scenario("moderate")
+    return scenario, clairvoyant_optimum(scenario)
+
+
+def test_turbulent_optimum_reintegrates_to_its_nodes(turbulent):
+    scenario, best = turbulent
+    assert isinstance(best.wind, KnownWind) and best.wind.turbulence is scenario.turbulence
+    assert len(best.segment_starts) >= 40.0 / best.wind.segment_spacing
+    # DOP853 in the scenario's exact wind (gusts and the realization) under the plan's control.
+    check = best.verify(rtol=1e-8)
+    assert check["max_error_percent"] < 0.3 and check["tip_miss"] < 0.05  # 0.11 % and 0.012 m reached
+
+
+@pytest.mark.parametrize("level", sorted(TURBULENT))
+def test_turbulent_optimum_is_mesh_converged(level):
+    scenario = _turbulent_scenario(level)
+    coarse = clairvoyant_optimum(scenario)
+    fine = clairvoyant_optimum(scenario, node_count=135, segment_spacing=clairvoyant.DEFAULT_SEGMENT_SPACING / 1.5,
+                               cache=False)
+    assert fine.nodes.size > 1.3 * coarse.nodes.size
+    assert abs(fine.cost - coarse.cost) < 5e-4  # 7e-5 (light) and 6e-5 (moderate) reached
+
+
+def test_the_kept_optimum_is_the_realizations_own(turbulent, tmp_path):
+    scenario, best = turbulent
+    other = _turbulent_scenario("moderate", seed=TURBULENT["moderate"] + 1)
+    assert other.turbulence.knots.shape == scenario.turbulence.knots.shape
+    swapped = dataclasses.replace(scenario, turbulence=other.turbulence)  # the same gusts, another realization
+    assert clairvoyant_key(swapped) != clairvoyant_key(scenario)
+    assert clairvoyant_key(dataclasses.replace(scenario)) == clairvoyant_key(scenario)
+    assert clairvoyant_key(scenario, segment_spacing=2.0) != clairvoyant_key(scenario)
+    path = tmp_path / "turbulent.npz"
+    best.save(path)
+    back = RendezvousSolution.load(path)
+    assert back.wind == best.wind and back.wind.turbulence.knots.tobytes() == best.wind.turbulence.knots.tobytes()
+    assert back.wind != KnownWind.of(other)
+
+
+def test_the_free_segments_interpolant_reproduces_the_realization():
+    wind = KnownWind.of(_turbulent_scenario("severe", seed=3000))
+    error = wind.interpolant_error()
+    sigma = wind.turbulence.parameters.sigma_w
+    assert np.all(error[:2] < 2e-4 * sigma) and np.all(error[2:] < 2e-3)  # 1.1e-3 m/s, 6e-4 m/s^2 at sigma 7 m/s
+
+
+def test_clairvoyant_policy_flies_a_turbulent_episode(turbulent):
+    scenario, best = turbulent
+    policy = ClairvoyantPolicy()
+    info = _fly_scenario(policy, "moderate", TURBULENT["moderate"])
+    plan = clairvoyant_plan(scenario)
+    assert info["is_success"] and info["miss_distance"] < 0.1  # 0.02 m reached
+    assert best.cost < plan.cost < best.cost + 2e-3  # the flown plan keeps 1 m from the floors
+    assert abs(info["cost_J"] - plan.cost) < 0.0065 + 1e-3  # the env charges the whole last 0.1 s step
+    assert not policy.failures
+
+
+def test_clairvoyant_policy_records_a_failed_solve(monkeypatch):
+    def fail(*args, **kwargs):
+        raise SolverError("IPOPT failed at N=90: Maximum_Iterations_Exceeded", status="Maximum_Iterations_Exceeded")
+
+    monkeypatch.setattr(clairvoyant, "clairvoyant_plan", fail)
+    scenario = _turbulent_scenario("light")
+    env = gym.make("CableRendezvous-v0", turbulence="light")
+    observation, _ = env.reset(seed=TURBULENT["light"])
+    policy = ClairvoyantPolicy()
+    with pytest.warns(RuntimeWarning, match="zero control"):
+        action, _ = policy.predict(observation, scenarios=scenario)
+    assert np.all(action == 0.0) and policy.failures[0]["status"] == "Maximum_Iterations_Exceeded"
+    with pytest.raises(SolverError):
+        ClairvoyantPolicy(on_failure="raise").predict(observation, scenarios=scenario)
+
+
+def test_clairvoyant_policy_rejects_bad_input():
+    scenario = _turbulent_scenario("light")
+    env = gym.make("CableRendezvous-v0", turbulence="light")
+    observation, _ = env.reset(seed=TURBULENT["light"])
+    with pytest.raises(ValueError, match="privileged"):
+        ClairvoyantPolicy().predict(observation)
+    with pytest.raises(ValueError, match="Scenario"):
+        ClairvoyantPolicy().predict(observation, scenarios="paper")
+    shifted = dataclasses.replace(scenario, target=scenario.target + np.array([50.0, 0.0]))
+    with pytest.raises(ValueError, match="target"):
+        ClairvoyantPolicy().predict(observation, scenarios=shifted)
+    moved = dataclasses.replace(scenario, initial_state=scenario.initial_state + np.eye(10)[5])
+    with pytest.raises(ValueError, match="initial state"):
+        ClairvoyantPolicy().predict(observation, scenarios=moved)
+    for bad, match in (({"tracking": "pid"}, "tracking"), ({"on_failure": "ignore"}, "on_failure"),
+                       ({"safety_margin": -1.0}, "safety_margin"), ({"segment_spacing": 0.1}, "segment_spacing")):
+        with pytest.raises(ValueError, match=match):
+            ClairvoyantPolicy(**bad)
+    with pytest.raises(ValueError, match="segment_spacing"):
+        clairvoyant_optimum(scenario, segment_spacing=0.0)
+
+
+def test_known_wind_rejects_bad_input():
+    scenario = _turbulent_scenario("light")
+    with pytest.raises(ValueError, match="GustSchedule"):
+        KnownWind("paper", scenario.turbulence)
+    with pytest.raises(ValueError, match="aircraft_lag"):
+        KnownWind(GustSchedule(), scenario.turbulence)  # the gusts' instant push, the turbulence's lags
+    with pytest.raises(ValueError, match="forcing"):
+        KnownWind(scenario.gusts, scenario.turbulence, forcing="exact")
+    with pytest.raises(ValueError, match="no turbulence"):
+        KnownWind(scenario.gusts).turbulence_function()
