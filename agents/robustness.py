@@ -721,21 +721,23 @@ def summarize(rows, reference: str | None = None, ceiling: str | None = None) ->
     return summary
 
 
-def markdown_table(summary) -> str:
-    """Success (95 % interval) per policy, a column per cell."""
+def _cell_table(summary, text) -> str:
+    """A markdown table of ``text(entry)`` per policy (rows) and cell (columns); empty where a policy has none."""
     cells = list(dict.fromkeys((s["turbulence"], s["physics"]) for s in summary))
     labels = list(dict.fromkeys(s["policy"] for s in summary))
     lookup = {(s["policy"], s["turbulence"], s["physics"]): s for s in summary}
     header = "| policy | " + " | ".join(f"{level}, physics {setting}" for level, setting in cells) + " |"
     lines = [header, "|---" * (len(cells) + 1) + "|"]
     for label in labels:
-        entries = []
-        for cell in cells:
-            s = lookup.get((label, *cell))
-            entries.append("" if s is None else f"{100 * s['success_rate']:.1f} % "
-                           f"[{100 * s['success_ci_low']:.0f}, {100 * s['success_ci_high']:.0f}]")
+        entries = ["" if lookup.get((label, *cell)) is None else text(lookup[(label, *cell)]) for cell in cells]
         lines.append(f"| {label} | " + " | ".join(entries) + " |")
     return "\n".join(lines) + "\n"
+
+
+def markdown_table(summary) -> str:
+    """Success (95 % interval) per policy, a column per cell."""
+    return _cell_table(summary, lambda s: f"{100 * s['success_rate']:.1f} % "
+                                          f"[{100 * s['success_ci_low']:.0f}, {100 * s['success_ci_high']:.0f}]")
 
 
 def _gap_text(entry) -> str:
@@ -748,15 +750,7 @@ def _gap_text(entry) -> str:
 def gap_markdown_table(summary) -> str:
     """The fraction of the gap from the reference to the ceiling closed (:func:`gap_closed`) per policy, a column
     per cell (``no gap`` where the ceiling's success equals the reference's); empty cells without a ceiling."""
-    cells = list(dict.fromkeys((s["turbulence"], s["physics"]) for s in summary))
-    labels = list(dict.fromkeys(s["policy"] for s in summary))
-    lookup = {(s["policy"], s["turbulence"], s["physics"]): s for s in summary}
-    header = "| policy | " + " | ".join(f"{level}, physics {setting}" for level, setting in cells) + " |"
-    lines = [header, "|---" * (len(cells) + 1) + "|"]
-    for label in labels:
-        entries = ["" if lookup.get((label, *cell)) is None else _gap_text(lookup[(label, *cell)]) for cell in cells]
-        lines.append(f"| {label} | " + " | ".join(entries) + " |")
-    return "\n".join(lines) + "\n"
+    return _cell_table(summary, _gap_text)
 
 
 def paired_markdown_table(summary) -> str:
