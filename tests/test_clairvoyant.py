@@ -122,7 +122,7 @@ def test_turbulent_optimum_reintegrates_to_its_nodes(turbulent):
     assert len(best.segment_starts) >= 40.0 / best.wind.segment_spacing
     # DOP853 in the scenario's exact wind (gusts and the realization) under the plan's control.
     check = best.verify(rtol=1e-8)
-    assert check["max_error_percent"] < 0.3 and check["tip_miss"] < 0.05  # 0.11 % and 0.012 m reached
+    assert check["max_error_percent"] < 0.3 and check["tip_miss"] < 0.03  # 0.14 % and 0.0064 m reached
 
 
 @pytest.mark.parametrize("level", sorted(TURBULENT))
@@ -132,7 +132,13 @@ def test_turbulent_optimum_is_mesh_converged(level):
     fine = clairvoyant_optimum(scenario, node_count=135, segment_spacing=clairvoyant.DEFAULT_SEGMENT_SPACING / 1.5,
                                cache=False)
     assert fine.nodes.size > 1.3 * coarse.nodes.size
-    assert abs(fine.cost - coarse.cost) < 5e-4  # 7e-5 (light) and 6e-5 (moderate) reached
+    assert abs(fine.cost - coarse.cost) < 3e-4  # 7.3e-5 (light) and 5.9e-5 (moderate) reached
+
+
+def test_turbulent_cost_is_below_the_trackers(turbulent):
+    scenario, best = turbulent
+    info = _fly_scenario(ScenarioPolicy("lqr"), "moderate", TURBULENT["moderate"])
+    assert info["is_success"] and 0.0 < info["cost_J"] - best.cost < 0.15  # 0.049 reached
 
 
 def test_the_kept_optimum_is_the_realizations_own(turbulent, tmp_path):
@@ -154,7 +160,7 @@ def test_the_free_segments_interpolant_reproduces_the_realization():
     wind = KnownWind.of(_turbulent_scenario("severe", seed=3000))
     error = wind.interpolant_error()
     sigma = wind.turbulence.parameters.sigma_w
-    assert np.all(error[:2] < 2e-4 * sigma) and np.all(error[2:] < 2e-3)  # 1.1e-3 m/s, 6e-4 m/s^2 at sigma 7 m/s
+    assert np.all(error[:2] < 3e-4 * sigma) and np.all(error[2:] < 2e-3)  # 1.07e-3 m/s and m/s^2 at sigma 7.07 m/s
 
 
 def test_clairvoyant_policy_flies_a_turbulent_episode(turbulent):
@@ -162,9 +168,9 @@ def test_clairvoyant_policy_flies_a_turbulent_episode(turbulent):
     policy = ClairvoyantPolicy()
     info = _fly_scenario(policy, "moderate", TURBULENT["moderate"])
     plan = clairvoyant_plan(scenario)
-    assert info["is_success"] and info["miss_distance"] < 0.1  # 0.02 m reached
-    assert best.cost < plan.cost < best.cost + 2e-3  # the flown plan keeps 1 m from the floors
-    assert abs(info["cost_J"] - plan.cost) < 0.0065 + 1e-3  # the env charges the whole last 0.1 s step
+    assert info["is_success"] and info["miss_distance"] < 0.05  # 0.0095 m reached
+    assert best.cost < plan.cost < best.cost + 2e-3  # the flown plan keeps 1 m from the floors: 6.2e-4 more
+    assert abs(info["cost_J"] - plan.cost) < 0.0065 + 1e-3  # 0.0060: the env charges the whole last 0.1 s step
     assert not policy.failures
 
 

@@ -238,10 +238,18 @@ def test_parameters_validate():
         dryden_parameters(-5.0, "light")
 
 
-def test_clairvoyant_refuses_a_turbulent_scenario():
-    from baselines.clairvoyant import clairvoyant_optimum
+def test_clairvoyant_key_holds_the_turbulence_realization():
+    """The clairvoyant optimum now knows turbulence (tests/test_clairvoyant.py flies it): two realizations of one
+    start are two kept optima, never one reused for the other."""
+    from baselines.clairvoyant import clairvoyant_key
+
+    import dataclasses
 
     env = gym.make("CableRendezvousTurbulent-v0")
+    env.reset(seed=1)
+    other = env.unwrapped.scenario.turbulence
     env.reset(seed=0)
-    with pytest.raises(ValueError, match="not turbulence"):
-        clairvoyant_optimum(env.unwrapped.scenario)
+    scenario = env.unwrapped.scenario
+    swapped = dataclasses.replace(scenario, turbulence=other)  # the same gusts and start, another realization
+    assert clairvoyant_key(swapped) != clairvoyant_key(scenario)
+    assert clairvoyant_key(dataclasses.replace(scenario)) == clairvoyant_key(scenario)
