@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time as clock
 
 import casadi
 import numpy as np
@@ -46,14 +47,13 @@ from baselines.policies import held_control
 from baselines.rendezvous_problem import RendezvousProblem
 from baselines.scenario_policies import snap_to_default_start
 from baselines.solution import RendezvousSolution
-from baselines.solver_defaults import DEFAULT_SAFETY_MARGIN
+from baselines.solver_defaults import DEFAULT_SAFETY_MARGIN, TIMEOUT_STATUS
 from baselines.transcription import DEFAULT_TERMINAL_WEIGHTS, TERMINALS, parametric_dynamics
 from towcable_env import model
 from towcable_env.validation import real_number
 
-__all__ = ["Belief", "PlanTracker", "AdaptiveNMPCPolicy", "OracleNMPCPolicy", "TIMEOUT_STATUS", "DEFAULT_BACK_OFF"]
+__all__ = ["Belief", "PlanTracker", "AdaptiveNMPCPolicy", "OracleNMPCPolicy", "DEFAULT_BACK_OFF"]
 
-TIMEOUT_STATUS = "Maximum_WallTime_Exceeded"
 #: The floors' back-off per m/s of the vertical air's roughness (s): on seeds 7000-7011 (used by no study), severe
 #: turbulence with physics randomized, 9 of 12 episodes succeeded with it, 6 of 12 with the fixed 1 m margin.
 DEFAULT_BACK_OFF = 3.0
@@ -289,8 +289,6 @@ class AdaptiveNMPCPolicy(EpisodicPolicy):
         return controller
 
     def act(self, controller: AdaptiveController, state, time, target) -> np.ndarray:
-        import time as clock
-
         started = clock.perf_counter()
         self._observe(controller, state, time)
         belief = self.belief(controller, state, time)

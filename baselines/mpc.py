@@ -38,14 +38,13 @@ from baselines.policies import held_control
 from baselines.rendezvous_problem import RendezvousProblem
 from baselines.scenario_policies import snap_to_default_start
 from baselines.solution import RendezvousSolution
-from baselines.solver_defaults import DEFAULT_SAFETY_MARGIN
+from baselines.solver_defaults import DEFAULT_SAFETY_MARGIN, TIMEOUT_STATUS
 from towcable_env.validation import real_number
 
 __all__ = ["NMPCPolicy", "NMPCController", "COLD_FINAL_TIME_GUESSES"]
 
 #: Final-time guesses (s to go) of a first plan solved cold, tried in turn.
 COLD_FINAL_TIME_GUESSES = (35.0, 25.0, 45.0)
-TIMEOUT_STATUS = "Maximum_WallTime_Exceeded"
 
 
 @dataclasses.dataclass

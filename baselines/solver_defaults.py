@@ -9,7 +9,7 @@ from __future__ import annotations
 from baselines.transcription import TOUCHDOWNS, free_fractions
 from towcable_env.delivery_env import DELIVERY_SPEED_LIMIT
 
-__all__ = ["DEFAULT_SAFETY_MARGIN", "MIN_SEGMENT_NODES", "MAX_RESPLITS", "DEFAULT_SPEED_MARGIN",
+__all__ = ["DEFAULT_SAFETY_MARGIN", "TIMEOUT_STATUS", "MIN_SEGMENT_NODES", "MAX_RESPLITS", "DEFAULT_SPEED_MARGIN",
            "DEFAULT_MAX_TOUCHDOWN_SPEED", "SUCCESS_STATUSES", "BASE_IPOPT_OPTIONS", "WARM_IPOPT_OPTIONS",
            "FIRST_STAGE_FALLBACK", "solver_settings"]
 
@@ -32,6 +32,8 @@ DEFAULT_SPEED_MARGIN = 0.5
 DEFAULT_MAX_TOUCHDOWN_SPEED = DELIVERY_SPEED_LIMIT
 
 SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: IPOPT's status of a solve that ran past ``max_wall_time`` (a receding-horizon controller's deadline).
+TIMEOUT_STATUS = "Maximum_WallTime_Exceeded"
 
 # IPOPT, every stage: quiet, MUMPS with approximate minimum degree ordering
 # (measured 2.7x faster per factorization than MUMPS' automatic choice on the
