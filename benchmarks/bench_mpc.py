@@ -1,6 +1,6 @@
 """Time the receding-horizon baselines, the estimator and the clairvoyant optimum beside the LQR tracker.
 
-Run by hand:  python benchmarks/bench_mpc.py  [--episodes 3] [--resolves 40]
+Run by hand:  python benchmarks/bench_mpc.py  [--episodes 3] [--resolves 40] [--csv PATH]
 
 In one process, BLAS pinned to one thread (the machine is shared): one warm re-solve
 of the remaining problem at N = 20, 30, 50 from states along a flown episode, warm
@@ -9,7 +9,9 @@ episodes (N = 30, every 1 s) and their decision times; the estimator's update
 (:class:`baselines.estimation.WindParameterEKF`) along a flown episode; the adaptive NMPC's
 episodes and decision times (both terminal variants); the clairvoyant optimum of those
 episodes (kept optima not reused: a fresh cache directory); and the LQR tracker's episodes
-on the same seeds, the peer every figure is set against.
+on the same seeds, the peer every figure is set against. ``--csv`` writes the rows
+(``benchmarks/bench_results.py``): an episode's wall time against the tracker's (the
+adaptive NMPC's against NMPC's), the re-solve and decision times, the estimator's update.
 """
 import os
 
@@ -53,11 +55,26 @@ def decision_line(decisions) -> str:
             f"max {1e3 * decisions.max():.0f} ms")
 
 
+def decision_rows(case: str, decisions) -> list[dict]:
+    """The CSV's rows of a policy's decision times (s): median, p95 and the largest, in ms."""
+    from bench_results import row
+
+    decisions = 1e3 * np.asarray(decisions)
+    return [row(case, "decision median", float(np.median(decisions)), "ms"),
+            row(case, "decision p95", float(np.percentile(decisions, 95)), "ms"),
+            row(case, "decision max", float(decisions.max()), "ms")]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=3, help="random-gust episodes, seeds 1000.. (default 3)")
     parser.add_argument("--resolves", type=int, default=40, help="re-solves timed per node count (default 40)")
+    parser.add_argument("--csv", default=None, metavar="PATH", help="also write the rows there (CSV)")
     args = parser.parse_args()
+    for name in ("episodes", "resolves"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name} must be an integer >= 1, got {getattr(args, name)}")
+    from bench_results import row
     os.environ["TOWCABLE_CACHE_DIR"] = tempfile.mkdtemp(prefix="bench-mpc-")  # every optimum solved here
     from baselines.clairvoyant import clairvoyant_optimum
     from baselines.mpc import NMPCPolicy
@@ -68,7 +85,9 @@ def main() -> None:
     print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, one BLAS thread")
     started = time.perf_counter()
     nominal = nominal_optimum()
-    print(f"nominal optimum (N = 30 -> 90, one start): {time.perf_counter() - started:.2f} s")
+    seconds = time.perf_counter() - started
+    print(f"nominal optimum (N = 30 -> 90, one start): {seconds:.2f} s")
+    rows = [row("nominal optimum (N = 30 -> 90; one start)", "solve", seconds, "s")]
 
     seeds = range(1000, 1000 + args.episodes)
     lqr = ScenarioPolicy("lqr", safety_margin=30.0, terminal_tip_weight=1e6)
@@ -76,6 +95,8 @@ def main() -> None:
     lqr_times = [fly(lqr, seed)[0] for seed in seeds]
     lqr_episode = float(np.mean(lqr_times))
     print(f"tuned LQR tracker: {lqr_episode:.3f} s per episode (the peer)")
+    peer = "tuned LQR tracker (30 m margin; terminal_tip_weight 1e6)"
+    rows.append(row(peer, "episode", lqr_episode, "s", peer, lqr_episode))
 
     _, _, states, times, _ = fly(lqr, seeds[0])
     picks = np.linspace(0, np.searchsorted(times, times[-1] - 2.0), args.resolves).astype(int)
@@ -90,6 +111,11 @@ def main() -> None:
             iterations.append(plan.stages[0]["iterations"])
         print(f"  N = {node_count}: median {np.median(durations):.3f} s, p95 {np.percentile(durations, 95):.3f} s, "
               f"median {np.median(iterations):.0f} iterations (build {problem.build_time:.2f} s)")
+        case = f"warm re-solve of the remaining problem (N = {node_count})"
+        rows += [row(case, "solve median", float(np.median(durations)), "s"),
+                 row(case, "solve p95", float(np.percentile(durations, 95)), "s"),
+                 row(case, "iterations median", float(np.median(iterations)), ""),
+                 row(case, "build", problem.build_time, "s")]
 
     nmpc = NMPCPolicy()
     episodes, decisions = [], []
@@ -104,6 +130,11 @@ def main() -> None:
           f"tracker's; re-solves median {statistics['median_solve_s']:.3f} s, p95 {statistics['p95_solve_s']:.3f} s, "
           f"{statistics['failures']} failed; {decision_line(decisions)}; misses "
           f"{[round(e[1]['miss_distance'], 4) for e in episodes]} m")
+    case = "NMPC (N = 30; every 1 s)"
+    rows += [row(case, "episode", nmpc_episode, "s", peer, lqr_episode),
+             row(case, "re-solve median", statistics["median_solve_s"], "s"),
+             row(case, "re-solve p95", statistics["p95_solve_s"], "s"),
+             row(case, "failed re-solves", statistics["failures"], ""), *decision_rows(case, decisions)]
 
     from baselines.adaptive_mpc import AdaptiveNMPCPolicy
     from baselines.estimation import WindParameterEKF
@@ -119,6 +150,9 @@ def main() -> None:
     updates = np.asarray(estimator.update_seconds)
     print(f"estimator (EKF, wind and scales): update median {1e6 * np.median(updates):.0f} us, "
           f"p95 {1e6 * np.percentile(updates, 95):.0f} us over {updates.size} updates")
+    case = "estimator (EKF: wind and scales)"
+    rows += [row(case, "update median", 1e6 * float(np.median(updates)), "us"),
+             row(case, "update p95", 1e6 * float(np.percentile(updates, 95)), "us")]
     for terminal in ("hard", "penalty"):
         adaptive = AdaptiveNMPCPolicy(terminal=terminal)
         runs, decisions = [], []
@@ -130,6 +164,10 @@ def main() -> None:
         print(f"adaptive NMPC ({terminal} ending, N = 30, every 1 s, LQR between): {episode:.2f} s per episode, "
               f"{episode / nmpc_episode:.2f}x NMPC's; re-solves median {statistics['median_solve_s']:.3f} s, "
               f"{statistics['failures']} failed; {decision_line(decisions)}")
+        case = f"adaptive NMPC ({terminal} ending; N = 30; every 1 s; LQR between)"
+        rows += [row(case, "episode", episode, "s", "NMPC (N = 30; every 1 s)", nmpc_episode),
+                 row(case, "re-solve median", statistics["median_solve_s"], "s"),
+                 row(case, "failed re-solves", statistics["failures"], ""), *decision_rows(case, decisions)]
 
     durations = []
     for episode in episodes:
@@ -139,6 +177,15 @@ def main() -> None:
     mean = float(np.mean(durations))
     print(f"clairvoyant optimum (N = 90, from the episode's nominal, kept): {mean:.2f} s per episode "
           f"(min {min(durations):.2f}, max {max(durations):.2f}), {mean / lqr_episode:.0f}x the tracker's episode")
+    case = "clairvoyant optimum (N = 90; from the episode's nominal)"
+    rows += [row(case, "solve mean", mean, "s", peer, lqr_episode), row(case, "solve min", min(durations), "s"),
+             row(case, "solve max", max(durations), "s")]
+    if args.csv:
+        from bench_results import write_benchmark_csv
+
+        write_benchmark_csv(args.csv, rows, f"episodes={args.episodes} (random gusts, seeds {seeds.start}.."
+                                            f"{seeds.stop - 1}), resolves={args.resolves}, one BLAS thread, "
+                                            "a fresh optimum cache")
 
 
 if __name__ == "__main__":

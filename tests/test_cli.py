@@ -17,19 +17,33 @@ def headless(monkeypatch):
 
 def test_solve_then_track_write_the_solution_and_the_papers_figures(tmp_path, capsys):
     solution_file = tmp_path / "solution.npz"
-    assert main(["solve", *COARSE, "--output", str(solution_file), "--figures", str(tmp_path / "nominal")]) == 0
+    results = tmp_path / "results"
+    assert main(["solve", *COARSE, "--output", str(solution_file), "--figures", str(tmp_path / "nominal"),
+                 "--results-dir", str(results)]) == 0
     printed = capsys.readouterr().out
     assert "final time t_f (s)" in printed and "32.78" in printed and "3.0390037" in printed
     assert solution_file.exists()
     with np.load(solution_file, allow_pickle=False) as data:
         assert data["states"].shape == (51, 10)
 
-    assert main(["track", "--solution", str(solution_file), "--figures", str(tmp_path / "track")]) == 0
+    assert main(["track", "--solution", str(solution_file), "--figures", str(tmp_path / "track"),
+                 "--results-dir", str(results)]) == 0
     printed = capsys.readouterr().out
     lines = [line.strip() for line in printed.splitlines()]
     open_loop_miss = float(next(line for line in lines if line.startswith("open loop")).split()[2])
     lqr_miss = float(next(line for line in lines if line.startswith("LQR")).split()[1])
     assert lqr_miss < open_loop_miss
+    # the ours-vs-paper table (docs/results/paper_comparison.csv): solve's rows and track's, the paper's beside
+    from baselines.experiment import read_comparison
+    from baselines.solution import RendezvousSolution
+
+    table = read_comparison(results / "paper_comparison.csv")
+    ours = {quantity: row["ours_operational"] for quantity, row in table.items()}
+    assert ours["rendezvous time t_f"] == f"{RendezvousSolution.load(solution_file).final_time:.2f}"
+    assert ours["mesh continuation N"] == "30 50" and table["mesh continuation N"]["paper"] == "30 50 70 90"
+    assert float(ours["open loop through the paper's two gusts: miss"]) == open_loop_miss
+    assert float(ours["LQR tracker (finite-horizon) through the paper's two gusts: miss"]) == lqr_miss
+    assert table["rendezvous time t_f"]["paper"] == "32.78" and table["rendezvous time t_f"]["ours_paper_problem"] == ""
     names = sorted(os.listdir(tmp_path / "track"))
     assert names == ["fig3_horizontal.png", "fig4_vertical.png", "fig5_upper_link.png", "fig6_lower_link.png",
                      "fig7_reel.png", "fig8_controls.png", "fig9_tip_path.png"]

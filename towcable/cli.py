@@ -8,6 +8,7 @@
     towcable delivery             the soft touchdown's price: the optimum against the touchdown-speed limit
     towcable robustness           Monte-Carlo study of every policy from calm air to severe turbulence
     towcable warmup               compile the environment's kernels into the cache now (container images, workers)
+    towcable docs                 the documentation site (docs/, Sphinx): environment pages, animations, HTML
 """
 from __future__ import annotations
 
@@ -119,6 +120,12 @@ def solve(args) -> int:
     print(f"\nwrote {args.output}")
     for path in plot_paper_figures([nominal_flight(solution)], args.figures):
         print(f"wrote {path}")
+    if solution.touchdown == "fly-through":  # the paper's problem (a delivery is another: docs/results' own tables)
+        from baselines.experiment import COMPARISON_FILE, solve_comparison, write_comparison
+
+        path = write_comparison(Path(args.results_dir) / COMPARISON_FILE, solution.constraints,
+                                solve_comparison(solution, wall, check))
+        print(f"wrote {path} (the {solution.constraints} column)")
     return 0
 
 
@@ -162,7 +169,35 @@ def track(args) -> int:
               f"{'' if info['is_success'] else ' (no success)'}")
     for path in plot_paper_figures(flights, args.figures, target=solution.target):
         print(f"wrote {path}")
+    if solution.touchdown == "fly-through" and env_id == ENV_ID:  # the paper's experiment: its table's gust rows
+        from baselines.experiment import COMPARISON_FILE, track_comparison, write_comparison
+
+        measured = {flight.label: flight for flight in flights[1:]}
+        if tip_weight or velocity_weight:  # not the paper's tracker: its row stays as it was
+            measured.pop("LQR")
+        path = write_comparison(Path(args.results_dir) / COMPARISON_FILE, solution.constraints,
+                                track_comparison(measured, args.mode))
+        print(f"wrote {path} (the {solution.constraints} column's gust rows)")
+    if args.random_gusts:
+        _random_gust_trackers(args)
     return 0
+
+
+def _random_gust_trackers(args) -> None:
+    from baselines.experiment import TRACKER_FILE, random_gust_trackers, write_trackers
+
+    seeds = range(args.seed, args.seed + args.random_gusts)
+    print(f"\nthe trackers on {len(seeds)} random-gust episodes of CableRendezvous-v0 (seeds {seeds.start}.."
+          f"{seeds.stop - 1}, the env's defaults):")
+    print(f"  {'tracker':32}{'margin (m)':>11}{'success':>9}{'median miss':>13}{'p95 miss':>10}{'touchdown (s)':>15}")
+
+    def report(row):
+        print(f"  {row['tracker']:32}{row['safety_margin_m']:11g}{row['success_rate']:9.0%}"
+              f"{row['miss_median_m']:11.3g} m{row['miss_p95_m']:8.3g} m{row['touchdown_mean_s']:15.2f}", flush=True)
+
+    rows = random_gust_trackers(seeds, report=report)
+    path = write_trackers(Path(args.results_dir) / TRACKER_FILE, rows)
+    print(f"wrote {path}")
 
 
 def delivery(args) -> int:
@@ -284,6 +319,12 @@ def positive_int(text: str) -> int:
     return value
 
 
+def docs(args) -> int:
+    from towcable.docs import main as docs_main
+
+    return docs_main(args)
+
+
 def compare(args) -> int:
     if args.seeds is not None and (args.episodes is not None or args.seed is not None):
         args.parser_error(f"--seeds {args.seeds.start}:{args.seeds.stop} replaces --episodes/--seed; "
@@ -319,6 +360,9 @@ def build_parser() -> argparse.ArgumentParser:
                               "(default: %(default)s)")
         sub.add_argument("--max-touchdown-speed", type=float, default=None, metavar="V",
                          help="with --touchdown soft: the limit, m/s ('inf': the rates free; default 5)")
+        sub.add_argument("--results-dir", default="outputs/paper",
+                         help="CSV tables: paper_comparison.csv, ours beside the paper's figures, one column per "
+                              "--constraints (docs/results for the site; default: %(default)s)")
 
     solve_parser = commands.add_parser("solve", help="the LGL pseudospectral optimum, with the paper's figures")
     solver_options(solve_parser)
@@ -334,6 +378,12 @@ def build_parser() -> argparse.ArgumentParser:
                               help="LQR terminal weight on the tip position (default 0, the paper's; 1e6 for soft)")
     track_parser.add_argument("--terminal-tip-velocity-weight", type=float, default=None,
                               help="LQR terminal weight on the tip velocity (default 0; 1e4 for soft)")
+    track_parser.add_argument("--random-gusts", type=nonnegative_int, default=0, metavar="EPISODES",
+                              help="also fly the trackers of baselines.experiment.TRACKER_VARIANTS (margins 1-60 m, "
+                                   "terminal tip weights 0-1e6) on this many random-gust episodes: "
+                                   "tracker_random_gusts.csv (default: %(default)s)")
+    track_parser.add_argument("--seed", type=nonnegative_int, default=1000,
+                              help="first seed of the random-gust episodes (default: %(default)s)")
     track_parser.set_defaults(run=track)
 
     train_parser = commands.add_parser("train", help="train PPO or SAC (plain; --residual: on the LQR tracker)")
@@ -430,6 +480,17 @@ def build_parser() -> argparse.ArgumentParser:
     warmup_parser = commands.add_parser("warmup", help="compile the environment's kernels into the cache now "
                                                        "(TOWCABLE_CACHE_DIR chooses where)")
     warmup_parser.set_defaults(run=warmup)
+
+    docs_parser = commands.add_parser("docs", help="build the documentation site from docs/ (needs the docs extra: "
+                                                   "pip install -e '.[docs]'), warnings as errors")
+    docs_parser.add_argument("--output", default=None, metavar="DIR",
+                             help="where the site goes (default: docs/_build/<builder>)")
+    docs_parser.add_argument("--builder", default="html", help="Sphinx builder (default: %(default)s)")
+    docs_parser.add_argument("--no-strict", action="store_true", help="warnings are not errors")
+    docs_parser.add_argument("--animations-only", action="store_true",
+                             help="only (re)make the environment pages' GIFs in docs/_generated/animations "
+                                  "(made again where their key changed)")
+    docs_parser.set_defaults(run=docs)
     return parser
 
 
