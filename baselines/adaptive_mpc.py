@@ -47,7 +47,7 @@ from baselines.policies import held_control
 from baselines.rendezvous_problem import RendezvousProblem
 from baselines.scenario_policies import snap_to_default_start
 from baselines.solution import RendezvousSolution
-from baselines.solver_defaults import DEFAULT_SAFETY_MARGIN, TIMEOUT_STATUS
+from baselines.solver_defaults import DEADLINE_OPTION, DEFAULT_SAFETY_MARGIN, TIMEOUT_STATUS
 from baselines.transcription import DEFAULT_TERMINAL_WEIGHTS, TERMINALS, parametric_dynamics
 from towcable_env import model
 from towcable_env.validation import real_number
@@ -217,7 +217,7 @@ class AdaptiveNMPCPolicy(EpisodicPolicy):
         # calm air's it took the severe cell's wind for the payload's mass, by 60 % on seed 7002).
         self.estimator_options = {"turbulence": "moderate", **dict(estimator_options or {})}
         self.problem = RendezvousProblem(node_count, safety_margin=self.safety_margin,
-                                         ipopt_options={"max_wall_time": self.deadline}, parametric=True,
+                                         ipopt_options={DEADLINE_OPTION: self.deadline}, parametric=True,
                                          terminal=terminal, aircraft_lag=self.aircraft_lag,
                                          terminal_weights=terminal_weights)
         super().__init__(control_period)

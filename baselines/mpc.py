@@ -18,7 +18,8 @@ the state.
   later it does not. A controller first called mid-flight solves cold (final-time
   guesses 35, 25, 45 s to go).
 * **A re-solve that fails** (IPOPT's status) **or runs past** ``deadline`` (IPOPT's
-  ``max_wall_time``) keeps the previous plan; both are counted
+  ``max_cpu_time``: processor seconds, so that an episode does not move with the machine's load) keeps the
+  previous plan; both are counted
   (:meth:`NMPCPolicy.solve_statistics`). Within ``min_horizon`` of the plan's touchdown
   it stops re-solving (a plan needs at least 1 s to go) and flies the last plan out.
 
@@ -38,7 +39,7 @@ from baselines.policies import held_control
 from baselines.rendezvous_problem import RendezvousProblem
 from baselines.scenario_policies import snap_to_default_start
 from baselines.solution import RendezvousSolution
-from baselines.solver_defaults import DEFAULT_SAFETY_MARGIN, TIMEOUT_STATUS
+from baselines.solver_defaults import DEADLINE_OPTION, DEFAULT_SAFETY_MARGIN, TIMEOUT_STATUS
 from towcable_env.validation import real_number
 
 __all__ = ["NMPCPolicy", "NMPCController", "COLD_FINAL_TIME_GUESSES"]
@@ -61,7 +62,7 @@ class NMPCPolicy(EpisodicPolicy):
     """Shrinking-horizon NMPC on the rendezvous optimum.
 
     ``node_count`` (default 30) of each plan; ``resolve_period`` (s, default 1) between
-    re-solves; ``deadline`` (s, default ``resolve_period``) of a re-solve;
+    re-solves; ``deadline`` (s of CPU time, default ``resolve_period``) of a re-solve;
     ``safety_margin`` (m) of the plans' altitude and pull-out floors (as
     :func:`~baselines.pseudospectral.solve_rendezvous`'s); ``min_horizon`` (s, default
     0.5): no re-solve closer than this to the plan's touchdown; ``control_period``: the
@@ -83,7 +84,7 @@ class NMPCPolicy(EpisodicPolicy):
         self.min_horizon = real_number(min_horizon, "min_horizon (s)", above=0.0)
         self.safety_margin = float(safety_margin)
         self.problem = RendezvousProblem(node_count, safety_margin=safety_margin,
-                                         ipopt_options={"max_wall_time": self.deadline}, touchdown=touchdown,
+                                         ipopt_options={DEADLINE_OPTION: self.deadline}, touchdown=touchdown,
                                          max_touchdown_speed=max_touchdown_speed)
         self.touchdown = touchdown
         self.max_touchdown_speed = max_touchdown_speed

@@ -9,7 +9,7 @@ from __future__ import annotations
 from baselines.transcription import TOUCHDOWNS, free_fractions
 from towcable_env.delivery_env import DELIVERY_SPEED_LIMIT
 
-__all__ = ["DEFAULT_SAFETY_MARGIN", "TIMEOUT_STATUS", "MIN_SEGMENT_NODES", "MAX_RESPLITS", "DEFAULT_SPEED_MARGIN",
+__all__ = ["DEFAULT_SAFETY_MARGIN", "DEADLINE_OPTION", "TIMEOUT_STATUS", "MIN_SEGMENT_NODES", "MAX_RESPLITS", "DEFAULT_SPEED_MARGIN",
            "DEFAULT_MAX_TOUCHDOWN_SPEED", "SUCCESS_STATUSES", "BASE_IPOPT_OPTIONS", "WARM_IPOPT_OPTIONS",
            "FIRST_STAGE_FALLBACK", "solver_settings"]
 
@@ -32,8 +32,15 @@ DEFAULT_SPEED_MARGIN = 0.5
 DEFAULT_MAX_TOUCHDOWN_SPEED = DELIVERY_SPEED_LIMIT
 
 SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-#: IPOPT's status of a solve that ran past ``max_wall_time`` (a receding-horizon controller's deadline).
-TIMEOUT_STATUS = "Maximum_WallTime_Exceeded"
+# A receding-horizon controller's deadline is processor time, not wall time: with max_wall_time NMPC's
+# episodes moved with the machine's load (robustness study, calm air and physics randomized: of 200
+# episodes flown beside other heavy jobs, load about 4.5 on 2 cores, 32 ended elsewhere than the same
+# episodes flown on a quieter machine and 8 changed success; seed 3154 missed by 5.9 m against 1.9 m).
+# A CPU budget is what a dedicated core would give the solve.
+#: The IPOPT option that bounds a receding-horizon re-solve (its ``deadline``, s of this process's CPU time).
+DEADLINE_OPTION = "max_cpu_time"
+#: IPOPT's status of a solve that ran past :data:`DEADLINE_OPTION`.
+TIMEOUT_STATUS = "Maximum_CpuTime_Exceeded"
 
 # IPOPT, every stage: quiet, MUMPS with approximate minimum degree ordering
 # (measured 2.7x faster per factorization than MUMPS' automatic choice on the

@@ -102,7 +102,7 @@ def main() -> None:
     picks = np.linspace(0, np.searchsorted(times, times[-1] - 2.0), args.resolves).astype(int)
     print("warm re-solve of the remaining problem (from states along a flown episode, guess: the optimum shifted):")
     for node_count in (20, 30, 50):
-        problem = RendezvousProblem(node_count, ipopt_options={"max_wall_time": 5.0})
+        problem = RendezvousProblem(node_count, ipopt_options={"max_cpu_time": 5.0})
         problem.solve(states[picks[0]], initial_time=times[picks[0]], guess=nominal)  # builds the warm solver
         durations, iterations = [], []
         for i in picks:

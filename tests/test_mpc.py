@@ -75,6 +75,14 @@ def test_a_re_solve_past_its_deadline_keeps_the_plan_and_is_counted():
     assert info["termination_reason"] == "time_limit"  # flew the first plan on
 
 
+def test_the_deadline_is_processor_time_so_that_load_does_not_move_an_episode():
+    """With IPOPT's max_wall_time, episodes flown on a loaded machine ended elsewhere (baselines.solver_defaults):
+    both receding-horizon controllers bound a re-solve by this process's CPU time, and no wall-time limit."""
+    from baselines.adaptive_mpc import AdaptiveNMPCPolicy
+
+    for policy in (NMPCPolicy(deadline=0.7), AdaptiveNMPCPolicy(deadline=0.7)):
+        assert policy.problem.ipopt_options == {"max_cpu_time": 0.7}
+
 @pytest.mark.parametrize("arguments, message", [
     ({"resolve_period": 0.0}, "resolve_period"), ({"deadline": -1.0}, "deadline"),
     ({"min_horizon": float("nan")}, "min_horizon"), ({"node_count": 2}, "node_count"),
