@@ -36,7 +36,9 @@ SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 # episodes moved with the machine's load (robustness study, calm air and physics randomized: of 200
 # episodes flown beside other heavy jobs, load about 4.5 on 2 cores, 32 ended elsewhere than the same
 # episodes flown on a quieter machine and 8 changed success; seed 3154 missed by 5.9 m against 1.9 m).
-# A CPU budget is what a dedicated core would give the solve.
+# A CPU budget is what a dedicated core would give the solve. It still leaves a solve that ends near the
+# budget timing out or not by jitter (3 of 825 study episodes re-flown under load ended elsewhere; re-flying
+# them counted 2 timeouts); a budget of IPOPT iterations would not.
 #: The IPOPT option that bounds a receding-horizon re-solve (its ``deadline``, s of this process's CPU time).
 DEADLINE_OPTION = "max_cpu_time"
 #: IPOPT's status of a solve that ran past :data:`DEADLINE_OPTION`.
