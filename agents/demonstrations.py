@@ -21,14 +21,20 @@ import time
 
 import numpy as np
 
-__all__ = ["DemonstrationConfig", "collect", "deterministic_actions", "fit_policy", "policy_parameters", "pretrain"]
+#: The experts a policy can be pretrained from: the tuned LQR tracker, NMPC, and the oracle NMPC (privileged:
+#: the episode's parameters and the present wind; the learner still sees only its observations).
+EXPERTS = ("lqr", "nmpc", "oracle-nmpc")
+
+__all__ = ["EXPERTS", "DemonstrationConfig", "collect", "deterministic_actions", "fit_policy", "policy_parameters", "pretrain"]
 
 
 @dataclasses.dataclass(frozen=True)
 class DemonstrationConfig:
     """How a model is pretrained from an expert (the ``demonstrations`` section of a YAML).
 
-    ``expert``: ``"lqr"`` (the LQR tracker, :func:`agents.residual.lqr_policy`) with
+    ``expert``: ``"nmpc"`` (:class:`baselines.mpc.NMPCPolicy`, of ``touchdown``), ``"oracle-nmpc"``
+    (:class:`baselines.adaptive_mpc.OracleNMPCPolicy`, privileged: told each episode's parameters and present
+    wind) or ``"lqr"`` (the LQR tracker, :func:`agents.residual.lqr_policy`) with
     ``safety_margin`` (m) and ``terminal_tip_weight``, about the optimum of ``touchdown``:
     ``"fly-through"`` (the paper's, CableRendezvous-v0's) or ``"soft"`` (the delivery's,
     the tip at most 5 m/s over the ground: CableDelivery-v0's; shipped for the default
@@ -41,7 +47,9 @@ class DemonstrationConfig:
     ``learning_rate`` of each fit (Adam, the rate decaying geometrically to
     ``final_learning_rate``: the last, small steps are what make the fit precise
     enough to land within metres), ``log_std`` the exploration the fitted policy
-    starts RL with (its Gaussian's log standard deviation, before SAC's squashing).
+    starts RL with (its Gaussian's log standard deviation, before SAC's squashing);
+    ``new_episodes_every_round``: DAgger's rounds fly fresh seeds (true) or the first round's again
+    (false: the learner's own states from the same starts, whose optima NMPC has solved and kept once).
     """
 
     expert: str = "lqr"
@@ -57,12 +65,13 @@ class DemonstrationConfig:
     log_std: float = -2.5
     touchdown: str = "fly-through"
     terminal_tip_velocity_weight: float = 0.0
+    new_episodes_every_round: bool = True
 
     def __post_init__(self) -> None:
         from baselines.transcription import TOUCHDOWNS
 
-        if self.expert != "lqr":
-            raise ValueError(f"demonstrations.expert must be 'lqr', got {self.expert!r}")
+        if self.expert not in EXPERTS:
+            raise ValueError(f"demonstrations.expert must be one of {list(EXPERTS)}, got {self.expert!r}")
         if self.touchdown not in TOUCHDOWNS:
             raise ValueError(f"demonstrations.touchdown must be one of {list(TOUCHDOWNS)} (the expert's optimum: "
                              f"the paper's rendezvous or the soft delivery), got {self.touchdown!r}")
@@ -70,6 +79,9 @@ class DemonstrationConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValueError(f"demonstrations.{name} must be an integer >= 1, got {value!r}")
+        if not isinstance(self.new_episodes_every_round, bool):
+            raise ValueError(f"demonstrations.new_episodes_every_round must be true or false, got "
+                             f"{self.new_episodes_every_round!r}")
         if isinstance(self.dagger_rounds, bool) or not isinstance(self.dagger_rounds, (int, np.integer)) \
                 or self.dagger_rounds < 0:
             raise ValueError(f"demonstrations.dagger_rounds must be an integer >= 0, got {self.dagger_rounds!r}")
@@ -84,7 +96,17 @@ class DemonstrationConfig:
                              "terminal_tip_velocity_weight must be >= 0, learning_rate and final_learning_rate > 0; "
                              f"got {self}")
 
-    def make_expert(self):
+    def make_expert(self, control_period: float = 0.1):
+        """The expert, acting every ``control_period`` (s, the env's: a receding-horizon expert holds its plan's
+        mean control over each period)."""
+        if self.expert == "nmpc":
+            from baselines.mpc import NMPCPolicy
+
+            return NMPCPolicy(touchdown=self.touchdown, control_period=control_period)
+        if self.expert == "oracle-nmpc":
+            from baselines.adaptive_mpc import OracleNMPCPolicy
+
+            return OracleNMPCPolicy(control_period=control_period)
         from agents.residual import lqr_policy
 
         if self.touchdown == "fly-through" and not self.terminal_tip_velocity_weight:
@@ -94,42 +116,74 @@ class DemonstrationConfig:
 
 
 def collect(expert, episodes: int, seed: int, env_kwargs: dict | None = None, learner=None,
-            action_noise: float = 0.0, batch: int = 256,
-            env_id: str = "CableRendezvous-v0") -> tuple[np.ndarray, np.ndarray, dict]:
+            action_noise: float = 0.0, batch: int = 256, env_id: str = "CableRendezvous-v0",
+            history_length: int | None = None, transitions: list | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
     """Fly ``episodes`` episodes of ``env_id`` (seeds ``seed + i``) and label every observation with
     ``expert``'s action.
 
-    The flying policy is ``learner`` (anything with SB3's batched ``predict``) or,
-    if None, the expert, with ``N(0, action_noise^2)`` added to its actions. Returns
-    (observations (k, d), expert actions (k, 3), statistics of the flown episodes).
+    The flying policy is ``learner`` (an SB3 model: ``predict`` on what it observes) or, if None,
+    the expert, with ``N(0, action_noise^2)`` added to its actions. The expert is called as SB3
+    calls a recurrent policy (``state``, ``episode_start``: a per-episode baseline such as NMPC keeps
+    one controller per episode, re-planned from the states the learner flies to) and, privileged
+    (``expert.privileged``: the oracle NMPC), told each episode's scenario. With ``history_length``
+    the learner observes, and the returned observations are, the history of that many frames
+    (:class:`towcable_env.wrappers.HistoryBuffer`, as in training). Returns (observations (k, d),
+    expert actions (k, 3), statistics of the flown episodes). ``transitions`` (a list) gets the flown
+    transitions appended, ``(observations, actions flown, rewards, next observations, terminated, episode
+    seeds)`` arrays of the k steps, the prior data of :mod:`agents.rlpd`.
     """
     from agents.env_ids import make_vector_env
+    from towcable_env.wrappers import HistoryBuffer
 
     rng = np.random.default_rng(seed)
     observations, labels, successes, misses = [], [], [], []
+    privileged = getattr(expert, "privileged", False)
+    flown_steps = []
     for first in range(0, episodes, batch):
         n = min(batch, episodes - first)
         env = make_vector_env(env_id, n, **(env_kwargs or {}))
         obs, _ = env.reset(seed=[seed + first + i for i in range(n)])
+        history = None
+        if history_length is not None:
+            history = HistoryBuffer(n, history_length, obs.shape[1], env.single_action_space.shape[0])
+            history.start(range(n), obs)
+        if hasattr(expert, "reset"):
+            expert.reset()
         active = np.ones(n, dtype=bool)
+        starts = np.ones(n, dtype=bool)
+        expert_state = np.full(n, -1, dtype=np.int64)
         actions = np.zeros((n, 3))
         while active.any():
             rows = np.flatnonzero(active)
-            label, _ = expert.predict(obs[rows], deterministic=True)
-            observations.append(obs[rows].copy())
+            truth = {"scenarios": [env.scenarios[i] for i in rows]} if privileged else {}
+            label, state = expert.predict(obs[rows], state=expert_state[rows], episode_start=starts[rows],
+                                          deterministic=True, **truth)
+            if state is not None:
+                expert_state[rows] = np.asarray(state).reshape(rows.size)
+            starts[rows] = False
+            seen = history.vectors(rows) if history is not None else obs[rows].copy()
+            observations.append(seen)
             labels.append(np.asarray(label, dtype=np.float32))
             if learner is None:
                 flown = label + action_noise * rng.standard_normal(label.shape)
             else:
-                flown, _ = learner.predict(obs[rows], deterministic=True)
+                flown, _ = learner.predict(seen, deterministic=True)
             actions[:] = 0.0
             actions[rows] = np.clip(flown, -1.0, 1.0)
-            obs, _, terminated, truncated, info = env.step(actions)
+            obs, rewards, terminated, truncated, info = env.step(actions)
+            if history is not None:
+                history.push(rows, obs[rows], actions[rows])
+            if transitions is not None:
+                following = history.vectors(rows) if history is not None else obs[rows].copy()
+                flown_steps.append((seen, actions[rows].astype(np.float32), rewards[rows].astype(np.float32),
+                                    following, terminated[rows].copy(), seed + first + rows))
             for i in rows[(terminated | truncated)[rows]]:
                 successes.append(bool(info["is_success"][i]))
                 misses.append(float(info["miss_distance"][i]))
                 active[i] = False
         env.close()
+    if transitions is not None:
+        transitions.append(tuple(np.concatenate(part) for part in zip(*flown_steps)))
     stats = {"episodes": episodes, "success_rate": float(np.mean(successes)),
              "miss_median_m": float(np.median(misses)), "samples": int(sum(len(o) for o in observations))}
     return np.concatenate(observations), np.concatenate(labels), stats
@@ -209,18 +263,20 @@ def fit_policy(model, observations: np.ndarray, labels: np.ndarray, epochs: int,
 
 
 def pretrain(model, config: DemonstrationConfig, seed: int, env_kwargs: dict | None = None, log=print,
-             progress: bool = False, env_id: str = "CableRendezvous-v0") -> list[dict]:
+             progress: bool = False, env_id: str = "CableRendezvous-v0", history_length: int | None = None,
+             transitions: list | None = None) -> list[dict]:
     """Behaviour cloning, then ``config.dagger_rounds`` rounds of DAgger, on ``model``, in ``env_id``'s episodes;
     one record per round.
 
     Episodes are seeded from ``seed`` on (``config.episodes`` fresh seeds per round): keep
-    them apart from the evaluation and test seeds.
+    them apart from the evaluation and test seeds. ``transitions`` (a list) gets every round's flown
+    transitions (:func:`collect`).
     """
-    expert = config.make_expert()
+    expert = config.make_expert((env_kwargs or {}).get("control_period", 0.1))
     history = []
     started = time.perf_counter()
     observations, labels, stats = collect(expert, config.episodes, seed, env_kwargs, action_noise=config.action_noise,
-                                          env_id=env_id)
+                                          env_id=env_id, history_length=history_length, transitions=transitions)
     data = [(observations, labels)]
     for round_index in range(config.dagger_rounds + 1):
         all_obs = np.concatenate([o for o, _ in data])
@@ -229,9 +285,9 @@ def pretrain(model, config: DemonstrationConfig, seed: int, env_kwargs: dict | N
                           config.log_std, seed=seed + round_index, final_learning_rate=config.final_learning_rate,
                           progress=progress)
         # The learner flies new episodes (fresh seeds every round); the expert labels what it sees.
-        round_seed = seed + (round_index + 1) * config.episodes
+        round_seed = seed + (round_index + 1) * config.episodes if config.new_episodes_every_round else seed
         observations, labels, flown = collect(expert, config.episodes, round_seed, env_kwargs, learner=model,
-                                              env_id=env_id)
+                                              env_id=env_id, history_length=history_length, transitions=transitions)
         data.append((observations, labels))
         record = {"round": round_index, "samples": int(len(all_obs)), "loss": loss,
                   "learner_success_rate": flown["success_rate"], "learner_miss_median_m": flown["miss_median_m"],

@@ -9,7 +9,9 @@ A model file is stable-baselines3's archive (``model.save``) with two members of
   member or null; ``env_id``, the environment it was trained on (one of
   :data:`agents.env_ids.ENV_IDS`; absent in older files: CableRendezvous-v0) and
   ``env_kwargs``, its keyword arguments in training (absent: the id's defaults), both in
-  the run record (seed, budget, hyperparameters, figures);
+  the run record (seed, budget, hyperparameters, figures); ``observation_history``: null, or the
+  frames of the history the model observes (:mod:`towcable_env.wrappers`; the loaded policy keeps
+  each episode's, :mod:`agents.history`);
 * ``towcable_vecnormalize.npz`` (:data:`NORMALIZATION_MEMBER`): ``VecNormalize``'s
   statistics as arrays (``np.savez``, read with ``allow_pickle=False``).
 
@@ -39,7 +41,7 @@ import numpy as np
 from towcable_env import ENV_ID  # what a model without an env_id was trained on
 from towcable_env.files import write_atomically
 
-__all__ = ["METADATA_MEMBER", "NORMALIZATION_MEMBER", "ALGORITHMS", "algorithm_class", "save_agent",
+__all__ = ["METADATA_MEMBER", "NORMALIZATION_MEMBER", "ALGORITHMS", "RECURRENT_ALGORITHMS", "algorithm_class", "save_agent",
            "read_metadata", "model_env", "model_sha256", "update_metadata", "embed_sidecars", "load_agent",
            "vecnormalize_arrays", "save_vecnormalize", "load_vecnormalize", "obs_normalizer",
            "obs_normalizer_from_file"]
@@ -48,17 +50,23 @@ METADATA_MEMBER = "towcable.json"
 NORMALIZATION_MEMBER = "towcable_vecnormalize.npz"
 FORMAT = "towcable-agent"
 FORMAT_VERSION = 1
-ALGORITHMS = ("ppo", "sac")
+#: The algorithms by rl-baselines3-zoo's names: SB3's PPO and SAC, and sb3-contrib's RecurrentPPO (an LSTM policy).
+ALGORITHMS = ("ppo", "sac", "ppo_lstm")
+#: The algorithms whose policy keeps a recurrent state (SB3's ``predict(observation, state, episode_start)``).
+RECURRENT_ALGORITHMS = ("ppo_lstm",)
 
 
 def algorithm_class(algo: str):
-    """The SB3 class of ``algo`` ("ppo" or "sac")."""
+    """The SB3 class of ``algo`` (:data:`ALGORITHMS`)."""
+    if algo not in ALGORITHMS:
+        raise ValueError(f"algo must be one of {list(ALGORITHMS)}, got {algo!r}")
+    if algo == "ppo_lstm":
+        from sb3_contrib import RecurrentPPO
+
+        return RecurrentPPO
     from stable_baselines3 import PPO, SAC
 
-    classes = {"ppo": PPO, "sac": SAC}
-    if algo not in classes:
-        raise ValueError(f"algo must be one of {sorted(classes)}, got {algo!r}")
-    return classes[algo]
+    return {"ppo": PPO, "sac": SAC}[algo]
 
 
 # -- VecNormalize statistics as data ----------------------------------------------------------------------------
@@ -162,6 +170,11 @@ def _check_settings(metadata, where) -> dict:
         raise ValueError(f"{where}: {METADATA_MEMBER} 'observation_normalization' must be null or "
                          f"{NORMALIZATION_MEMBER!r}, got {normalization!r}")
     settings["observation_normalization"] = normalization
+    history = metadata.get("observation_history")
+    if history is not None and (isinstance(history, bool) or not isinstance(history, int) or history < 1):
+        raise ValueError(f"{where}: {METADATA_MEMBER} 'observation_history' must be null or an integer >= 1 (the "
+                         f"frames of towcable_env.wrappers.observation_history), got {history!r}")
+    settings["observation_history"] = history
     return settings
 
 
@@ -393,7 +406,7 @@ def load_agent(path, label: str | None = None):
             raise ValueError(f"{path} has no {METADATA_MEMBER} member, but "
                              f"{', '.join([f'the legacy sidecar {p}' for p in legacy] + zoo)} may mark it residual "
                              f"or normalized; refusing to load it as a plain model ({'; '.join(hints)})")
-        settings = {"residual": False, "observation_normalization": None}
+        settings = {"residual": False, "observation_normalization": None, "observation_history": None}
         model = _load_sb3(path, ALGORITHMS)
     else:
         settings = _check_settings(metadata, path)
@@ -410,7 +423,9 @@ def load_agent(path, label: str | None = None):
                 raise ValueError(f"{path}: its {NORMALIZATION_MEMBER} member is unreadable ({error})") from error
     label = label or (metadata or {}).get("label") or path.stem
     env_id, env_kwargs = model_env(metadata, path)
-    source = {"metadata": metadata, "env_id": env_id, "env_kwargs": env_kwargs, "model_sha256": model_sha256(path)}
+    source = {"metadata": metadata, "env_id": env_id, "env_kwargs": env_kwargs, "model_sha256": model_sha256(path),
+              "history_length": settings["observation_history"],
+              "recurrent": settings.get("algo") in RECURRENT_ALGORITHMS}
     if not settings["residual"]:
         return residual_module.ResidualAgentPolicy(model, obs_normalizer=normalizer, label=label, **source)
     margin, tip_weight = settings["lqr_safety_margin"], settings["lqr_terminal_tip_weight"]

@@ -145,14 +145,18 @@ class ResidualAgentPolicy:
     (None for a plain agent); ``metadata``: the model file's ``towcable.json`` (or None);
     ``env_id`` and ``env_kwargs``: the env it was trained in, which the episode runner flies
     it in (:func:`agents.episodes.episode_env`; None: the env asked for); ``model_sha256``:
-    the model file's hash (None: not from a file). :func:`agents.loading.load_agent` builds it
-    from a model file.
+    the model file's hash (None: not from a file); ``history_length``: the model acts on the last that many
+    observations with the actions that led to them (:mod:`towcable_env.wrappers`; None: on the observation
+    alone), the histories kept per episode (:class:`agents.history.EpisodeHistories`: ``state`` is then the
+    episodes' ids, SB3's recurrent convention); ``recurrent``: an sb3-contrib recurrent model (``RecurrentPPO``),
+    its LSTM states kept per episode (:class:`agents.history.EpisodeLSTMStates`, the same convention).
+    :func:`agents.loading.load_agent` builds it from a model file.
     """
 
     def __init__(self, model, base_policy=None, scale: float = 0.2, obs_normalizer=None, label: str = "agent",
                  safety_margin: float | None = None, terminal_tip_weight: float | None = None,
                  metadata: dict | None = None, env_id: str | None = None, env_kwargs: dict | None = None,
-                 model_sha256: str | None = None):
+                 model_sha256: str | None = None, history_length: int | None = None, recurrent: bool = False):
         self.model = model
         self.base_policy = base_policy
         self.scale = float(scale)
@@ -164,6 +168,28 @@ class ResidualAgentPolicy:
         self.env_id = env_id
         self.env_kwargs = dict(env_kwargs or {})
         self.model_sha256 = model_sha256
+        self.history_length = history_length
+        self.histories = None
+        self.lstm_states = None
+        if recurrent:
+            if history_length is not None:
+                raise ValueError(f"{label}: a recurrent model keeps its own memory; it takes no observation history")
+            from agents.history import EpisodeLSTMStates
+
+            self.lstm_states = EpisodeLSTMStates()
+        if history_length is not None:
+            from agents.history import EpisodeHistories
+
+            self.histories = EpisodeHistories(history_length)
+            if tuple(model.observation_space.shape) != (self.histories.size,):
+                raise ValueError(f"{label}: a history of {history_length} frames is {self.histories.size} entries, "
+                                 f"the model observes {tuple(model.observation_space.shape)}")
+
+    def reset(self) -> None:
+        """Forget every episode's history or LSTM state (a memoryless agent has none)."""
+        for memory in (self.histories, self.lstm_states):
+            if memory is not None:
+                memory.reset()
 
     @property
     def residual(self) -> bool:
@@ -173,19 +199,34 @@ class ResidualAgentPolicy:
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         observation = np.asarray(observation, dtype=np.float32)
         expected = tuple(self.model.observation_space.shape)
+        if self.histories is not None:  # the model's observation is the history; the caller's the env's own
+            expected = (self.histories.buffer.observation_size,)
         single = observation.shape == expected
         batch = observation[None] if single else observation
         if batch.shape[1:] != expected:
             raise ValueError(f"{self.label}: observations must have shape {expected} or (n, *{expected}), got "
                              f"{observation.shape} (the model was trained on another observation)")
-        model_obs = self.obs_normalizer(batch) if self.obs_normalizer is not None else batch
-        action, _ = self.model.predict(model_obs, deterministic=deterministic)
+        model_obs = batch
+        if self.histories is not None:
+            model_obs, state = self.histories.observe(batch, state, episode_start)
+        if self.obs_normalizer is not None:
+            model_obs = self.obs_normalizer(model_obs)
+        if self.lstm_states is not None:
+            action, state = self.lstm_states.predict(self.model, model_obs, state, episode_start, deterministic)
+        else:
+            action, _ = self.model.predict(model_obs, deterministic=deterministic)
         action = np.asarray(action, dtype=np.float64).reshape(batch.shape[0], -1)
         if self.base_policy is not None:
             action = residual_action(self.base_policy, batch, action, self.scale)
         action = np.clip(action, -1.0, 1.0).astype(np.float32)
+        if self.histories is not None:
+            self.histories.acted(state, action)
         return (action[0] if single else action), state
 
     def __repr__(self) -> str:
         kind = f"residual on LQR, scale {self.scale:g}" if self.residual else "plain"
+        if self.history_length is not None:
+            kind += f", history of {self.history_length}"
+        if self.lstm_states is not None:
+            kind += ", recurrent"
         return f"ResidualAgentPolicy({self.label!r}, {kind})"

@@ -64,9 +64,11 @@ discordant counts and the mean paired differences, policy minus reference, of mi
 cost J with their 95 % paired-t intervals, :mod:`agents.statistics`; and ``gap_closed``, the
 fraction of the gap from the reference to the ceiling that the policy closes,
 :func:`gap_closed`, the ceiling ``--ceiling LABEL`` or by default the clairvoyant replay's
-row when flown, else none and the column empty), ``robustness.md`` (the success table, the
-gap table when there is a ceiling, then the paired table), ``episodes.csv`` (one row per
-episode) and
+row when flown, else none and the column empty; against the ceiling too, its J as a bound: of
+the episodes both landed, how many cost less than the ceiling's J minus 1e-3 and the least
+difference, J to the touchdown instant), ``robustness.md`` (the success table, the gap and
+bound tables when there is a ceiling, then the paired table), ``episodes.csv`` (one row per
+episode, ``cost_J`` the env's and ``cost_J_touchdown`` to the crossing) and
 ``robustness.png`` (success rate against the turbulence level, one curve per policy, one
 panel per physics setting).
 """
@@ -92,13 +94,14 @@ import numpy as np
 from agents.env_ids import DEFAULT_ENV_ID
 from agents.episodes import SCENARIO_KWARGS, episode_env, run_episodes
 from agents.statistics import paired_columns, wilson_interval
+from towcable_env.chain import check_env_links
 from towcable_env.files import write_rows_atomically, write_text_atomically
 
 __all__ = ["LEVELS", "PHYSICS", "DEFAULT_EPISODES", "DEFAULT_SEED", "EPISODE_COLUMNS", "PAIRED_COLUMNS",
-           "CEILING_COLUMNS", "SUMMARY_COLUMNS", "OPTIONAL_ROWS", "CEILING_ROW", "RAY_MISSING", "policy_row", "check_rows", "cell_name",
+           "CEILING_COLUMNS", "BOUND_TOLERANCE", "SUMMARY_COLUMNS", "OPTIONAL_ROWS", "CEILING_ROW", "RAY_MISSING", "policy_row", "check_rows", "cell_name",
            "cell_kwargs", "policy_labels", "policy_settings", "source_files", "source_sha256", "code_bytes", "job_key", "key_digest",
            "study_reference", "study_ceiling", "run_job", "robustness_study", "gap_closed", "summarize",
-           "markdown_table", "gap_markdown_table", "paired_markdown_table", "plot_success", "main"]
+           "markdown_table", "gap_markdown_table", "bound_markdown_table", "paired_markdown_table", "plot_success", "main"]
 
 LEVELS = ("none", "light", "moderate", "severe")
 PHYSICS = ("off", "on")
@@ -106,15 +109,21 @@ DEFAULT_EPISODES = 200
 DEFAULT_SEED = 3000
 CHUNK = 25  # episodes per job (and per kept file)
 #: The version of a kept cell's key (:func:`job_key`): raised when what the key holds changes.
-CELLS_FORMAT = 1
+CELLS_FORMAT = 2  # 2: cost_J_touchdown, J to the crossing instant (agents.episodes), in every kept row
+#: ``cost_J``: the env's J, charged for the whole last step; ``cost_J_touchdown``: J to the instant the tip crossed the
+#: ground (NaN without a touchdown), like with like between policies and against an optimum that ends there.
 EPISODE_COLUMNS = ("policy", "turbulence", "physics", "seed", "success", "miss_m", "touchdown", "touchdown_speed_m_s",
-                   "end_time_s", "termination_reason", "cost_J")
+                   "end_time_s", "termination_reason", "cost_J", "cost_J_touchdown")
 #: Paired against the reference on the same seeds (policy minus reference); empty in the reference's own rows.
 PAIRED_COLUMNS = ("reference", "pairs", "success_diff", "policy_only", "reference_only", "mcnemar_p",
                   "miss_diff_mean_m", "miss_diff_low_m", "miss_diff_high_m", "cost_J_diff_mean", "cost_J_diff_low",
                   "cost_J_diff_high")
-#: Against the ceiling (:func:`gap_closed`); empty without one.
-CEILING_COLUMNS = ("ceiling", "gap_closed")
+#: Against the ceiling row (the clairvoyant replay) in the same cell: the fraction of the success gap closed, and the
+#: bound on J: of the episodes both landed, how many cost less than the ceiling's J minus :data:`BOUND_TOLERANCE`
+#: (J to the touchdown instant, each as the env measured it) and the least difference (policy minus ceiling); empty
+#: without a ceiling.
+CEILING_COLUMNS = ("ceiling", "gap_closed", "bound_pairs", "below_ceiling_J", "ceiling_J_margin_min")
+BOUND_TOLERANCE = 1e-3
 SUMMARY_COLUMNS = ("policy", "turbulence", "physics", "episodes", "successes", "success_rate", "success_ci_low",
                    "success_ci_high", "miss_median_m", "miss_p95_m", "touchdown_speed_median_m_s",
                    "touchdown_speed_p95_m_s", "cost_J_mean", "touchdowns", *PAIRED_COLUMNS, *CEILING_COLUMNS)
@@ -131,18 +140,23 @@ SOURCE_GLOBS = ("agents/trained/solution*.npz",)
 KEY_PACKAGES = ("numpy", "scipy", "numba", "casadi", "gymnasium", "torch", "stable-baselines3")
 
 
-def cell_name(level: str, physics: str) -> str:
-    return f"{level}_physics-{physics}"
+def cell_name(level: str, physics: str, cable_links: int = 2) -> str:
+    """``<level>_physics-<on|off>``, and ``_links-<N>`` on a cable of ``N != 2`` links."""
+    return f"{level}_physics-{physics}" + ("" if cable_links == 2 else f"_links-{cable_links}")
 
 
-def cell_kwargs(level: str, physics: str) -> dict:
+def cell_kwargs(level: str, physics: str, cable_links: int = 2) -> dict:
     """The env arguments of a cell, over every policy's own: every scenario argument
-    (:data:`agents.episodes.SCENARIO_KWARGS`), the turbulence level and the physics randomization."""
+    (:data:`agents.episodes.SCENARIO_KWARGS`), the turbulence level and the physics randomization, and
+    ``cable_links`` where it is not the env's default two (so that a two-link cell's key is what it was)."""
     if level not in LEVELS:
         raise ValueError(f"turbulence level must be one of {LEVELS}, got {level!r}")
     if physics not in PHYSICS:
         raise ValueError(f"physics must be one of {PHYSICS}, got {physics!r}")
-    return {**SCENARIO_KWARGS, "turbulence": None if level == "none" else level, "randomize_physics": physics == "on"}
+    kwargs = {**SCENARIO_KWARGS, "turbulence": None if level == "none" else level, "randomize_physics": physics == "on"}
+    if check_env_links(cable_links) != 2:
+        kwargs["cable_links"] = int(cable_links)
+    return kwargs
 
 
 def _slug(label: str) -> str:
@@ -389,11 +403,11 @@ def _versions() -> dict:
             **{name: version(name) for name in KEY_PACKAGES}}
 
 
-def job_key(label: str, policy, level: str, physics: str, seeds, row: str | None = None) -> dict:
+def job_key(label: str, policy, level: str, physics: str, seeds, row: str | None = None, cable_links: int = 2) -> dict:
     """Everything that determines a job's rows (see the module's docstring), with ``row``, the name of the
     optional row (:data:`OPTIONAL_ROWS`) that built the policy, if one did; ``ValueError`` if ``policy`` is an
-    agent of another env than the rendezvous."""
-    env_id, env_kwargs = episode_env(policy, DEFAULT_ENV_ID, cell_kwargs(level, physics))
+    agent of another env than the rendezvous. ``cable_links`` goes into the env's keyword arguments (N != 2)."""
+    env_id, env_kwargs = episode_env(policy, DEFAULT_ENV_ID, cell_kwargs(level, physics, cable_links))
     key = {"format": CELLS_FORMAT, "label": label, "turbulence": level, "physics": physics,
            "seeds": [int(s) for s in seeds], "env_id": env_id, "env_kwargs": env_kwargs,
            "policy": policy_settings(policy), "versions": _versions(),
@@ -420,24 +434,28 @@ class _Job:
     seeds: range
     key: dict
     cells_dir: Path
+    cable_links: int = 2
+
+    @property
+    def cell(self) -> str:
+        return cell_name(self.level, self.physics, self.cable_links)
 
     @property
     def stem(self) -> str:
         """The kept files' name before the key: label, cell, seeds."""
-        return f"{_slug(self.label)}__{cell_name(self.level, self.physics)}__{self.seeds.start}-{self.seeds.stop}"
+        return f"{_slug(self.label)}__{self.cell}__{self.seeds.start}-{self.seeds.stop}"
 
     @property
     def path(self) -> Path:
         return self.cells_dir / f"{self.stem}__{key_digest(self.key)}.csv"
 
     def __str__(self) -> str:
-        cell, first, last = cell_name(self.level, self.physics), self.seeds.start, self.seeds.stop - 1
-        return f"{self.label!r} on {cell}, seeds {first}..{last}"
+        return f"{self.label!r} on {self.cell}, seeds {self.seeds.start}..{self.seeds.stop - 1}"
 
 
 def run_job(label: str, level: str, physics: str, seeds, models=(), include_shipped=True,
-            include_nmpc=True, digest: str | None = None, extra_policies=()) -> list[dict]:
-    """One policy on one cell: a row per episode (``EPISODE_COLUMNS``).
+            include_nmpc=True, digest: str | None = None, extra_policies=(), cable_links: int = 2) -> list[dict]:
+    """One policy on one cell (on a cable of ``cable_links`` links): a row per episode (``EPISODE_COLUMNS``).
 
     ``digest``: the study's :func:`key_digest` of this job; ``ValueError`` if this process's policy gives
     another (its model file or the code changed since the study keyed it).
@@ -445,18 +463,19 @@ def run_job(label: str, level: str, physics: str, seeds, models=(), include_ship
     policies, row_names = _built(tuple(models), include_shipped, include_nmpc, check_rows(extra_policies))
     policy = policies[label]
     if digest is not None and key_digest(job_key(label, policy, level, physics, seeds,
-                                                 row_names.get(label))) != digest:
-        raise ValueError(f"{label!r} on {cell_name(level, physics)}: the policy this process loaded is not the one "
+                                                 row_names.get(label), cable_links)) != digest:
+        raise ValueError(f"{label!r} on {cell_name(level, physics, cable_links)}: the policy this process loaded is not the one "
                          "the study keyed (its model file, its settings or the code changed during the study)")
     if hasattr(policy, "reset"):
         policy.reset()  # per-episode baselines: forget the controllers of the jobs before
-    result = run_episodes(policy, list(seeds), env_kwargs=cell_kwargs(level, physics), label=label,
-                          scenario=cell_name(level, physics), env_id=DEFAULT_ENV_ID)
+    result = run_episodes(policy, list(seeds), env_kwargs=cell_kwargs(level, physics, cable_links), label=label,
+                          scenario=cell_name(level, physics, cable_links), env_id=DEFAULT_ENV_ID)
     return [{"policy": label, "turbulence": level, "physics": physics, "seed": int(result.seeds[i]),
              "success": bool(result.success[i]), "miss_m": float(result.miss[i]),
              "touchdown": bool(result.touchdown[i]), "touchdown_speed_m_s": float(result.touchdown_speed[i]),
              "end_time_s": float(result.end_time[i]), "termination_reason": result.reasons[i],
-             "cost_J": float(result.cost_J[i])} for i in range(result.success.size)]
+             "cost_J": float(result.cost_J[i]), "cost_J_touchdown": float(result.cost_J_touchdown[i])}
+            for i in range(result.success.size)]
 
 
 def _worker_start() -> None:
@@ -528,7 +547,7 @@ def _read_cell(path: Path) -> list[dict]:
         row["seed"] = int(row["seed"])
         for key in ("success", "touchdown"):
             row[key] = row[key] == "True"
-        for key in ("miss_m", "touchdown_speed_m_s", "end_time_s", "cost_J"):
+        for key in ("miss_m", "touchdown_speed_m_s", "end_time_s", "cost_J", "cost_J_touchdown"):
             row[key] = float(row[key])
     return rows
 
@@ -536,8 +555,12 @@ def _read_cell(path: Path) -> list[dict]:
 def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPISODES, seed: int = DEFAULT_SEED,
                      models=(), include_shipped: bool = True, include_nmpc: bool = True,
                      processes: int | None = None, output_dir="outputs/robustness",
-                     progress: bool = True, ray_address: str | None = None, extra_policies=()) -> list[dict]:
+                     progress: bool = True, ray_address: str | None = None, extra_policies=(),
+                     cable_links: int = 2) -> list[dict]:
     """Fly every (policy, cell) not yet kept in ``output_dir/cells`` under its key; return every episode's row.
+
+    ``cable_links``: the cable every episode flies (:func:`cell_kwargs`; the policies are what they are, designed
+    on two links).
 
     ``extra_policies``: names of :data:`OPTIONAL_ROWS`, flown after the default policies. ``ray_address``: run
     the jobs on that Ray cluster (``"local"``, ``"auto"``, an address: ``ray.init``'s) instead of ``processes``
@@ -553,7 +576,7 @@ def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPI
         raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
     for level in levels:
         for setting in physics:
-            cell_kwargs(level, setting)
+            cell_kwargs(level, setting, cable_links)
     rows_selected = check_rows(extra_policies)
     ray = None
     if ray_address is not None:
@@ -576,8 +599,8 @@ def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPI
         for level in levels:
             for setting in physics:
                 for chunk in chunks:
-                    key = job_key(label, policy, level, setting, chunk, row_names.get(label))
-                    job = _Job(label, level, setting, chunk, key, cells_dir)
+                    key = job_key(label, policy, level, setting, chunk, row_names.get(label), cable_links)
+                    job = _Job(label, level, setting, chunk, key, cells_dir, int(cable_links))
                     if job.path.exists():
                         rows += _read_cell(job.path)
                     else:
@@ -599,7 +622,7 @@ def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPI
 
     def arguments(job):
         return (job.label, job.level, job.physics, job.seeds, models, include_shipped, include_nmpc,
-                key_digest(job.key), rows_selected)
+                key_digest(job.key), rows_selected, job.cable_links)
 
     try:
         if ray is not None:
@@ -717,8 +740,30 @@ def summarize(rows, reference: str | None = None, ceiling: str | None = None) ->
                 entry["ceiling"] = ceiling
                 entry["gap_closed"] = gap_closed(entry["success_rate"], rates[(reference, level, setting)],
                                                  rates[(ceiling, level, setting)])
+                if label != ceiling:
+                    entry.update(_bound(group, groups[(ceiling, level, setting)]))
         summary.append(entry)
     return summary
+
+
+def _bound(group, ceiling_group) -> dict:
+    """The J bound of the ceiling over ``group`` (:data:`CEILING_COLUMNS`' last three), on the seeds both landed."""
+    star = {r["seed"]: r["cost_J_touchdown"] for r in ceiling_group if r["success"]}
+    margins = [r["cost_J_touchdown"] - star[r["seed"]] for r in group if r["success"] and r["seed"] in star]
+    return {"bound_pairs": len(margins), "below_ceiling_J": sum(m < -BOUND_TOLERANCE for m in margins),
+            "ceiling_J_margin_min": min(margins) if margins else float("nan")}
+
+
+def bound_markdown_table(summary) -> str:
+    """Per policy and cell: the episodes (of those both landed) that cost less than the ceiling's J minus
+    :data:`BOUND_TOLERANCE`, and the least J difference (policy minus ceiling); empty without a ceiling."""
+    def text(entry):
+        if entry.get("bound_pairs") is None:
+            return ""
+        margin = entry["ceiling_J_margin_min"]
+        return f"{entry['below_ceiling_J']} of {entry['bound_pairs']}" + ("" if math.isnan(margin) else
+                                                                           f", min {margin:+.4f}")
+    return _cell_table(summary, text)
 
 
 def _cell_table(summary, text) -> str:
@@ -834,6 +879,9 @@ def main(args) -> int:
     if ceiling is not None:
         table += (f"\nFraction of the gap in success from {reference} to the ceiling, {ceiling}, closed (0 at the "
                   f"reference, 1 at the ceiling):\n\n" + gap_markdown_table(summary))
+        table += (f"\nThe ceiling's J as a bound: of the episodes a policy and {ceiling} both landed, those that cost "
+                  f"less than its J - {BOUND_TOLERANCE:g} (J to the touchdown instant), and the least difference:\n\n"
+                  + bound_markdown_table(summary))
     paired = (f"Paired against {reference} on the same seeds (policy minus reference; 95 % intervals, exact "
               f"McNemar p):\n\n" + paired_markdown_table(summary))
     write_text_atomically(directory / "robustness.md", table + "\n" + paired)

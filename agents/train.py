@@ -44,7 +44,7 @@ from agents.zoo_config import (ENV_ID, HYPERPARAMS_DIR, RESIDUAL_WRAPPER, Config
                                algorithm_kwargs, check_policy_kwargs, default_path, env_id_of, load_config,
                                read_yaml)
 
-__all__ = ["EVAL_SEED", "TEST_SEED", "load_hyperparams", "build_env", "agent_env_id", "evaluate_agent",
+__all__ = ["EVAL_SEED", "TEST_SEED", "test_seeds", "load_hyperparams", "build_env", "agent_env_id", "evaluate_agent",
            "plot_learning_curves", "train", "main",
            "load_agent"]  # load_agent: re-exported for agents.train.load_agent's old users
 
@@ -75,7 +75,16 @@ def build_env(config: TrainConfig, n_envs: int, seed: int):
     residual = config.residual
     base = lqr_policy(residual.safety_margin, residual.terminal_tip_weight) if residual else None
     return make_sb3_vec_env(n_envs, config.env_kwargs, seed=seed, base_policy=base,
-                            residual_scale=residual.scale if residual else 0.2, env_id=config.env_id)
+                            residual_scale=residual.scale if residual else 0.2, env_id=config.env_id,
+                            history_length=config.history_length)
+
+
+def test_seeds(env_id: str) -> range:
+    """The seeds a run's final evaluation flies: a task's test seeds (:data:`agents.tasks.TASKS`), else
+    ``TEST_SEED`` on (compare's 1000..1199)."""
+    from agents.tasks import TASKS
+
+    return TASKS[env_id].test_seeds if env_id in TASKS else range(TEST_SEED, TEST_SEED + 200)
 
 
 # -- evaluation on raw observations -----------------------------------------------------------------------------
@@ -219,6 +228,14 @@ def _run(config: TrainConfig, cls, algo_kwargs: dict, seed: int, run_dir: Path, 
         env = VecNormalize(env, **norm_kwargs)
         if eval_env is not None:
             eval_env = VecNormalize(eval_env, **{**norm_kwargs, "training": False, "norm_reward": False})
+    if config.demonstration_fraction:  # RLPD's symmetric sampling from the demonstrations' transitions
+        from agents.rlpd import DemonstrationReplayBuffer
+
+        # Its n-step returns are the buffer's (SB3 sets them up only for its own buffer).
+        buffer_kwargs = {"demonstration_fraction": config.demonstration_fraction,
+                         "n_steps": algo_kwargs.get("n_steps", 1), "gamma": algo_kwargs.get("gamma", 0.99)}
+        algo_kwargs = {**{k: v for k, v in algo_kwargs.items() if k != "n_steps"},
+                       "replay_buffer_class": DemonstrationReplayBuffer, "replay_buffer_kwargs": buffer_kwargs}
     model = cls(config.policy, env, seed=seed, verbose=verbose, device="cpu", policy_kwargs=config.policy_kwargs,
                 tensorboard_log=str(run_dir / "tb") if tensorboard else None, **algo_kwargs)
     residual = config.residual
@@ -228,6 +245,7 @@ def _run(config: TrainConfig, cls, algo_kwargs: dict, seed: int, run_dir: Path, 
         "residual_scale": residual.scale if residual else None,
         "lqr_safety_margin": residual.safety_margin if residual else None,
         "lqr_terminal_tip_weight": residual.terminal_tip_weight if residual else None,
+        "observation_history": config.history_length,
         "normalize": config.normalize, "env_kwargs": config.env_kwargs, "hyperparams_file": str(config.path),
         "hyperparams": config.zoo_block, "towcable": config.project, "env_id": config.env_id, "eval_seed": EVAL_SEED,
         "eval_freq": config.eval_freq, "n_eval_episodes": config.n_eval_episodes, "max_minutes": max_minutes,
@@ -240,9 +258,15 @@ def _run(config: TrainConfig, cls, algo_kwargs: dict, seed: int, run_dir: Path, 
         if config.demonstrations is not None:
             from agents.demonstrations import pretrain
 
+            flown = [] if config.demonstration_fraction else None
             rounds = pretrain(model, config.demonstrations, seed=DEMONSTRATION_SEED * (1 + seed),
                               env_kwargs=config.env_kwargs, progress=progress_bar,
-                              log=print if verbose else (lambda *_: None), env_id=config.env_id)
+                              log=print if verbose else (lambda *_: None), env_id=config.env_id,
+                              history_length=config.history_length, transitions=flown)
+            if flown:
+                from agents.rlpd import prior_data
+
+                model.replay_buffer.add_demonstrations(*prior_data(flown))
             record["demonstrations"] = {**dataclasses.asdict(config.demonstrations), "rounds": rounds,
                                         "first_seed": DEMONSTRATION_SEED * (1 + seed),
                                         "wall_time_s": time.perf_counter() - started}
@@ -254,13 +278,14 @@ def _run(config: TrainConfig, cls, algo_kwargs: dict, seed: int, run_dir: Path, 
         record.update({"wall_time_s": wall, "timesteps_done": int(model.num_timesteps),
                        "steps_per_s": model.num_timesteps / wall})
         save(run_dir / "model.zip", {})
+        test_seed = test_seeds(config.env_id).start
         for name in ("pretrained_model.zip", "model.zip", "best_model.zip"):
             path = run_dir / name
             if path.exists() and final_eval_episodes > 0:
-                figures = evaluate_agent(load_agent(path), episodes=final_eval_episodes, env_kwargs=config.env_kwargs,
-                                         env_id=config.env_id)
+                figures = evaluate_agent(load_agent(path), episodes=final_eval_episodes, seed=test_seed,
+                                         env_kwargs=config.env_kwargs, env_id=config.env_id)
                 update_metadata(path, {"final_eval": {
-                    "seeds": f"{TEST_SEED}..{TEST_SEED + final_eval_episodes - 1}", **figures}})
+                    "seeds": f"{test_seed}..{test_seed + final_eval_episodes - 1}", **figures}})
                 record[f"final_eval_{path.stem}"] = figures
         write_text_atomically(run_dir / "run.json", json.dumps(record, indent=2, default=str))
         plot_learning_curves([run_dir], run_dir / "learning_curve.png")

@@ -15,6 +15,11 @@ Optionally a *base policy* (anything with a batched ``predict``, e.g. the LQR
 tracker) makes the agent learn a residual: the action sent to the environment is
 ``clip(base(obs) + residual_scale * agent_action, -1, 1)``
 (:mod:`agents.residual`). Rewards are the environment's own.
+
+With ``history_length`` the agent observes the last that many observations, each with the
+action that led to it (:func:`towcable_env.wrappers.observation_history`'s vectors, computed
+for the batch by :class:`towcable_env.wrappers.HistoryBuffer`), ``terminal_observation``
+included; the base policy still sees the raw observation.
 """
 from __future__ import annotations
 
@@ -35,14 +40,23 @@ class SB3CableVecEnv(VecEnv):
 
     ``env_kwargs`` go to the id's native vector env (:class:`CableRendezvousVectorEnv`,
     :class:`~towcable_env.delivery_env.CableDeliveryVectorEnv`); ``base_policy`` and
-    ``residual_scale`` turn the agent's action into a residual on the base policy.
+    ``residual_scale`` turn the agent's action into a residual on the base policy; ``history_length`` (None:
+    none) makes its observation the history of that many frames.
     """
 
     def __init__(self, num_envs: int = 8, env_kwargs: dict | None = None, base_policy=None,
-                 residual_scale: float = 0.2, env_id: str = DEFAULT_ENV_ID):
+                 residual_scale: float = 0.2, env_id: str = DEFAULT_ENV_ID, history_length: int | None = None):
         self.env_id = env_id
         self.venv = make_vector_env(env_id, num_envs, **(env_kwargs or {}))
-        super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
+        observation_space = self.venv.single_observation_space
+        self.history = None
+        if history_length is not None:
+            from towcable_env.wrappers import HistoryBuffer, history_space
+
+            action_space = self.venv.single_action_space
+            self.history = HistoryBuffer(num_envs, history_length, observation_space.shape[0], action_space.shape[0])
+            observation_space = history_space(observation_space, action_space, history_length)
+        super().__init__(num_envs, observation_space, self.venv.single_action_space)
         self.env_kwargs = dict(env_kwargs or {})
         self.base_policy = base_policy
         self.residual_scale = float(residual_scale)
@@ -59,6 +73,9 @@ class SB3CableVecEnv(VecEnv):
         self._reset_seeds()
         self._reset_options()
         self._last_obs = obs
+        if self.history is not None:
+            self.history.start(range(self.num_envs), obs)
+            return self.history.vectors()
         return obs.copy()
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -74,21 +91,28 @@ class SB3CableVecEnv(VecEnv):
 
     def step_wait(self):
         venv = self.venv
-        obs, rewards, terminated, truncated, info_arrays = venv.step(self.env_actions(self._actions))
+        applied = self.env_actions(self._actions)
+        obs, rewards, terminated, truncated, info_arrays = venv.step(applied)
         infos = self._split_infos(info_arrays)
         dones = terminated | truncated
         ended = np.flatnonzero(dones)
+        if self.history is not None:
+            self.history.push(range(self.num_envs), obs, applied)
         if len(ended):
-            for i in ended:
-                infos[i]["terminal_observation"] = obs[i].copy()
+            terminal = self.history.vectors(ended) if self.history is not None else obs[ended]
+            for i, last in zip(ended, terminal):
+                infos[i]["terminal_observation"] = last.copy()
                 infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             # Same-step autoreset (SB3): reload the ended rows now from their own generators, as the native
             # env would on the next step, and clear its NEXT_STEP flags.
             obs, reset_arrays = venv.reset_rows(ended)
             for i in ended:
                 self.reset_infos[i] = {k: _item(v[i]) for k, v in reset_arrays.items() if not k.startswith("_")}
+            if self.history is not None:
+                self.history.start(ended, obs[ended])
         self._last_obs = obs
-        return obs.copy(), rewards.astype(np.float32), dones, infos
+        observations = self.history.vectors() if self.history is not None else obs.copy()
+        return observations, rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:
         self.venv.close()
@@ -134,12 +158,14 @@ def _item(value):
 
 
 def make_sb3_vec_env(n_envs: int, env_kwargs: dict | None = None, seed: int | None = None, base_policy=None,
-                     residual_scale: float = 0.2, monitor: bool = True, env_id: str = DEFAULT_ENV_ID):
+                     residual_scale: float = 0.2, monitor: bool = True, env_id: str = DEFAULT_ENV_ID,
+                     history_length: int | None = None):
     """An :class:`SB3CableVecEnv` of ``env_id`` seeded ``seed`` (sub-environment i: ``seed + i``), wrapped in
     ``VecMonitor``."""
     from stable_baselines3.common.vec_env import VecMonitor
 
-    env = SB3CableVecEnv(n_envs, env_kwargs, base_policy=base_policy, residual_scale=residual_scale, env_id=env_id)
+    env = SB3CableVecEnv(n_envs, env_kwargs, base_policy=base_policy, residual_scale=residual_scale, env_id=env_id,
+                         history_length=history_length)
     if seed is not None:
         env.seed(seed)
     return VecMonitor(env, info_keywords=("is_success",)) if monitor else env

@@ -59,11 +59,11 @@ from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Fi
                       create_model, field_validator)
 
 from agents.env_ids import ENV_IDS, env_spec_kwargs
-from agents.loading import ALGORITHMS, algorithm_class
+from agents.loading import ALGORITHMS, RECURRENT_ALGORITHMS, algorithm_class
 from towcable_env import DELIVERY_ENV_ID, ENV_ID
 from towcable_env.scenario import EnvConfig
 
-__all__ = ["ENV_ID", "PROJECT_SECTION", "HYPERPARAMS_DIR", "RESIDUAL_WRAPPER", "RESIDUAL_WRAPPER_KWARGS", "ZOO_KEYS",
+__all__ = ["ENV_ID", "PROJECT_SECTION", "HYPERPARAMS_DIR", "RESIDUAL_WRAPPER", "RESIDUAL_WRAPPER_KWARGS", "HISTORY_WRAPPERS", "ZOO_KEYS",
            "PROJECT_KEYS", "ConfigError", "Residual", "ZooBlock", "ProjectSection", "TrainConfig", "block_model",
            "algorithm_parameters", "policy_aliases", "literal", "validate", "env_id_of", "read_yaml", "default_path",
            "load_config", "check_policy_kwargs", "algorithm_kwargs", "linear_schedule"]
@@ -71,6 +71,10 @@ __all__ = ["ENV_ID", "PROJECT_SECTION", "HYPERPARAMS_DIR", "RESIDUAL_WRAPPER", "
 PROJECT_SECTION = "towcable"
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 RESIDUAL_WRAPPER = "agents.residual.ResidualActionWrapper"
+#: The observation history as rl-baselines3-zoo's ``env_wrapper`` list names it (towcable_env.wrappers): these
+#: three, in this order, ``FrameStackObservation`` with its ``stack_size`` (and ``padding_type: reset``, its default).
+HISTORY_WRAPPERS = ("towcable_env.wrappers.LastActionObservation", "gymnasium.wrappers.FrameStackObservation",
+                    "gymnasium.wrappers.FlattenObservation")
 #: Zoo keys that ``towcable train`` does not implement.
 ZOO_ONLY_KEYS = ("frame_stack", "monitor_kwargs", "vec_env_wrapper", "callback", "noise_type", "noise_std",
                  "replay_buffer_class")
@@ -264,8 +268,9 @@ class ZooBlock(BaseModel):
         False, validate_default=True,
         description="true/false, or VecNormalize's arguments as a mapping or a 'dict(...)' string")
     env_wrapper: str | dict[str, Any] | list[Any] | None = Field(
-        None, description=f"{RESIDUAL_WRAPPER} (its name, or {{name: {{{', '.join(RESIDUAL_WRAPPER_KWARGS)}}}}}, "
-                          "or a list of one of these)")
+        None, validate_default=True, description=f"{RESIDUAL_WRAPPER} (its name, or {{name: {{{', '.join(RESIDUAL_WRAPPER_KWARGS)}}}}}, "
+                          f"or a list of one of these), or the observation history, the list {HISTORY_WRAPPERS[0]}, "
+                          f"{{{HISTORY_WRAPPERS[1]}: {{stack_size: N}}}}, {HISTORY_WRAPPERS[2]}")
     env_kwargs: dict[str, Any] | None = Field(
         None, validate_default=True,
         description="a mapping of the environment's keyword arguments (those of the file's env id)")
@@ -285,11 +290,15 @@ class ZooBlock(BaseModel):
 
     @field_validator("env_wrapper")
     @classmethod
-    def _residual(cls, value) -> Residual | None:
+    def _wrappers(cls, value) -> dict:
+        """``{"residual": Residual or None, "history": frames or None}``."""
         if value is None:
-            return None
+            return {"residual": None, "history": None}
         entries = value if isinstance(value, list) else [value]
         allowed = ZOO_KEYS["env_wrapper"]
+        names = [next(iter(e)) if isinstance(e, dict) and len(e) == 1 else e for e in entries]
+        if HISTORY_WRAPPERS[0] in names or HISTORY_WRAPPERS[1] in names:
+            return {"residual": None, "history": _history_length(entries, names, allowed)}
         if len(entries) != 1:
             raise ValueError(f"towcable train supports one wrapper, got {len(entries)}; allowed: {allowed}")
         entry = entries[0]
@@ -299,7 +308,7 @@ class ZooBlock(BaseModel):
         arguments = {} if arguments is None else arguments
         if not isinstance(arguments, dict):
             raise ValueError(f"{name}'s arguments must be a mapping, got {arguments!r}")
-        return _checked_arguments(Residual, arguments, name)
+        return {"residual": _checked_arguments(Residual, arguments, name), "history": None}
 
     @field_validator("env_kwargs")
     @classmethod
@@ -324,6 +333,22 @@ class ZooBlock(BaseModel):
         if value is not None and not isinstance(value, dict):
             raise ValueError(f"got {value!r}; allowed: {ZOO_KEYS['policy_kwargs']}")
         return value
+
+
+def _history_length(entries, names, allowed) -> int:
+    """The frames of an ``env_wrapper`` list that is the observation history (:data:`HISTORY_WRAPPERS`)."""
+    if tuple(names) != HISTORY_WRAPPERS:
+        raise ValueError(f"the observation history is the list {list(HISTORY_WRAPPERS)} in this order (and no other "
+                         f"wrapper: a residual's action would not be the one recorded), got {names}; allowed: "
+                         f"{allowed}")
+    arguments = entries[1][HISTORY_WRAPPERS[1]] if isinstance(entries[1], dict) else None
+    if not isinstance(arguments, dict) or set(arguments) - {"stack_size", "padding_type"} \
+            or arguments.get("padding_type", "reset") != "reset":
+        raise ValueError(f"{HISTORY_WRAPPERS[1]} takes stack_size (and padding_type: reset), got {arguments!r}")
+    length = arguments.get("stack_size")
+    if isinstance(length, bool) or not isinstance(length, int) or length < 1:
+        raise ValueError(f"{HISTORY_WRAPPERS[1]}'s stack_size must be an integer >= 1, got {length!r}")
+    return length
 
 
 #: The zoo keys ``towcable train`` supports, with their meaning (as the zoo reads them).
@@ -378,6 +403,10 @@ class ProjectSection(BaseModel):
     demonstrations: dict[str, Any] | None = Field(
         None, description="null, or a mapping of agents.demonstrations.DemonstrationConfig's fields: pretrain the "
                           "policy by behaviour cloning and DAgger from an expert before RL")
+    demonstration_fraction: float = Field(
+        0.0, ge=0.0, le=1.0, description="RLPD's symmetric sampling (agents.rlpd): this fraction of every SAC batch "
+                                         "drawn from the transitions flown in the demonstrations, a number from 0 "
+                                         "to 1 (0: none; needs sac and demonstrations)")
 
 
 #: The ``towcable:`` keys: meaning and default.
@@ -406,6 +435,8 @@ class TrainConfig:
     zoo_block: dict  # the env block as read (with overrides), for the run record
     project: dict  # the towcable section as read
     env_id: str = ENV_ID  # the file's top-level key: the environment trained and evaluated on
+    history_length: int | None = None  # frames of the observation history the policy sees (None: the observation)
+    demonstration_fraction: float = 0.0  # RLPD's share of each SAC batch from the demonstrations (agents.rlpd)
 
     def replace(self, **changes) -> "TrainConfig":
         return dataclasses.replace(self, **changes)
@@ -519,6 +550,13 @@ def validate(data, algo: str, where="hyperparameters") -> TrainConfig:
         checked = None
         problems += _problems(error, block, schema, "", lambda key: _unknown_key_message(algo, key, env_id))
     project, demonstrations = _check_project(data.get(PROJECT_SECTION), problems)
+    if project.demonstration_fraction and (algo != "sac" or demonstrations is None):
+        problems.append(f"{PROJECT_SECTION}.demonstration_fraction: needs algo sac (an off-policy learner's replay) and "
+                        f"demonstrations (its prior data), got algo {algo} and demonstrations "
+                        f"{'set' if demonstrations is not None else 'null'}")
+    if algo in RECURRENT_ALGORITHMS and (demonstrations is not None or project.actor_warmup_steps):
+        problems.append(f"{PROJECT_SECTION}: demonstrations and actor_warmup_steps need a feed-forward policy (ppo or "
+                        f"sac; an LSTM is not fitted on single observations), got algo {algo}")
     if demonstrations is not None and checked is not None and checked.normalize is not None:
         problems.append(f"{PROJECT_SECTION}.demonstrations: needs normalize: false (the policy is fitted on raw "
                         "observations, which VecNormalize's running statistics would then shift)")
@@ -526,10 +564,12 @@ def validate(data, algo: str, where="hyperparameters") -> TrainConfig:
         raise ConfigError(f"{where}: invalid hyperparameters for {algo}:\n  - " + "\n  - ".join(problems))
     algo_kwargs = {k: v for k, v in block.items() if k not in ZOO_KEYS}
     return TrainConfig(algo=algo, path=Path(where), n_timesteps=int(checked.n_timesteps), n_envs=checked.n_envs,
-                       policy=checked.policy, normalize=checked.normalize, residual=checked.env_wrapper,
+                       policy=checked.policy, normalize=checked.normalize, residual=checked.env_wrapper["residual"],
+                       history_length=checked.env_wrapper["history"],
                        env_kwargs=checked.env_kwargs, policy_kwargs=checked.policy_kwargs, algo_kwargs=algo_kwargs,
                        eval_freq=project.eval_freq, n_eval_episodes=project.n_eval_episodes,
                        checkpoint_freq=project.checkpoint_freq, actor_warmup_steps=project.actor_warmup_steps,
+                       demonstration_fraction=project.demonstration_fraction,
                        demonstrations=demonstrations, zoo_block=block,
                        project=dict(data.get(PROJECT_SECTION) or {}), env_id=env_id)
 

@@ -47,10 +47,10 @@ from baselines.policies import held_control
 from baselines.rendezvous_problem import RendezvousProblem
 from baselines.scenario_policies import snap_to_default_start
 from baselines.solution import RendezvousSolution
-from baselines.solver_defaults import DEADLINE_OPTION, DEFAULT_SAFETY_MARGIN, TIMEOUT_STATUS
+from baselines.solver_defaults import BUDGET_OPTION, DEFAULT_RESOLVE_ITERATIONS, DEFAULT_SAFETY_MARGIN, TIMEOUT_STATUS
 from baselines.transcription import DEFAULT_TERMINAL_WEIGHTS, TERMINALS, parametric_dynamics
 from towcable_env import model
-from towcable_env.validation import real_number
+from towcable_env.validation import integer, real_number
 
 __all__ = ["Belief", "PlanTracker", "AdaptiveNMPCPolicy", "OracleNMPCPolicy", "DEFAULT_BACK_OFF"]
 
@@ -185,7 +185,7 @@ class AdaptiveController:
 class AdaptiveNMPCPolicy(EpisodicPolicy):
     """Shrinking-horizon NMPC on the estimated model, tracked by time-varying LQR between re-solves.
 
-    ``node_count``, ``resolve_period``, ``deadline``, ``min_horizon`` as :class:`~baselines.mpc.NMPCPolicy`'s;
+    ``node_count``, ``resolve_period``, ``max_iterations``, ``min_horizon`` as :class:`~baselines.mpc.NMPCPolicy`'s;
     ``safety_margin`` (m) and ``back_off`` (s, see the module's docstring) set each re-solve's floors;
     ``cancel_push``: subtract from the aircraft's control the push the plan did not expect (the belief's
     now minus the plan's), so that the aircraft flies its planned path through the air's changes (an
@@ -196,7 +196,8 @@ class AdaptiveNMPCPolicy(EpisodicPolicy):
     the controller does not know the air it flies in).
     """
 
-    def __init__(self, node_count: int = 30, *, resolve_period: float = 1.0, deadline: float | None = None,
+    def __init__(self, node_count: int = 30, *, resolve_period: float = 1.0,
+                 max_iterations: int = DEFAULT_RESOLVE_ITERATIONS,
                  safety_margin: float = DEFAULT_SAFETY_MARGIN, back_off: float = DEFAULT_BACK_OFF,
                  min_horizon: float = 0.5,
                  terminal: str = "hard", terminal_weights=DEFAULT_TERMINAL_WEIGHTS, feedback: str = "lqr",
@@ -207,7 +208,7 @@ class AdaptiveNMPCPolicy(EpisodicPolicy):
         if feedback not in ("lqr", "none"):
             raise ValueError(f"feedback must be 'lqr' or 'none', got {feedback!r}")
         self.resolve_period = real_number(resolve_period, "resolve_period (s)", above=0.0)
-        self.deadline = self.resolve_period if deadline is None else real_number(deadline, "deadline (s)", above=0.0)
+        self.max_iterations = integer(max_iterations, "max_iterations", minimum=1)
         self.min_horizon = real_number(min_horizon, "min_horizon (s)", above=0.0)
         self.safety_margin = real_number(safety_margin, "safety_margin (m)", minimum=0.0)
         self.back_off = real_number(back_off, "back_off (s)", minimum=0.0)
@@ -217,7 +218,7 @@ class AdaptiveNMPCPolicy(EpisodicPolicy):
         # calm air's it took the severe cell's wind for the payload's mass, by 60 % on seed 7002).
         self.estimator_options = {"turbulence": "moderate", **dict(estimator_options or {})}
         self.problem = RendezvousProblem(node_count, safety_margin=self.safety_margin,
-                                         ipopt_options={DEADLINE_OPTION: self.deadline}, parametric=True,
+                                         ipopt_options={BUDGET_OPTION: self.max_iterations}, parametric=True,
                                          terminal=terminal, aircraft_lag=self.aircraft_lag,
                                          terminal_weights=terminal_weights)
         super().__init__(control_period)
@@ -327,7 +328,7 @@ class AdaptiveNMPCPolicy(EpisodicPolicy):
 
     def __repr__(self) -> str:
         return (f"{type(self).__name__}(node_count={self.problem.node_count}, resolve_period={self.resolve_period:g}, "
-                f"deadline={self.deadline:g}, safety_margin={self.safety_margin:g}, back_off={self.back_off:g}, "
+                f"max_iterations={self.max_iterations}, safety_margin={self.safety_margin:g}, back_off={self.back_off:g}, "
                 f"min_horizon={self.min_horizon:g}, terminal={self.terminal!r}, feedback={self.feedback!r}, "
                 f"cancel_push={self.cancel_push}, control_period={self.control_period:g}, "
                 f"aircraft_lag={self.aircraft_lag!r}, "

@@ -30,7 +30,51 @@ from towcable_env import model
 from towcable_env.observation import checked_observations, state_from_observation
 from towcable_env.validation import real_number
 
-__all__ = ["EpisodicPolicy"]
+__all__ = ["EpisodeRows", "EpisodicPolicy"]
+
+
+class EpisodeRows:
+    """Which episode each row of a batch belongs to, as SB3 calls a recurrent policy (the module's docstring):
+    one id per row, passed back as ``state``; ``episode_start``, an unknown id or time gone back starts a new
+    one. ``what`` names the ids in errors."""
+
+    def __init__(self, what: str = "episode id"):
+        self.what = what
+        self.last_times: dict[int, float] = {}  # each running episode's last observed time (s)
+        self._row_ids: list[int] = []
+        self._next_id = 0
+
+    def assign(self, times, state=None, episode_start=None) -> tuple[np.ndarray, np.ndarray, list[int]]:
+        """``(ids, new, ended)`` for rows observed at ``times`` (s): each row's id, whether its episode starts
+        there, and the ids of the episodes that ended (a row's new episode replaced them)."""
+        times = np.asarray(times, dtype=float).reshape(-1)
+        n = times.size
+        if state is None:
+            self._row_ids += [-1] * (n - len(self._row_ids))
+            ids = np.array(self._row_ids[:n], dtype=np.int64)
+        else:
+            ids = np.array(state, dtype=np.int64).reshape(-1).copy()
+            if ids.size != n:
+                raise ValueError(f"state must hold one {self.what} per observation ({n}), got {ids.size}")
+        starts = np.zeros(n, dtype=bool) if episode_start is None else np.asarray(episode_start, dtype=bool).reshape(-1)
+        if starts.size != n:
+            raise ValueError(f"episode_start must have one flag per observation ({n}), got {starts.size}")
+        new, ended = np.zeros(n, dtype=bool), []
+        for i in range(n):
+            identifier = int(ids[i])
+            known = identifier in self.last_times
+            if known and (starts[i] or times[i] < self.last_times[identifier] - 1e-9):
+                ended.append(identifier)
+                del self.last_times[identifier]
+                known = False
+            if not known:
+                identifier = ids[i] = self._next_id
+                self._next_id += 1
+                new[i] = True
+            self.last_times[identifier] = float(times[i])
+        if state is None:
+            self._row_ids[:n] = ids.tolist()
+        return ids, new, ended
 
 
 class EpisodicPolicy:
@@ -46,9 +90,7 @@ class EpisodicPolicy:
     def reset(self) -> None:
         """Forget every episode's controller."""
         self.controllers: dict[int, object] = {}
-        self._last_times: dict[int, float] = {}
-        self._row_ids: list[int] = []
-        self._next_id = 0
+        self.rows = EpisodeRows("controller id")
 
     # -- what a subclass provides ---------------------------------------------
 
@@ -62,13 +104,6 @@ class EpisodicPolicy:
         raise NotImplementedError
 
     # -- SB3's predict ---------------------------------------------------------
-
-    def _new_id(self, state, time, target, scenario) -> int:
-        identifier = self._next_id
-        self._next_id += 1
-        extra = {"scenario": scenario} if self.privileged else {}
-        self.controllers[identifier] = self.start(state, time, target, **extra)
-        return identifier
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True, scenarios=None):
         """Action(s) for observation(s) ``(17,)`` or ``(n, 17)``; returns ``(action, state)``, ``state`` the ids.
@@ -88,29 +123,15 @@ class EpisodicPolicy:
             scenarios = list(scenarios) if observation.ndim == 2 else [scenarios]
             if len(scenarios) != n:
                 raise ValueError(f"scenarios must hold one scenario per observation ({n}), got {len(scenarios)}")
-        if state is None:
-            self._row_ids += [-1] * (n - len(self._row_ids))
-            ids = np.array(self._row_ids[:n], dtype=np.int64)
-        else:
-            ids = np.array(state, dtype=np.int64).reshape(-1).copy()
-            if ids.size != n:
-                raise ValueError(f"state must hold one controller id per observation ({n}), got {ids.size}")
-        starts = np.zeros(n, dtype=bool) if episode_start is None else np.asarray(episode_start, dtype=bool).reshape(-1)
-        if starts.size != n:
-            raise ValueError(f"episode_start must have one flag per observation ({n}), got {starts.size}")
         states, times, targets = state_from_observation(batch)
+        ids, new, ended = self.rows.assign(times, state, episode_start)
+        for identifier in ended:  # their episodes are over
+            del self.controllers[identifier]
         controls = np.empty((n, 3))
         for i in range(n):
-            known = int(ids[i]) in self.controllers
-            if not known or starts[i] or times[i] < self._last_times.get(int(ids[i]), -np.inf) - 1e-9:
-                if known:  # its episode is over
-                    del self.controllers[int(ids[i])]
-                    del self._last_times[int(ids[i])]
-                ids[i] = self._new_id(states[i], float(times[i]), targets[i],
-                                      scenarios[i] if self.privileged else None)
-            self._last_times[int(ids[i])] = float(times[i])
+            if new[i]:
+                extra = {"scenario": scenarios[i]} if self.privileged else {}
+                self.controllers[int(ids[i])] = self.start(states[i], float(times[i]), targets[i], **extra)
             controls[i] = self.act(self.controllers[int(ids[i])], states[i], float(times[i]), targets[i])
-        if state is None:
-            self._row_ids[:n] = ids.tolist()
         action = np.clip(controls / model.CONTROL_BOUNDS, -1.0, 1.0).astype(np.float32)
         return (action if observation.ndim == 2 else action[0]), ids

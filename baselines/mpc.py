@@ -17,9 +17,9 @@ the state.
   against 2.981, touching down 1.1 s early and 5 m short); over the shrinking horizon
   later it does not. A controller first called mid-flight solves cold (final-time
   guesses 35, 25, 45 s to go).
-* **A re-solve that fails** (IPOPT's status) **or runs past** ``deadline`` (IPOPT's
-  ``max_cpu_time``: processor seconds, so that an episode does not move with the machine's load) keeps the
-  previous plan; both are counted
+* **A re-solve that fails** (IPOPT's status) **or runs past** ``max_iterations`` (IPOPT's
+  ``max_iter``, default 50, about 0.5-1 s of one core here: a budget in iterations, not seconds, so that
+  an episode is the same on any machine under any load) keeps the previous plan; both are counted
   (:meth:`NMPCPolicy.solve_statistics`). Within ``min_horizon`` of the plan's touchdown
   it stops re-solving (a plan needs at least 1 s to go) and flies the last plan out.
 
@@ -39,8 +39,8 @@ from baselines.policies import held_control
 from baselines.rendezvous_problem import RendezvousProblem
 from baselines.scenario_policies import snap_to_default_start
 from baselines.solution import RendezvousSolution
-from baselines.solver_defaults import DEADLINE_OPTION, DEFAULT_SAFETY_MARGIN, TIMEOUT_STATUS
-from towcable_env.validation import real_number
+from baselines.solver_defaults import BUDGET_OPTION, DEFAULT_RESOLVE_ITERATIONS, DEFAULT_SAFETY_MARGIN, TIMEOUT_STATUS
+from towcable_env.validation import integer, real_number
 
 __all__ = ["NMPCPolicy", "NMPCController", "COLD_FINAL_TIME_GUESSES"]
 
@@ -62,7 +62,7 @@ class NMPCPolicy(EpisodicPolicy):
     """Shrinking-horizon NMPC on the rendezvous optimum.
 
     ``node_count`` (default 30) of each plan; ``resolve_period`` (s, default 1) between
-    re-solves; ``deadline`` (s of CPU time, default ``resolve_period``) of a re-solve;
+    re-solves; ``max_iterations`` (default 50) of IPOPT a re-solve may take;
     ``safety_margin`` (m) of the plans' altitude and pull-out floors (as
     :func:`~baselines.pseudospectral.solve_rendezvous`'s); ``min_horizon`` (s, default
     0.5): no re-solve closer than this to the plan's touchdown; ``control_period``: the
@@ -75,16 +75,17 @@ class NMPCPolicy(EpisodicPolicy):
     problem (touchdown, speed bound, constraints, parameters), else ``ValueError``.
     """
 
-    def __init__(self, node_count: int = 30, *, resolve_period: float = 1.0, deadline: float | None = None,
+    def __init__(self, node_count: int = 30, *, resolve_period: float = 1.0,
+                 max_iterations: int = DEFAULT_RESOLVE_ITERATIONS,
                  safety_margin: float = DEFAULT_SAFETY_MARGIN, min_horizon: float = 0.5,
                  control_period: float = 0.1, touchdown: str = "fly-through",
                  max_touchdown_speed: float | None = None, nominal: RendezvousSolution | None = None):
         self.resolve_period = real_number(resolve_period, "resolve_period (s)", above=0.0)
-        self.deadline = self.resolve_period if deadline is None else real_number(deadline, "deadline (s)", above=0.0)
+        self.max_iterations = integer(max_iterations, "max_iterations", minimum=1)
         self.min_horizon = real_number(min_horizon, "min_horizon (s)", above=0.0)
         self.safety_margin = float(safety_margin)
         self.problem = RendezvousProblem(node_count, safety_margin=safety_margin,
-                                         ipopt_options={DEADLINE_OPTION: self.deadline}, touchdown=touchdown,
+                                         ipopt_options={BUDGET_OPTION: self.max_iterations}, touchdown=touchdown,
                                          max_touchdown_speed=max_touchdown_speed)
         self.touchdown = touchdown
         self.max_touchdown_speed = max_touchdown_speed
@@ -171,5 +172,5 @@ class NMPCPolicy(EpisodicPolicy):
     def __repr__(self) -> str:
         soft = "" if self.touchdown == "fly-through" else f", touchdown='soft', max_touchdown_speed={self.max_touchdown_speed}"
         return (f"NMPCPolicy(node_count={self.problem.node_count}, resolve_period={self.resolve_period:g}, "
-                f"deadline={self.deadline:g}, safety_margin={self.safety_margin:g}, min_horizon={self.min_horizon:g}, "
+                f"max_iterations={self.max_iterations}, safety_margin={self.safety_margin:g}, min_horizon={self.min_horizon:g}, "
                 f"control_period={self.control_period:g}{soft})")

@@ -43,8 +43,8 @@ class RendezvousProblem:
         >>> plan = problem.solve(state, initial_time=12.0, guess=previous)   # doctest: +SKIP
         >>> plan.stages[0]["iterations"], plan.stages[0]["solve_time"]       # doctest: +SKIP
 
-    ``ipopt_options`` override the defaults (e.g. ``{"max_cpu_time": 0.5}``: a solve
-    that runs past it fails with status ``Maximum_CpuTime_Exceeded``). ``touchdown``,
+    ``ipopt_options`` override the defaults (e.g. ``{"max_iter": 50}``: a solve
+    that runs past it fails with status ``Maximum_Iterations_Exceeded``). ``touchdown``,
     ``max_touchdown_speed`` and ``speed_margin`` as :func:`~baselines.pseudospectral.solve_rendezvous`'s
     (a soft touchdown's mesh: the free segment in its parts, ``node_count`` shared among them,
     at least ``MIN_RESOLVE_PART_NODES`` each). ``parametric``: the NLP takes the payload-mass and

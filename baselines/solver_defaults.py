@@ -9,7 +9,7 @@ from __future__ import annotations
 from baselines.transcription import TOUCHDOWNS, free_fractions
 from towcable_env.delivery_env import DELIVERY_SPEED_LIMIT
 
-__all__ = ["DEFAULT_SAFETY_MARGIN", "DEADLINE_OPTION", "TIMEOUT_STATUS", "MIN_SEGMENT_NODES", "MAX_RESPLITS", "DEFAULT_SPEED_MARGIN",
+__all__ = ["DEFAULT_SAFETY_MARGIN", "BUDGET_OPTION", "DEFAULT_RESOLVE_ITERATIONS", "TIMEOUT_STATUS", "MIN_SEGMENT_NODES", "MAX_RESPLITS", "DEFAULT_SPEED_MARGIN",
            "DEFAULT_MAX_TOUCHDOWN_SPEED", "SUCCESS_STATUSES", "BASE_IPOPT_OPTIONS", "WARM_IPOPT_OPTIONS",
            "FIRST_STAGE_FALLBACK", "solver_settings"]
 
@@ -32,17 +32,19 @@ DEFAULT_SPEED_MARGIN = 0.5
 DEFAULT_MAX_TOUCHDOWN_SPEED = DELIVERY_SPEED_LIMIT
 
 SUCCESS_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-# A receding-horizon controller's deadline is processor time, not wall time: with max_wall_time NMPC's
-# episodes moved with the machine's load (robustness study, calm air and physics randomized: of 200
-# episodes flown beside other heavy jobs, load about 4.5 on 2 cores, 32 ended elsewhere than the same
-# episodes flown on a quieter machine and 8 changed success; seed 3154 missed by 5.9 m against 1.9 m).
-# A CPU budget is what a dedicated core would give the solve. It still leaves a solve that ends near the
-# budget timing out or not by jitter (3 of 825 study episodes re-flown under load ended elsewhere; re-flying
-# them counted 2 timeouts); a budget of IPOPT iterations would not.
-#: The IPOPT option that bounds a receding-horizon re-solve (its ``deadline``, s of this process's CPU time).
-DEADLINE_OPTION = "max_cpu_time"
-#: IPOPT's status of a solve that ran past :data:`DEADLINE_OPTION`.
-TIMEOUT_STATUS = "Maximum_CpuTime_Exceeded"
+# A receding-horizon re-solve is bounded by IPOPT iterations, not seconds, so that an episode is the same
+# on any machine under any load. With max_wall_time NMPC's study episodes moved with the load (calm air,
+# physics randomized: of 200 flown beside other heavy jobs, 32 ended elsewhere than flown quietly, 8 changed
+# success; seed 3154 missed by 5.9 m against 1.9 m); with max_cpu_time still 4 of 1,125 (solves ending near
+# the 1 s budget timed out or not by jitter). 50 iterations fit the 1 s re-solve period here: re-solves in
+# the light and severe cells (839 of NMPC, 455 of the adaptive NMPC, physics randomized) took 0.011-0.022
+# processor s per iteration, and succeeded within 40 iterations but for 3 (45, 67, 90).
+#: The IPOPT option that bounds a receding-horizon re-solve (its budget, iterations).
+BUDGET_OPTION = "max_iter"
+#: The iterations a receding-horizon re-solve may take (about 0.5-1 s of one core of the reference machine).
+DEFAULT_RESOLVE_ITERATIONS = 50
+#: IPOPT's status of a solve that ran past :data:`BUDGET_OPTION`.
+TIMEOUT_STATUS = "Maximum_Iterations_Exceeded"
 
 # IPOPT, every stage: quiet, MUMPS with approximate minimum degree ordering
 # (measured 2.7x faster per factorization than MUMPS' automatic choice on the

@@ -7,7 +7,8 @@ of the remaining problem at N = 20, 30, 50 from states along a flown episode, wa
 from the shifted previous plan (median and p95 of ``--resolves`` each); whole NMPC
 episodes (N = 30, every 1 s) and their decision times; the estimator's update
 (:class:`baselines.estimation.WindParameterEKF`) along a flown episode; the adaptive NMPC's
-episodes and decision times (both terminal variants); the clairvoyant optimum of those
+episodes and decision times (both terminal variants); a re-solve that spends its
+whole iteration budget (processor s); the clairvoyant optimum of those
 episodes (kept optima not reused: a fresh cache directory); and the LQR tracker's episodes
 on the same seeds, the peer every figure is set against. ``--csv`` writes the rows
 (``benchmarks/bench_results.py``): an episode's wall time against the tracker's (the
@@ -19,7 +20,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
-import platform  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 
@@ -74,7 +74,7 @@ def main() -> None:
     for name in ("episodes", "resolves"):
         if getattr(args, name) < 1:
             parser.error(f"--{name} must be an integer >= 1, got {getattr(args, name)}")
-    from bench_results import row
+    from bench_results import machine, row
     os.environ["TOWCABLE_CACHE_DIR"] = tempfile.mkdtemp(prefix="bench-mpc-")  # every optimum solved here
     from baselines.clairvoyant import clairvoyant_optimum
     from baselines.mpc import NMPCPolicy
@@ -82,7 +82,7 @@ def main() -> None:
     from baselines.rendezvous_problem import RendezvousProblem
     from baselines.scenario_policies import ScenarioPolicy
 
-    print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, one BLAS thread")
+    print(f"{machine()}, one BLAS thread")
     started = time.perf_counter()
     nominal = nominal_optimum()
     seconds = time.perf_counter() - started
@@ -116,6 +116,29 @@ def main() -> None:
                  row(case, "solve p95", float(np.percentile(durations, 95)), "s"),
                  row(case, "iterations median", float(np.median(iterations)), ""),
                  row(case, "build", problem.build_time, "s")]
+
+    # A re-solve's budget is IPOPT iterations (baselines.solver_defaults): what the whole budget costs, in
+    # processor seconds, against the 1 s between re-solves. A tolerance no solve reaches spends all of it.
+    from baselines.nlp_solve import SolverError
+    from baselines.solver_defaults import DEFAULT_RESOLVE_ITERATIONS, TIMEOUT_STATUS
+    budget = RendezvousProblem(30, ipopt_options={"max_iter": DEFAULT_RESOLVE_ITERATIONS, "tol": 1e-20,
+                                                  "acceptable_iter": 0})
+    spent = []
+    for i in picks[::max(len(picks) // 8, 1)]:
+        started = time.process_time()
+        try:
+            budget.solve(states[i], initial_time=float(times[i]), guess=nominal)
+        except SolverError as error:
+            if error.status != TIMEOUT_STATUS:
+                raise
+            spent.append(time.process_time() - started)
+        # else: it converged even so (from the optimum's own start the error is nil), and spent less
+    if not spent:
+        raise RuntimeError("every re-solve to tol 1e-20 converged: none spent its budget")
+    print(f"a re-solve that spends its whole budget ({DEFAULT_RESOLVE_ITERATIONS} iterations, N = 30): median "
+          f"{np.median(spent):.3f} s, max {max(spent):.3f} s of processor time over {len(spent)} states")
+    case = f"re-solve spending its budget ({DEFAULT_RESOLVE_ITERATIONS} iterations; N = 30)"
+    rows += [row(case, "median", float(np.median(spent)), "s"), row(case, "max", float(max(spent)), "s")]
 
     nmpc = NMPCPolicy()
     episodes, decisions = [], []

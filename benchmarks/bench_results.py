@@ -16,7 +16,7 @@ from pathlib import Path
 
 from towcable_env.files import write_rows_atomically
 
-__all__ = ["COLUMNS", "machine", "commit", "row", "write_benchmark_csv"]
+__all__ = ["COLUMNS", "machine", "commit", "row", "timing_arguments", "write_benchmark_csv"]
 
 COLUMNS = ("case", "measure", "value", "unit", "peer", "ratio_to_peer", "machine", "commit", "date", "settings")
 _ROOT = Path(__file__).resolve().parents[1]
@@ -26,6 +26,20 @@ def machine() -> str:
     """The processor, the CPU count, the OS and Python, e.g. ``x86_64, 2 CPUs, Linux, Python 3.11.9``."""
     return (f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, {platform.system()}, "
             f"Python {platform.python_version()}")
+
+
+def timing_arguments(description: str, seconds: float):
+    """The arguments of a benchmark that times each measurement for ``--seconds`` (default ``seconds``) and may
+    write ``--csv PATH``; ``--seconds`` not above 0 is the parser's error naming it."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--seconds", type=float, default=seconds, help="time per measurement")
+    parser.add_argument("--csv", default=None, metavar="PATH", help="also write the rows there (CSV)")
+    args = parser.parse_args()
+    if not args.seconds > 0:
+        parser.error(f"--seconds must be a time > 0 s, got {args.seconds}")
+    return args
 
 
 def commit() -> str:

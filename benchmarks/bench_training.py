@@ -23,7 +23,6 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
-import platform  # noqa: E402
 import time  # noqa: E402
 
 import torch  # noqa: E402
@@ -96,8 +95,9 @@ def main() -> None:
             parser.error(f"--{name.replace('_', '-')} must be an integer >= 1, got {getattr(args, name)}")
     torch.set_num_threads(1)
     import stable_baselines3
+    from bench_results import machine
 
-    print(f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, "
+    print(f"{machine()}, "
           f"torch {torch.__version__} ({torch.get_num_threads()} thread), "
           f"stable-baselines3 {stable_baselines3.__version__}")
     print(f"n_envs={args.n_envs}, {args.steps} timed steps after {args.warmup} warm-up steps per case, "

@@ -15,10 +15,13 @@ from agents.zoo_config import (ENV_ID, HYPERPARAMS_DIR, PROJECT_KEYS, PROJECT_SE
 REPO = Path(__file__).resolve().parents[1]
 SHIPPED = {"ppo.yml": "ppo", "sac.yml": "sac", "ppo_residual.yml": "ppo", "sac_residual.yml": "sac",
            "ppo_paper_expert.yml": "ppo", "ppo_delivery.yml": "ppo", "sac_delivery.yml": "sac",
-           "ppo_turbulent.yml": "ppo", "sac_turbulent.yml": "sac"}
+           "ppo_turbulent.yml": "ppo", "sac_turbulent.yml": "sac", "ppo_anystart.yml": "ppo",
+           "ppo_robust.yml": "ppo", "sac_anystart.yml": "sac", "sac_robust.yml": "sac"}
 #: Each file's env id, its top-level key (the zoo's layout); the others train on ENV_ID.
 ENV_OF = {"ppo_delivery.yml": "CableDelivery-v0", "sac_delivery.yml": "CableDelivery-v0",
-          "ppo_turbulent.yml": "CableRendezvousTurbulent-v0", "sac_turbulent.yml": "CableRendezvousTurbulent-v0"}
+          "ppo_turbulent.yml": "CableRendezvousTurbulent-v0", "sac_turbulent.yml": "CableRendezvousTurbulent-v0",
+          "ppo_anystart.yml": "CableRendezvousAnyStart-v0", "sac_anystart.yml": "CableRendezvousAnyStart-v0",
+          "ppo_robust.yml": "CableRendezvousRobust-v0", "sac_robust.yml": "CableRendezvousRobust-v0"}
 
 
 def test_the_shipped_files_are_the_ones_we_test():
@@ -34,6 +37,8 @@ def test_shipped_files_validate_and_keep_our_keys_out_of_the_zoo_block(name):
     assert not set(data[env_id]) & (set(PROJECT_KEYS) | {"terminal_miss_weight"})
     if "residual" in name:
         assert config.residual is not None and "env_wrapper" in data[env_id]
+    elif config.history_length is not None:  # the observation history, as the zoo names it
+        assert config.residual is None and data[env_id]["env_wrapper"][0] == "towcable_env.wrappers.LastActionObservation"
     else:
         assert config.residual is None and "env_wrapper" not in data[env_id]
 

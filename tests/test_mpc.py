@@ -67,24 +67,29 @@ def test_a_new_episode_starts_a_new_controller():
     assert first[0] == same[0] != new[0]
 
 
-def test_a_re_solve_past_its_deadline_keeps_the_plan_and_is_counted():
-    policy = NMPCPolicy(deadline=1e-4)  # no IPOPT iteration fits
+def test_a_re_solve_past_its_budget_keeps_the_plan_and_is_counted():
+    policy = NMPCPolicy(max_iterations=1)  # no warm re-solve converges in one IPOPT iteration
     info, _ = _fly(policy, 1001, time_limit=12.0)
     statistics = policy.solve_statistics()
     assert statistics["timeouts"] == statistics["failures"] > 5
     assert info["termination_reason"] == "time_limit"  # flew the first plan on
 
 
-def test_the_deadline_is_processor_time_so_that_load_does_not_move_an_episode():
-    """With IPOPT's max_wall_time, episodes flown on a loaded machine ended elsewhere (baselines.solver_defaults):
-    both receding-horizon controllers bound a re-solve by this process's CPU time, and no wall-time limit."""
+def test_the_re_solve_budget_is_iterations_so_that_no_machine_or_load_moves_an_episode():
+    """With IPOPT's max_wall_time, and still with max_cpu_time, study episodes flown on a loaded machine ended
+    elsewhere (baselines.solver_defaults): both receding-horizon controllers bound a re-solve by IPOPT
+    iterations, and by no time limit."""
     from baselines.adaptive_mpc import AdaptiveNMPCPolicy
 
-    for policy in (NMPCPolicy(deadline=0.7), AdaptiveNMPCPolicy(deadline=0.7)):
-        assert policy.problem.ipopt_options == {"max_cpu_time": 0.7}
+    for policy in (NMPCPolicy(max_iterations=40), AdaptiveNMPCPolicy(max_iterations=40)):
+        assert policy.problem.ipopt_options == {"max_iter": 40}
+    for policy in (NMPCPolicy(), AdaptiveNMPCPolicy()):
+        assert policy.problem.ipopt_options == {"max_iter": 50}
+
 
 @pytest.mark.parametrize("arguments, message", [
-    ({"resolve_period": 0.0}, "resolve_period"), ({"deadline": -1.0}, "deadline"),
+    ({"resolve_period": 0.0}, "resolve_period"), ({"max_iterations": 0}, "max_iterations"),
+    ({"max_iterations": 2.5}, "max_iterations"),
     ({"min_horizon": float("nan")}, "min_horizon"), ({"node_count": 2}, "node_count"),
 ])
 def test_nmpc_rejects_bad_arguments(arguments, message):

@@ -21,7 +21,7 @@ from towcable_env.files import csv_text
 def _row(policy, level, physics, seed, success, speed=5.0):
     return {"policy": policy, "turbulence": level, "physics": physics, "seed": seed, "success": success,
             "miss_m": 1.0 + seed, "touchdown": True, "touchdown_speed_m_s": speed, "end_time_s": 40.0,
-            "termination_reason": "touchdown", "cost_J": 3.0 + seed}
+            "termination_reason": "touchdown", "cost_J": 3.0 + seed, "cost_J_touchdown": 2.99 + seed}
 
 
 def test_summary_and_table():
@@ -227,6 +227,22 @@ def test_a_job_checks_its_key_against_the_studys():
 #: A stand-in for a row of the study's registry: a tracker with its margin, built by the registry's own factory.
 MARGIN_ROW = functools.partial(robustness.policy_row, "LQR (5 m margin)", "baselines.scenario_policies:ScenarioPolicy",
                                kind="lqr", safety_margin=5.0)
+
+
+def test_the_ceilings_j_bounds_every_episode_both_landed():
+    """J to the touchdown instant, on the seeds a policy and the ceiling both landed: how many cost less than the
+    ceiling's J minus 1e-3, and the least difference."""
+    rows = [_row("ref", "none", "on", seed, True) for seed in range(4)]
+    rows += [_row("ceil", "none", "on", seed, seed != 3) for seed in range(4)]  # the ceiling misses seed 3
+    policy = [_row("a", "none", "on", seed, seed != 1) for seed in range(4)]  # a misses seed 1
+    policy[0]["cost_J_touchdown"] -= 0.0005  # within the tolerance
+    policy[2]["cost_J_touchdown"] -= 0.002  # below the bound
+    policy[3]["cost_J_touchdown"] -= 1.0  # below, but the ceiling missed there: no pair
+    summary = {s["policy"]: s for s in summarize(rows + policy, reference="ref", ceiling="ceil")}
+    assert (summary["a"]["bound_pairs"], summary["a"]["below_ceiling_J"]) == (2, 1)
+    assert summary["a"]["ceiling_J_margin_min"] == pytest.approx(-0.002)
+    assert summary["ceil"]["bound_pairs"] is None  # the ceiling is not set against itself
+    assert "| a | 1 of 2, min -0.0020 |" in robustness.bound_markdown_table(list(summary.values()))
 
 
 def test_the_gap_closed_from_the_reference_to_the_ceiling():

@@ -256,6 +256,14 @@ def robustness(args) -> int:
     return robustness_main(args)
 
 
+def task(args) -> int:
+    from agents.tasks import TASKS, main as task_main
+
+    if args.env_id is not None and args.env_id not in TASKS:
+        args.parser_error(f"argument ENV_ID: {args.env_id!r} is not a task; the tasks: {', '.join(TASKS)}")
+    return task_main(args)
+
+
 def train(args) -> int:
     from agents.train import main as train_main
 
@@ -387,7 +395,8 @@ def build_parser() -> argparse.ArgumentParser:
     track_parser.set_defaults(run=track)
 
     train_parser = commands.add_parser("train", help="train PPO or SAC (plain; --residual: on the LQR tracker)")
-    train_parser.add_argument("--algo", choices=("ppo", "sac"), required=True)
+    train_parser.add_argument("--algo", choices=("ppo", "sac", "ppo_lstm"), required=True,
+                              help="PPO, SAC, or sb3-contrib's RecurrentPPO (ppo_lstm, rl-baselines3-zoo's name)")
     train_parser.add_argument("--seed", type=int, default=0)
     train_parser.add_argument("--n-timesteps", type=int, default=None, help="overrides the YAML's n_timesteps")
     train_source = train_parser.add_mutually_exclusive_group()
@@ -427,6 +436,20 @@ def build_parser() -> argparse.ArgumentParser:
     compare_parser.add_argument("--output-dir", default="outputs/compare", help="CSV, Markdown and PNG (default: %(default)s)")
     compare_parser.add_argument("--no-progress-bar", action="store_true")
     compare_parser.set_defaults(run=compare, parser_error=compare_parser.error)
+
+    task_parser = commands.add_parser("task", help="the task suite: the baselines (and any model) on a task's test "
+                                                   "seeds, paired against its teacher")
+    task_which = task_parser.add_mutually_exclusive_group(required=True)
+    task_which.add_argument("env_id", nargs="?", default=None, metavar="ENV_ID",
+                            help="the task's env id (agents.tasks.TASKS: the rendezvous, any start, robust)")
+    task_which.add_argument("--all", action="store_true", help="every task, and <output-dir>/tasks.csv")
+    task_parser.add_argument("--episodes", type=positive_int, default=None,
+                             help="the first this many of the task's 200 test seeds (default: all)")
+    task_parser.add_argument("--model", nargs="*", default=[], help="SB3 model files (.zip) to fly beside them")
+    task_parser.add_argument("--no-nmpc", action="store_true", help="leave out NMPC (and the adaptive NMPC)")
+    task_parser.add_argument("--output-dir", default="outputs/tasks", help="per task, a directory (default: %(default)s)")
+    task_parser.add_argument("--no-progress-bar", action="store_true")
+    task_parser.set_defaults(run=task, parser_error=task_parser.error)
 
     delivery_parser = commands.add_parser("delivery", help="the soft touchdown's price: optima against the speed "
                                                            "limit, CSV and figure")

@@ -12,8 +12,8 @@ import numpy as np
 from . import kernel
 from .integrator import rk4_substeps
 from .model import CABLE_LENGTH_RANGE, GROUND_HEIGHT, MAX_CLIMB_ACCELERATION, MIN_ALTITUDE
-from .observation import OBSERVATION_DIM
-from .scenario import TURBULENCE_MARGIN, EnvConfig, Scenario
+from .observation import observation_size
+from .scenario import TURBULENCE_MARGIN, EnvConfig, Scenario, turbulence_choices
 from .turbulence import turbulence_knot_count, turbulence_knot_spacing
 
 _REASON_NAMES = np.array(kernel.TERMINATION_REASONS, dtype=object)
@@ -24,19 +24,19 @@ class EpisodeBatch:
 
     def __init__(self, n: int, config: EnvConfig):
         self.config = config
-        self.substeps = rk4_substeps(config.control_period)  # RK4 steps of at most 0.05 s
+        links = config.cable_links
+        # RK4 steps of at most 0.05 s, shorter from 14 links (towcable_env.chain.max_rk4_step)
+        self.substeps = rk4_substeps(config.control_period, links)
         slots = config.gust_slots
-        self.states = np.zeros((n, 10))
+        self.states = np.zeros((n, 2 * links + 6))  # towcable_env.chain's state; 10 for two links
         self.tips = np.zeros((n, 4))
         self.targets = np.zeros((n, 2))
         self.gust_rows = np.zeros((n, slots, 6))  # towcable_env.gusts.wind_and_rate's rows
         self.gust_codes = np.zeros((n, slots), dtype=np.int64)
         # Turbulence knots per row, to the time limit: the wind (u, w) and the aircraft's lagged wind
         # (u_a, w_a); spacing 0: none in that row.
-        knots = 1
-        if config.turbulence is not None:
-            knots = turbulence_knot_count(config.time_limit + TURBULENCE_MARGIN,
-                                          turbulence_knot_spacing(config.turbulence))
+        knots = max([1] + [turbulence_knot_count(config.time_limit + TURBULENCE_MARGIN, turbulence_knot_spacing(choice))
+                           for choice in turbulence_choices(config) if choice is not None])
         self.turbulence = np.zeros((n, knots, 4))
         self.turbulence_spacings = np.zeros(n)
         self.lags = np.zeros((n, 2))  # the aircraft's lags to the wind (s, x and y)
@@ -50,7 +50,7 @@ class EpisodeBatch:
                                 np.inf if config.max_touchdown_speed is None else config.max_touchdown_speed])
         self.weights = config.reward_weights.as_tuple()
         # Outputs of the last step.
-        self.observations = np.zeros((n, OBSERVATION_DIM), dtype=np.float32)
+        self.observations = np.zeros((n, observation_size(links, config.observation)), dtype=np.float32)
         self.rewards = np.zeros(n)
         self.reasons = np.zeros(n, dtype=np.int64)
         self.successes = np.zeros(n, dtype=np.bool_)

@@ -9,7 +9,7 @@ from gymnasium import spaces
 
 from .batch import EpisodeBatch
 from .kernel import RUNNING
-from .observation import OBSERVATION_HIGH, OBSERVATION_LOW
+from .observation import observation_bounds
 from .scenario import EnvConfig, sample_scenario
 
 
@@ -49,6 +49,18 @@ class CableRendezvousEnv(gym.Env):
     than 1e-3 m in tip position over 30 s with gusts and a varying control, at periods of
     0.05, 0.1, 0.5 and 1 s: tested).
 
+    The cable on N links (`cable_links=N`, 2 to 32; default 2, the model above, bit for bit):
+    the upper link is the reeled one, the lower 500 m is split into `N - 1` equal rigid links,
+    each with its share of the cable's mass and its own drag, the payload at the tip
+    (`towcable_env/chain.py`, docs/model.md's section "The N-link cable"; the
+    single and the vector env run the same kernel, its equations link by link in SIMD lanes).
+    The state then has `2N + 6` entries, `(x, y, theta1..thetaN, l, xd, yd, theta1d..thetaNd, ld)`.
+    The lower links' zigzag grows faster with N, so the RK4 step is at most
+    `min(0.05 s, 0.6 s / (N - 1))` (0.05 s up to 13 links; docs/model.md's rule with
+    margin: stable to 2.3 times the level-flight tension), the control period split into equal
+    steps; at 8 links it agrees with `solve_ivp` to better than 1e-3 m of tip over 30 s with
+    gusts and a varying control (tested). `CableRendezvousEightLink-v0` is the rendezvous on 8 links.
+
     ## Action Space
 
     `Box(-1, 1, (3,), float32)`, scaled to the paper's bounds. Out-of-range actions are
@@ -62,7 +74,8 @@ class CableRendezvousEnv(gym.Env):
 
     ## Observation Space
 
-    `Box((17,), float32)`, each entry of order one (`towcable_env/observation.py`):
+    `Box((17,), float32)` whatever `cable_links`, so that every policy flies every N; each entry of
+    order one (`towcable_env/observation.py`):
 
     | Num | Observation | Scale |
     |---|---|---|
@@ -77,10 +90,20 @@ class CableRendezvousEnv(gym.Env):
     | 13-14 | tip velocity `(vx, vy)` | 65 m/s |
     | 15 | target minus predicted impact point, along `x` | 1000 m |
     | 16 | predicted time to impact | 1000/65 s |
+    | 17 to 16 + N | `observation="full"` only: every link's angle `theta1..thetaN` | rad |
+    | 17 + N to 16 + 2N | `observation="full"` only: every link's rate `theta1d..thetaNd` | 65/1000 rad/s |
+
+    On N >= 3 links, entries 3 and 8 are the angle and rate of the chord from the upper link's
+    lower end to the tip (measured as a link's, within pi of the lower links' mean angle), the
+    lower link's for N = 2. `observation="full"` gives `Box((17 + 2N,), float32)`: the 17 entries,
+    then every link's angle and rate, clipped to the bounds of entries 2 and 7 (they never end an
+    episode).
 
     The layout is public: `towcable_env.observation_from_state(state, time, target)` and
     `towcable_env.state_from_observation(observation) -> (state, time, target)` convert
-    between observations and SI values, so the baselines act from observations alone.
+    between observations and SI values, so the baselines act from observations alone (two links;
+    `state_from_observation(observation, links=N)` takes a full observation of N links, and refuses a
+    standard one: it holds the chord, not every link).
     Entries 13-16 are features for learners, computed from the state: where the tip would
     meet the ground if it kept its velocity (`tau = h / max(-vy, 1 m/s)` from its height,
     capped at 60 s), clipped to their bounds. The wind is not observed; `info["wind"]`
@@ -128,8 +151,11 @@ class CableRendezvousEnv(gym.Env):
     vertically, `s0 = (0, 0, 0, 0, 500, 65, 0, 0, 0, 0)`; target `(2000, -1500)`.
     `randomize_target` draws the target's `x` (1500-2500 m), `randomize_initial_state` the
     speed (55-75 m/s), the upper-link length (400-600 m) and both angles (±0.1 rad).
-    `reset(options=...)` sets `initial_state` (10 SI values), `target` and `gusts` (a
-    `GustSchedule`, `"paper"`, `"none"` or a list of `Gust`) exactly.
+    `reset(options=...)` sets `initial_state` (10 SI values; `2N + 6` on N links), `target` and `gusts` (a
+    `GustSchedule`, `"paper"`, `"none"` or a list of `Gust`) exactly. On N links the start is the
+    same: every link hanging vertically, the upper one 500 m, 65 m/s; `randomize_initial_state`
+    draws the upper link's angle and one angle for every lower link (the lower cable straight), the
+    same draws as on two links. `info["tip_position"]` and the touchdown are the chain's tip.
 
     The episode drawn at reset is public as `env.unwrapped.scenario` (the vector env:
     `envs.scenarios[i]`), a `towcable_env.scenario.Scenario`: the initial state, the target,
@@ -161,7 +187,7 @@ class CableRendezvousEnv(gym.Env):
     | `gusts` | `"random"` | `"random"`, `"paper"` or `"none"` |
     | `gust_sampler` | `GustSampler()` | 0-3 gusts, each component of the amplitude in ±4 m/s (the paper's reach 3.75), onsets 0-30 s, durations 3-10 s; a `GustSampler` or a dict of its fields |
     | `gust_shape` | `"half-sine"` | also `"full-sine"` and `"one-minus-cosine"` |
-    | `turbulence` | `None` | Dryden turbulence added to the gusts: `"light"`, `"moderate"`, `"severe"`, or a dict of `level`, `sigma_u`, `sigma_w` (m/s), `length_u`, `length_w` (m), `knot_spacing` (s, 0.25; 0.25 / 2^r refines the same field) |
+    | `turbulence` | `None` | Dryden turbulence added to the gusts: `"light"`, `"moderate"`, `"severe"`, or a dict of `level`, `sigma_u`, `sigma_w` (m/s), `length_u`, `length_w` (m), `knot_spacing` (s, 0.25; 0.25 / 2^r refines the same field); or a list of those (and `None`/`"none"`), one drawn per episode |
     | `aircraft_lag` | `(33.0, 1.0)` | s, along x and y: the aircraft follows the wind through these first-order lags (docs/model.md); per axis 0 (the paper's instant push) or at least 0.1 s (two RK4 steps resolve the lag's transient) |
     | `capture_radius` | 5.0 | m |
     | `randomize_target`, `randomize_initial_state`, `randomize_physics` | `False` | `True` (the ranges above) or a dict of `(low, high)` ranges; physics scales the payload mass (0.8-1.2), both drag coefficients (0.8-1.2) and the air density (0.9-1.1) |
@@ -172,7 +198,9 @@ class CableRendezvousEnv(gym.Env):
     | `success_bonus`, `precision_bonus`, `precision_scale`, `approach_bonus`, `approach_scale`, `failure_penalty` | 10, 10, 15 m, 5, 100 m, 5 | reward: the episode's end |
     | `max_touchdown_speed` | `None` | m/s: a touchdown succeeds only at most this fast (the delivery task, `CableDelivery-v0`) |
     | `speed_bonus`, `speed_scale` | 0 (10 with a `max_touchdown_speed`), 20 m/s | reward: `speed_bonus * exp(-speed / speed_scale)` at a touchdown |
-    | `render_mode` | `None` | `"human"` or `"rgb_array"` (pygame, as Gymnasium's classic control) |
+    | `cable_links` | 2 | the cable's rigid links, an integer from 2 to 32 (the upper one reeled, the lower 500 m in `N - 1` equal links; `towcable_env/chain.py`) |
+    | `observation` | `"standard"` | `"standard"` (17 entries) or `"full"` (plus every link's angle and rate: `17 + 2N`) |
+    | `render_mode` | `None` | `"human"` or `"rgb_array"` (pygame, as Gymnasium's classic control); every link is drawn |
 
     Unknown keyword arguments and out-of-range values raise `ValueError` naming what is
     allowed. The vector environment takes the same arguments plus `num_envs`.
@@ -203,7 +231,18 @@ class CableRendezvousEnv(gym.Env):
     spectrum, sampled between the knots, within 10 % of Dryden's in bands from 0.005 to
     0.6 Hz: tested). Registered:
     `CableRendezvousLightTurbulence-v0`, `CableRendezvousTurbulent-v0` (moderate) and
-    `CableRendezvousSevereTurbulence-v0`, each with the random gusts.
+    `CableRendezvousSevereTurbulence-v0`, each with the random gusts. `turbulence` may also
+    be a list of choices (levels, dicts, `None` or `"none"` for calm air): each episode draws
+    one, uniformly, after the physics (`env.unwrapped.scenario.turbulence_level` says which).
+
+    The task suite, from easy to hard (`agents.tasks`: each task's test seeds and the
+    baselines' figures on them, `towcable task ID`):
+
+    | id | what is drawn per episode |
+    |---|---|
+    | `CableRendezvous-v0` | the random gusts (the paper's start and target) |
+    | `CableRendezvousAnyStart-v0` | also the target and the start (`randomize_target`, `randomize_initial_state`) |
+    | `CableRendezvousRobust-v0` | also the physics (`randomize_physics`) and the air: calm, light or moderate turbulence |
 
     ## Version History
 
@@ -214,7 +253,8 @@ class CableRendezvousEnv(gym.Env):
       against the model's envelope; the episode's scenario public; `info["touchdown_speed"]`
       and the optional `max_touchdown_speed`; the optional Dryden `turbulence`; the
       aircraft's lagged response to the wind, `aircraft_lag`, 33 s and 1 s by default where
-      it was pushed instantly; `info["touchdown_time"]`).
+      it was pushed instantly; `info["touchdown_time"]`; `cable_links` and `observation`,
+      the N-link cable of issue 19, two links by default as before).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
@@ -225,14 +265,16 @@ class CableRendezvousEnv(gym.Env):
         self.config = EnvConfig.from_kwargs(**kwargs)
         self.render_mode = render_mode
         self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
-        self.observation_space = spaces.Box(OBSERVATION_LOW, OBSERVATION_HIGH, dtype=np.float32)
+        self.observation_space = spaces.Box(*observation_bounds(self.config.cable_links, self.config.observation),
+                                            dtype=np.float32)
         self._batch = EpisodeBatch(1, self.config)
         self._renderer = None
         self._tip_trail: list[np.ndarray] = []
 
     @property
     def state(self) -> np.ndarray:
-        """The SI state (a copy)."""
+        """The SI state (a copy): 10 entries for two links, ``2 cable_links + 6`` in
+        :func:`towcable_env.chain.chain_state_names`' order for more."""
         return self._batch.states[0].copy()
 
     @property
@@ -273,7 +315,7 @@ class CableRendezvousEnv(gym.Env):
         batch = self._batch
         return self._renderer.render(
             batch.states[0], batch.targets[0], float(batch.times[0]), batch.winds[0],
-            self.scenario.params, np.array(self._tip_trail),
+            self.scenario.params, np.array(self._tip_trail), links=self.config.cable_links,
         )
 
     def close(self):

@@ -15,6 +15,10 @@ at 30 to 120 m/s shows: the payload's weight tensions a link that carries only a
 few kg of cable), so ``h |lambda|`` stays below 0.5, far inside RK4's stability
 interval (2.8); tests/test_integrator.py bounds the error against ``solve_ivp``.
 
+The N-link cable (:mod:`towcable_env.chain`, the env's ``cable_links`` >= 3) takes
+:func:`chain_rk4_step_batch`, steps of at most ``min(0.05 s, 0.6 s / (N - 1))``
+(:func:`towcable_env.chain.max_rk4_step`: the lower links' zigzag is faster with more links).
+
 Speed: the rows whose period holds no gust edge (nearly all) are integrated in
 blocks laid out component-major, in loops LLVM turns into SIMD code (the sines
 and cosines too: :mod:`towcable_env.sincos`); the others take a row-by-row path
@@ -31,6 +35,7 @@ import numpy as np
 
 from .gusts import gust_response, lagged_push, next_breakpoint, shape_coefficients, wind_and_rate
 from .jit import cached_njit, with_callees
+from .chain import compiled_chain_link_terms, max_rk4_step
 from .model import make_equations
 from .sincos import sincos
 from .turbulence import turbulence_and_rate
@@ -127,9 +132,10 @@ MAX_RK4_STEP = 0.05
 MIN_AIRCRAFT_LAG = 2 * MAX_RK4_STEP
 
 
-def rk4_substeps(control_period: float) -> int:
-    """Equal RK4 steps per control period: at least two, none longer than :data:`MAX_RK4_STEP`."""
-    return max(2, math.ceil(control_period / MAX_RK4_STEP - 1e-9))
+def rk4_substeps(control_period: float, links: int = 2) -> int:
+    """Equal RK4 steps per control period: at least two, none longer than :data:`MAX_RK4_STEP` (two links) or
+    :func:`towcable_env.chain.max_rk4_step` (``links`` links: ``min(0.05 s, 0.6 s / (links - 1))``)."""
+    return max(2, math.ceil(control_period / max_rk4_step(links) - 1e-9))
 
 
 @_jit
@@ -276,3 +282,225 @@ def rk4_step_batch(states, controls, times, gust_rows, gust_codes, turbulence, s
     if count > 0:
         _integrate_block(states, controls, times, gust_rows, gust_codes, turbulence, spacings, lags, params, period,
                          substeps, rows, count)
+
+
+# ---------------------------------------------------------------------------
+# The N-link cable (towcable_env.chain), three links and more. The blocks are laid out as the two-link ones
+# (entry j of row b at j * BLOCK + b), and the equations run link by link, each of
+# towcable_env.chain.make_chain_link_terms' terms in a loop over the block's rows that LLVM vectorizes. Rows
+# whose period holds a gust edge, or a knot inside a step, take a block of one, each RK4 step split at the
+# wind's breakpoints as the two-link rows are. The two-link model keeps the paths above.
+
+(_upper_link_drag, _lower_link_drag, _payload_load, _inward_link, _upper_link_acceleration,
+ _outward_link) = compiled_chain_link_terms
+#: The N-link block derivative's scratch: per link (a row of ``links_data``, each entry a BLOCK at a fixed
+#: offset, so that LLVM sees how the loops' loads and stores lie apart) the sine, the cosine, the drag's x and
+#: y (then u = h n), n . b, L / J and the angular acceleration; and the passes' running values (``running``).
+_SINE, _COSINE, _FIRST, _SECOND, _NORMAL_B, _LEVER, _ACCELERATION = (k * BLOCK for k in range(7))
+_PER_LINK = 7 * BLOCK
+(_VX, _VY, _M11, _M12, _M22, _PX, _PY, _AX, _AY, _D1X, _D1Y, _THETA1DD) = (k * BLOCK for k in range(12))
+_RUNNING = 12 * BLOCK
+
+
+@_jit
+def _copy_block(out, target, source, offset, count):
+    for b in range(count):
+        out[target + b] = source[offset + b]
+
+
+@_jit
+def _chain_block_derivative(out, stage, links_data, running, controls, wind, params, links, count):
+    """``out = f(stage)`` for rows ``0..count-1`` of a block (:func:`towcable_env.chain.make_chain_equations`'
+    passes, each link's term over the block's rows in turn; each loop writes at most two arrays, so that
+    LLVM's runtime alias checks stay few enough to vectorize it)."""
+    n = links
+    L, XD, YD, RATES, LD = (n + 2) * BLOCK, (n + 3) * BLOCK, (n + 4) * BLOCK, (n + 5) * BLOCK, (2 * n + 5) * BLOCK
+    G, MU, MP, L2, CABLE, PAYLOAD, EPS = 0, BLOCK, 2 * BLOCK, 3 * BLOCK, 4 * BLOCK, 5 * BLOCK, 6 * BLOCK
+    for i in range(n):
+        link = links_data[i]
+        source = (2 + i) * BLOCK
+        for b in range(count):
+            link[_SINE + b], link[_COSINE + b] = _sincos(stage[source + b])
+    # Pass 1, out from the aircraft.
+    upper = links_data[0]
+    for b in range(count):
+        running[_D1X + b], running[_D1Y + b], running[_VX + b], running[_VY + b] = _upper_link_drag(
+            upper[_SINE + b], upper[_COSINE + b], stage[L + b], stage[XD + b], stage[YD + b], stage[LD + b],
+            stage[RATES + b], wind[b], wind[BLOCK + b], params[CABLE + b], params[EPS + b])
+    for i in range(1, n):
+        link = links_data[i]
+        rate = RATES + i * BLOCK
+        for b in range(count):
+            link[_FIRST + b], link[_SECOND + b], running[_VX + b], running[_VY + b] = _lower_link_drag(
+                link[_SINE + b], link[_COSINE + b], stage[rate + b], running[_VX + b], running[_VY + b],
+                params[L2 + b] / (n - 1), wind[b], wind[BLOCK + b], params[CABLE + b], params[EPS + b])
+    # Pass 2, in from the payload.
+    for b in range(count):
+        running[_M11 + b], running[_M12 + b], running[_M22 + b], running[_PX + b], running[_PY + b] = _payload_load(
+            running[_VX + b], running[_VY + b], wind[b], wind[BLOCK + b], params[PAYLOAD + b], params[MP + b],
+            params[G + b], params[EPS + b])
+    for i in range(n - 1, 0, -1):
+        link = links_data[i]
+        rate = RATES + i * BLOCK
+        for b in range(count):
+            length = params[L2 + b] / (n - 1)
+            (running[_M11 + b], running[_M12 + b], running[_M22 + b], running[_PX + b], running[_PY + b],
+             link[_FIRST + b], link[_SECOND + b], link[_NORMAL_B + b], link[_LEVER + b]) = _inward_link(
+                link[_SINE + b], link[_COSINE + b], stage[rate + b], link[_FIRST + b], link[_SECOND + b],
+                running[_M11 + b], running[_M12 + b], running[_M22 + b], running[_PX + b], running[_PY + b],
+                length, params[MU + b] * length, params[G + b])
+    # The upper link, and pass 3, out again.
+    for b in range(count):
+        running[_THETA1DD + b], running[_AX + b], running[_AY + b] = _upper_link_acceleration(
+            upper[_SINE + b], upper[_COSINE + b], stage[L + b], stage[LD + b], stage[RATES + b],
+            controls[b] + wind[2 * BLOCK + b], controls[BLOCK + b] + wind[3 * BLOCK + b], controls[2 * BLOCK + b],
+            running[_D1X + b], running[_D1Y + b], running[_M11 + b], running[_M12 + b], running[_M22 + b],
+            running[_PX + b], running[_PY + b], params[MU + b], params[G + b])
+    for i in range(1, n):
+        link = links_data[i]
+        rate = RATES + i * BLOCK
+        for b in range(count):
+            link[_ACCELERATION + b], running[_AX + b], running[_AY + b] = _outward_link(
+                link[_SINE + b], link[_COSINE + b], stage[rate + b], link[_FIRST + b], link[_SECOND + b],
+                link[_NORMAL_B + b], link[_LEVER + b], running[_AX + b], running[_AY + b], params[L2 + b] / (n - 1))
+    # The derivative: positions' rates, the aircraft's and the reel's accelerations, the angular ones.
+    _copy_block(out, 0, stage, XD, count)
+    _copy_block(out, BLOCK, stage, YD, count)
+    _copy_block(out, L, stage, LD, count)
+    for b in range(count):
+        out[XD + b] = controls[b] + wind[2 * BLOCK + b]
+    for b in range(count):
+        out[YD + b] = controls[BLOCK + b] + wind[3 * BLOCK + b]
+    _copy_block(out, LD, controls, 2 * BLOCK, count)
+    for i in range(n):
+        _copy_block(out, (2 + i) * BLOCK, stage, RATES + i * BLOCK, count)
+    _copy_block(out, RATES, running, _THETA1DD, count)
+    for i in range(1, n):
+        _copy_block(out, RATES + i * BLOCK, links_data[i], _ACCELERATION, count)
+
+
+@_jit
+def _chain_block_update(out, state, slope, scale, dim, count):
+    """``out = state + scale * slope`` over the block."""
+    for j in range(dim):
+        for b in range(count):
+            out[j * BLOCK + b] = state[j * BLOCK + b] + scale * slope[j * BLOCK + b]
+
+
+@_jit
+def _chain_block_rk4(state, slopes, stage, links_data, running, controls, params, wind_start, wind_middle, wind_end, h,
+                     links, count):
+    """One RK4 step of ``h`` s of the block's rows, the wind (and its push) at the step's start, middle and end."""
+    dim = 2 * links + 6
+    size = dim * BLOCK
+    k1, k2, k3, k4 = slopes[:size], slopes[size:2 * size], slopes[2 * size:3 * size], slopes[3 * size:]
+    _chain_block_derivative(k1, state, links_data, running, controls, wind_start, params, links, count)
+    _chain_block_update(stage, state, k1, 0.5 * h, dim, count)
+    _chain_block_derivative(k2, stage, links_data, running, controls, wind_middle, params, links, count)
+    _chain_block_update(stage, state, k2, 0.5 * h, dim, count)
+    _chain_block_derivative(k3, stage, links_data, running, controls, wind_middle, params, links, count)
+    _chain_block_update(stage, state, k3, h, dim, count)
+    _chain_block_derivative(k4, stage, links_data, running, controls, wind_end, params, links, count)
+    for j in range(dim):
+        for b in range(count):
+            k = j * BLOCK + b
+            state[k] += h / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k])
+
+
+@_jit
+def _load_chain_block(block, states, controls, params, block_controls, block_params, rows, count):
+    dim = states.shape[1]
+    for b in range(count):
+        i = rows[b]
+        for j in range(dim):
+            block[j * BLOCK + b] = states[i, j]
+        for j in range(3):
+            block_controls[j * BLOCK + b] = controls[i, j]
+        for j in range(7):
+            block_params[j * BLOCK + b] = params[i, j]
+
+
+@_jit
+def _integrate_chain_block(states, controls, times, gust_rows, gust_codes, turbulence, spacings, lags, params, period,
+                           substeps, rows, count, buffers):
+    """Rows ``rows[:count]`` (no gust edge inside their period, no knot inside a step), in SIMD lanes."""
+    state, slopes, stage, links_data, running, block_controls, block_params, wind, wind_middle, wind_end = buffers
+    dim = states.shape[1]
+    links = (dim - 6) // 2
+    h = period / substeps
+    _load_chain_block(state, states, controls, params, block_controls, block_params, rows, count)
+    _block_wind(wind, times, 0.0, 0.5 * h, rows, gust_rows, gust_codes, turbulence, spacings, lags, count)
+    for step in range(substeps):
+        t = step * h
+        middle = t + 0.5 * h
+        _block_wind(wind_middle, times, middle, middle, rows, gust_rows, gust_codes, turbulence, spacings, lags, count)
+        _block_wind(wind_end, times, t + h, middle, rows, gust_rows, gust_codes, turbulence, spacings, lags, count)
+        _chain_block_rk4(state, slopes, stage, links_data, running, block_controls, block_params, wind, wind_middle,
+                         wind_end, h, links, count)
+        wind[:] = wind_end  # no gust edge inside the period: a substep's end is the next one's start
+    for b in range(count):
+        for j in range(dim):
+            states[rows[b], j] = state[j * BLOCK + b]
+
+
+@_jit
+def _lane_wind(wind, time, active_time, gust_rows, gust_codes, knots, row, spacing, lags):
+    wind[0], wind[BLOCK], wind[2 * BLOCK], wind[3 * BLOCK] = total_wind_and_rate(
+        time, gust_rows, gust_codes, active_time, knots, row, spacing, lags)
+
+
+@_jit
+def _integrate_chain_row(states, controls, start, period, substeps, gust_rows, gust_codes, turbulence, spacings, lags,
+                         params, i, buffers):
+    """Row ``i`` as a block of one, each substep split at the wind's breakpoints inside it."""
+    state, slopes, stage, links_data, running, block_controls, block_params, wind, wind_middle, wind_end = buffers
+    dim = states.shape[1]
+    links = (dim - 6) // 2
+    rows = np.full(1, i)
+    _load_chain_block(state, states, controls, params, block_controls, block_params, rows, 1)
+    h = period / substeps
+    row_gusts, row_codes, spacing, row_lags = gust_rows[i], gust_codes[i], spacings[i], lags[i]
+    for step in range(substeps):
+        t = start + step * h
+        end = start + (step + 1) * h
+        while True:
+            split = next_breakpoint_of_wind(t, end, row_gusts, spacing)
+            middle = 0.5 * (t + split)
+            _lane_wind(wind, t, middle, row_gusts, row_codes, turbulence, i, spacing, row_lags)
+            _lane_wind(wind_middle, middle, middle, row_gusts, row_codes, turbulence, i, spacing, row_lags)
+            _lane_wind(wind_end, split, middle, row_gusts, row_codes, turbulence, i, spacing, row_lags)
+            _chain_block_rk4(state, slopes, stage, links_data, running, block_controls, block_params, wind,
+                             wind_middle, wind_end, split - t, links, 1)
+            if split >= end:
+                break
+            t = split
+    for j in range(dim):
+        states[i, j] = state[j * BLOCK]
+
+
+@cached_njit(error_model="numpy")
+def chain_rk4_step_batch(states, controls, times, gust_rows, gust_codes, turbulence, spacings, lags, params, period,
+                         substeps):
+    """:func:`rk4_step_batch` for N-link rows: ``states`` (n, 2 links + 6) in
+    :func:`towcable_env.chain.chain_state_names`' order, the other arguments as there."""
+    dim = states.shape[1]
+    links = (dim - 6) // 2
+    buffers = (np.empty(dim * BLOCK), np.empty(4 * dim * BLOCK), np.empty(dim * BLOCK), np.empty((links, _PER_LINK)),
+               np.empty(_RUNNING), np.empty(3 * BLOCK), np.empty(7 * BLOCK), np.empty(4 * BLOCK), np.empty(4 * BLOCK),
+               np.empty(4 * BLOCK))
+    rows = np.empty(BLOCK, dtype=np.int64)
+    count = 0
+    for i in range(states.shape[0]):
+        if _needs_splitting(times[i], period, substeps, gust_rows[i], spacings[i]):
+            _integrate_chain_row(states, controls, times[i], period, substeps, gust_rows, gust_codes, turbulence,
+                                 spacings, lags, params, i, buffers)
+            continue
+        rows[count] = i
+        count += 1
+        if count == BLOCK:
+            _integrate_chain_block(states, controls, times, gust_rows, gust_codes, turbulence, spacings, lags, params,
+                                   period, substeps, rows, count, buffers)
+            count = 0
+    if count > 0:
+        _integrate_chain_block(states, controls, times, gust_rows, gust_codes, turbulence, spacings, lags, params,
+                               period, substeps, rows, count, buffers)

@@ -29,7 +29,7 @@ import numpy
 from .files import cache_root
 
 #: The files whose functions the kernels compile or inline.
-KERNEL_SOURCES = ("gusts.py", "integrator.py", "jit.py", "kernel.py", "model.py", "observation.py", "reward.py",
+KERNEL_SOURCES = ("chain.py", "gusts.py", "integrator.py", "jit.py", "kernel.py", "model.py", "observation.py", "reward.py",
                   "sincos.py", "turbulence.py")
 
 

@@ -274,7 +274,8 @@ def casadi_equations():
     return make_equations(casadi.sin, casadi.cos, casadi.sqrt)[0]
 
 
-def _is_casadi(*values: Any) -> bool:
+def is_casadi(*values: Any) -> bool:
+    """Whether any of ``values`` is a CasADi object (``SX``, ``MX``, ``DM``): the symbolic path of the equations."""
     return any(type(v).__module__.startswith("casadi") for v in values)
 
 
@@ -295,24 +296,31 @@ def state_derivative(state, control, wind=(0.0, 0.0), wind_rate=(0.0, 0.0), para
     time derivative when the aircraft follows it instantly).
     """
     p = (params or DEFAULT_PARAMS).as_vector()
-    if _is_casadi(state, control, wind, wind_rate):
+    if is_casadi(state, control, wind, wind_rate):
         import casadi
 
         result = casadi_equations()(state, control, wind, wind_rate, p)
         return casadi.vertcat(*result)
 
-    state = _as_float_array(state, "state", STATE_DIM)
-    batch = state.shape[:-1]
-    control = _as_float_array(control, "control", CONTROL_DIM, batch)
-    wind = _as_float_array(wind, "wind", 2, batch)
-    wind_rate = _as_float_array(wind_rate, "wind_rate", 2, batch)
+    state, control, wind, wind_rate = derivative_inputs(state, control, wind, wind_rate, STATE_DIM)
     if state.ndim == 1:
         return np.array(equations_math(state.tolist(), control.tolist(), wind.tolist(), wind_rate.tolist(), p.tolist()))
     result = equations_numpy(state.T, control.T, wind.T, wind_rate.T, p)
     return np.stack(np.broadcast_arrays(*result), axis=-1)
 
 
-def _as_float_array(value, name: str, size: int, batch: tuple[int, ...] | None = None) -> np.ndarray:
+def derivative_inputs(state, control, wind, wind_rate, state_dim: int) -> tuple[np.ndarray, ...]:
+    """A state derivative's NumPy arguments, checked: ``state`` ``(state_dim,)`` or ``(n, state_dim)``, the others
+    ``(size,)`` or the state's batch (broadcast); ``ValueError`` naming a wrong shape."""
+    state = as_float_array(state, "state", state_dim)
+    batch = state.shape[:-1]
+    return (state, as_float_array(control, "control", CONTROL_DIM, batch), as_float_array(wind, "wind", 2, batch),
+            as_float_array(wind_rate, "wind_rate", 2, batch))
+
+
+def as_float_array(value, name: str, size: int, batch: tuple[int, ...] | None = None) -> np.ndarray:
+    """``value`` as a float array of shape ``(size,)`` or ``(n, size)`` (``batch`` None), or of ``(size,)`` broadcast
+    to / equal to ``(*batch, size)``; ``ValueError`` naming ``name`` and the allowed shapes otherwise."""
     array = np.asarray(value, dtype=float)
     if batch is None:
         if array.ndim not in (1, 2) or array.shape[-1] != size:

@@ -2,7 +2,8 @@
 
 :class:`CableRenderer` draws one frame of the model of ``docs/model.md``: the
 aircraft at ``A = (x, y)``, the reeled upper link (aircraft to joint), the 500 m
-lower link (joint to payload), the payload, the target on the ground, the ground
+lower link (joint to payload; for an N-link cable, its ``N - 1`` links with their
+joints), the payload, the target on the ground, the ground
 itself, an optional trail of past payload positions and a heads-up display (time,
 payload-to-target distance, altitude above ground, upper-link length, wind).
 
@@ -26,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from towcable_env.chain import chain_joint_positions, chain_observed_state, check_env_links
 from towcable_env.model import DEFAULT_PARAMS, GROUND_HEIGHT, CableParams, joint_position, tip_position
 from .validation import real_number
 
@@ -148,11 +150,12 @@ class CableRenderer:
 
     # ------------------------------------------------------------------ public API
 
-    def render(self, state, target, time, wind, params: CableParams | None = None, tip_trail=None):
+    def render(self, state, target, time, wind, params: CableParams | None = None, tip_trail=None, links: int = 2):
         """Draw one frame.
 
         ``state``: the 10-state ``(x, y, theta1, theta2, l, xd, yd, ...)`` (SI; only the
-        first 7 entries are used, the velocity tilts the aircraft icon); ``target``:
+        first 7 entries are used, the velocity tilts the aircraft icon), or for ``links >= 3``
+        the ``2 links + 6`` entries of :mod:`towcable_env.chain` (every link is drawn); ``target``:
         ``(x, y)`` of the target (m); ``time`` (s); ``wind``: ``(wx, wy)`` (m/s);
         ``params``: the cable parameters (lower-link length); ``tip_trail``: optional
         ``(k, 2)`` array of past payload positions (m).
@@ -160,29 +163,38 @@ class CableRenderer:
         Returns the frame as an ``(H, W, 3)`` ``uint8`` array in ``"rgb_array"`` mode,
         ``None`` in ``"human"`` mode.
         """
+        links = check_env_links(links)
         state = np.asarray(state, dtype=float).reshape(-1)
+        params = params or DEFAULT_PARAMS
+        if links > 2:
+            if state.shape[0] != 2 * links + 6:
+                raise ValueError(f"state must hold the {2 * links + 6} entries of {links} links, got shape "
+                                 f"{state.shape}")
+            if not np.all(np.isfinite(state)):
+                raise ValueError(f"cannot render a non-finite state: {state}")
+            points = chain_joint_positions(state, links, params)  # the aircraft, the joints, the tip
+            state = chain_observed_state(state, params)  # the HUD's and the icon's entries in the two-link layout
         if state.shape[0] < 5:
             raise ValueError(f"state must hold at least (x, y, theta1, theta2, l), got shape {state.shape}")
         if not np.all(np.isfinite(state[:7])):
             raise ValueError(f"cannot render a non-finite state: {state}")
         target = np.asarray(target, dtype=float).reshape(2)
         wind = np.asarray(wind, dtype=float).reshape(2)
-        params = params or DEFAULT_PARAMS
         full_state = np.zeros(10)
         full_state[: min(10, state.shape[0])] = state[:10]
+        if links == 2:
+            points = np.array([full_state[0:2], joint_position(full_state), tip_position(full_state, params)])
 
         pygame, gfxdraw = _import_pygame()
         self._ensure_screen(pygame)
 
-        aircraft = full_state[0:2]
-        joint = joint_position(full_state)
-        tip = tip_position(full_state, params)
+        tip = points[-1]
         trail = None
         if tip_trail is not None:
             trail = np.asarray(tip_trail, dtype=float).reshape(-1, 2)
             trail = trail[np.all(np.isfinite(trail), axis=1)]
 
-        view, target_in_view = self._make_view(aircraft, joint, tip, target)
+        view, target_in_view = self._make_view(points, target)
         surface = self.screen
         surface.blit(self._sky, (0, 0))
         self._draw_ground(pygame, gfxdraw, surface, view)
@@ -193,10 +205,13 @@ class CableRenderer:
         if trail is not None and len(trail) >= 2:
             points = [view(px, py) for px, py in trail]
             pygame.draw.aalines(surface, TRAIL, False, points)
-        a, b, c = view(*aircraft), view(*joint), view(*tip)
+        screen_points = [view(*point) for point in points]
+        a, b, c = screen_points[0], screen_points[1], screen_points[-1]
         self._thick_line(pygame, gfxdraw, surface, a, b, 3.0, UPPER_LINK)
-        self._thick_line(pygame, gfxdraw, surface, b, c, 3.0, LOWER_LINK)
-        self._circle(gfxdraw, surface, b, 3, JOINT)
+        for start, end in zip(screen_points[1:-1], screen_points[2:]):
+            self._thick_line(pygame, gfxdraw, surface, start, end, 3.0, LOWER_LINK)
+        for point in screen_points[1:-1]:
+            self._circle(gfxdraw, surface, point, 3 if len(points) == 3 else 2, JOINT)
         self._circle(gfxdraw, surface, c, 7, PAYLOAD)
         gfxdraw.aacircle(surface, int(round(c[0])), int(round(c[1])), 7, (110, 16, 22))
         flight_path_angle = math.atan2(full_state[6], full_state[5]) if np.hypot(full_state[5], full_state[6]) > 1.0 else 0.0
@@ -263,11 +278,12 @@ class CableRenderer:
 
     # ------------------------------------------------------------------ framing
 
-    def _make_view(self, aircraft, joint, tip, target) -> tuple[_View, bool]:
+    def _make_view(self, points, target) -> tuple[_View, bool]:
+        """The view of ``points`` (the aircraft, the joints, the tip: ``(k, 2)``) and the ground (and the target)."""
         width, height = self.screen_size
         left, right, top, bottom = self.margins
-        xs = [aircraft[0], joint[0], tip[0]]
-        ys = [aircraft[1], joint[1], tip[1], GROUND_HEIGHT]
+        xs = [float(point[0]) for point in points]
+        ys = [float(point[1]) for point in points] + [GROUND_HEIGHT]
         cable_min, cable_max = min(xs), max(xs)
         gap = max(target[0] - cable_max, cable_min - target[0], 0.0)
         target_in_view = gap <= self.target_view_distance

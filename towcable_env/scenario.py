@@ -14,11 +14,12 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .chain import chain_state_from_two_link, chain_tip_position, check_env_links
 from .gusts import Gust, GustSampler, GustSchedule
 from .integrator import MIN_AIRCRAFT_LAG
 from .model import (AIRCRAFT_LAG, CABLE_LENGTH_RANGE, DEFAULT_PARAMS, GROUND_HEIGHT, INITIAL_STATE, MIN_ALTITUDE, SPEED_RANGE,
                     TARGET_POSITION, CableParams, tip_position)
-from .observation import (FEATURE_START, OBSERVATION_HIGH, OBSERVATION_LOW, OBSERVATION_NAMES,
+from .observation import (FEATURE_START, OBSERVATION_HIGH, OBSERVATION_LOW, OBSERVATION_MODES, OBSERVATION_NAMES,
                           observation_from_state)
 from .reward import RewardWeights
 from .turbulence import TurbulenceRealization, sample_turbulence, turbulence_knot_spacing, turbulence_spec
@@ -75,6 +76,22 @@ def _known_fields(name: str, values: Mapping, cls) -> dict:
     return dict(values)
 
 
+def _turbulence_choice(value):
+    """One turbulence choice, checked: None (or ``"none"``), a level or a dict, at the default start (each
+    episode's parameters come from its own start)."""
+    if value == "none":
+        return None
+    if isinstance(value, Mapping):
+        value = dict(value)
+    turbulence_spec(value, INITIAL_STATE[1] - GROUND_HEIGHT, float(np.hypot(*INITIAL_STATE[5:7])))
+    return value
+
+
+def turbulence_choices(config: "EnvConfig") -> tuple:
+    """The turbulence an episode of ``config`` may draw: its ``turbulence`` as a tuple of choices."""
+    return config.turbulence if isinstance(config.turbulence, tuple) else (config.turbulence,)
+
+
 def _aircraft_lag(value) -> tuple[float, float]:
     """The env's ``aircraft_lag``: per axis 0 (the instant push) or from MIN_AIRCRAFT_LAG s (what the RK4 steps
     resolve) to 1e4 s."""
@@ -87,28 +104,34 @@ def _aircraft_lag(value) -> tuple[float, float]:
     return lags
 
 
-def check_initial_state(state, target, params: CableParams) -> np.ndarray:
-    """A reset's initial state (10 SI values), or ``ValueError`` naming what is outside the model's envelope.
+def check_initial_state(state, target, params: CableParams, links: int = 2) -> np.ndarray:
+    """A reset's initial state (``2 links + 6`` SI values: 10 for two links), or ``ValueError`` naming what is
+    outside the model's envelope.
 
     The upper link within ``CABLE_LENGTH_RANGE``, the aircraft at least ``MIN_ALTITUDE`` above
     the ground and its speed within ``SPEED_RANGE``, the tip above the ground, and the
     observation of it (with ``target``) inside the observation space.
     """
     state = np.asarray(state, dtype=float)
-    if state.shape != (10,) or not np.all(np.isfinite(state)):
-        raise ValueError(f"options['initial_state'] must be 10 finite numbers (docs/model.md's state), got {state!r}")
+    dim = 2 * links + 6
+    if state.shape != (dim,) or not np.all(np.isfinite(state)):
+        order = "docs/model.md's state" if links == 2 else "towcable_env.chain.chain_state_names' order"
+        raise ValueError(f"options['initial_state'] must be {dim} finite numbers for cable_links={links} ({order}), "
+                         f"got {state!r}")
+    length, speed_x, speed_y = links + 2, links + 3, links + 4  # 4, 5, 6 for two links
     low, high = CABLE_LENGTH_RANGE
-    if not low <= state[4] <= high:
-        raise ValueError(f"options['initial_state']: the upper link (entry 4) must be within [{low:g}, {high:g}] m, "
-                         f"got {state[4]!r}")
+    if not low <= state[length] <= high:
+        raise ValueError(f"options['initial_state']: the upper link (entry {length}) must be within [{low:g}, "
+                         f"{high:g}] m, got {state[length]!r}")
     if state[1] - GROUND_HEIGHT < MIN_ALTITUDE:
         raise ValueError(f"options['initial_state']: the aircraft (entry 1, y = {state[1]:g} m) must fly at least "
                          f"{MIN_ALTITUDE:g} m above the ground at y = {GROUND_HEIGHT:g} m")
-    speed = math.hypot(state[5], state[6])
+    speed = math.hypot(state[speed_x], state[speed_y])
     if not SPEED_RANGE[0] <= speed <= SPEED_RANGE[1]:
-        raise ValueError(f"options['initial_state']: the aircraft's speed (entries 5-6) must be within "
-                         f"[{SPEED_RANGE[0]:g}, {SPEED_RANGE[1]:g}] m/s, got {speed:g}")
-    if tip_position(state, params)[1] <= GROUND_HEIGHT:
+        raise ValueError(f"options['initial_state']: the aircraft's speed (entries {speed_x}-{speed_y}) must be "
+                         f"within [{SPEED_RANGE[0]:g}, {SPEED_RANGE[1]:g}] m/s, got {speed:g}")
+    tip = tip_position(state, params) if links == 2 else chain_tip_position(state, links, params)
+    if tip[1] <= GROUND_HEIGHT:
         raise ValueError("options['initial_state']: the tip must start above the ground")
     observation = observation_from_state(state, 0.0, target, params)[:FEATURE_START]
     outside = np.flatnonzero((observation < OBSERVATION_LOW[:FEATURE_START]) | (observation > OBSERVATION_HIGH[:FEATURE_START]))
@@ -145,14 +168,25 @@ class EnvConfig:
     time_limit: float = 60.0
     reward_weights: RewardWeights = RewardWeights()
     max_touchdown_speed: float | None = None
-    turbulence: Any = None  # None, a level or a dict (towcable_env.turbulence.turbulence_spec)
+    # None, a level or a dict (towcable_env.turbulence.turbulence_spec), or a tuple of those: one drawn per episode
+    turbulence: Any = None
     aircraft_lag: tuple[float, float] = AIRCRAFT_LAG  # s, x and y: how the aircraft follows the wind
+    cable_links: int = 2  # rigid links of the cable (towcable_env.chain): 2 is the two-link model
+    observation: str = "standard"  # or "full": every link's angle and rate appended
+
+    @property
+    def initial_state(self) -> np.ndarray:
+        """The default start in this cable's state (``2 cable_links + 6``): every link hanging vertically."""
+        if self.cable_links == 2:
+            return INITIAL_STATE.copy()
+        return chain_state_from_two_link(INITIAL_STATE, self.cable_links)
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> "EnvConfig":
         allowed = ("gusts", "gust_shape", "gust_sampler", "capture_radius", "randomize_target",
                    "randomize_initial_state", "randomize_physics", "params", "control_period", "time_limit",
-                   "max_touchdown_speed", "turbulence", "aircraft_lag", *RewardWeights.__dataclass_fields__)
+                   "max_touchdown_speed", "turbulence", "aircraft_lag", "cable_links", "observation",
+                   *RewardWeights.__dataclass_fields__)
         unknown = sorted(set(kwargs) - set(allowed))
         if unknown:
             raise ValueError(f"unknown keyword argument(s) {unknown}; allowed: {list(allowed)}")
@@ -186,11 +220,19 @@ class EnvConfig:
         if max_touchdown_speed is not None:  # a delivery grades its touchdown speed unless told otherwise
             weights.setdefault("speed_bonus", DELIVERY_SPEED_BONUS)
         weights = RewardWeights(**weights)
+        cable_links = check_env_links(kwargs.get("cable_links", 2))
+        observation = kwargs.get("observation", "standard")
+        if observation not in OBSERVATION_MODES:
+            raise ValueError(f"observation must be one of {OBSERVATION_MODES} (full: every link's angle and rate "
+                             f"appended), got {observation!r}")
         turbulence = kwargs.get("turbulence")
-        if isinstance(turbulence, Mapping):
-            turbulence = dict(turbulence)
-        # Checked now, at the default start; each episode's parameters come from its own start.
-        turbulence_spec(turbulence, INITIAL_STATE[1] - GROUND_HEIGHT, float(np.hypot(*INITIAL_STATE[5:7])))
+        if isinstance(turbulence, (list, tuple)):
+            if not turbulence:
+                raise ValueError("turbulence as a list of choices (one drawn per episode) must hold at least one, "
+                                 "got []")
+            turbulence = tuple(_turbulence_choice(choice) for choice in turbulence)
+        else:
+            turbulence = _turbulence_choice(turbulence)
         return cls(
             gusts=gusts,
             gust_sampler=sampler,
@@ -206,6 +248,8 @@ class EnvConfig:
             max_touchdown_speed=max_touchdown_speed,
             turbulence=turbulence,
             aircraft_lag=_aircraft_lag(kwargs.get("aircraft_lag", AIRCRAFT_LAG)),
+            cable_links=cable_links,
+            observation=observation,
         )
 
     @property
@@ -218,7 +262,8 @@ class EnvConfig:
 class Scenario:
     """One episode, as it was drawn at reset: everything that makes it what it is.
 
-    ``initial_state`` (10, SI, docs/model.md's order) at time 0, ``target`` (x, y) in m
+    ``initial_state`` (SI, at time 0: 10 in docs/model.md's order for two links, ``2 N + 6`` in
+    :func:`towcable_env.chain.chain_state_names`' order for ``N`` links), ``target`` (x, y) in m
     on the ground, ``gusts`` the episode's whole :class:`~towcable_env.gusts.GustSchedule`,
     ``params`` its :class:`~towcable_env.model.CableParams` (randomized physics included),
     ``turbulence`` its :class:`~towcable_env.turbulence.TurbulenceRealization` (None without); the
@@ -232,6 +277,7 @@ class Scenario:
     gusts: GustSchedule
     params: CableParams
     turbulence: TurbulenceRealization | None = None
+    turbulence_level: Any = None  # what was drawn of the env's turbulence (None: calm air)
 
     def wind_and_rate(self, time: float) -> np.ndarray:
         """``(wx, wy, a_x, a_y)`` at ``time`` (s): the wind the env's ``info["wind"]`` reports (gusts plus
@@ -261,7 +307,9 @@ def sample_scenario(rng: np.random.Generator, config: EnvConfig, options: Mappin
 
     Draws, in this order and only where enabled and not fixed by ``options``: the
     gusts (``gusts="random"``), the target's ``x``, the initial speed, upper-link
-    length and both link angles, the physical-parameter scales, and the turbulence
+    length and two link angles (the upper link's, and one for every lower link: the same
+    draws whatever ``cable_links``), the physical-parameter scales, the turbulence level
+    (where ``turbulence`` is a tuple of choices: one, uniformly) and the turbulence
     (its parameters at the start's altitude and airspeed, knots to the time limit).
     """
     options = dict(options or {})
@@ -284,8 +332,9 @@ def sample_scenario(rng: np.random.Generator, config: EnvConfig, options: Mappin
     else:
         target = TARGET_POSITION.copy()
 
+    links = config.cable_links
     if "initial_state" in options:
-        initial_state = check_initial_state(options["initial_state"], target, config.params)
+        initial_state = check_initial_state(options["initial_state"], target, config.params, links)
     else:
         initial_state = INITIAL_STATE.copy()
         if config.randomize_initial_state:
@@ -293,6 +342,8 @@ def sample_scenario(rng: np.random.Generator, config: EnvConfig, options: Mappin
             initial_state[5] = rng.uniform(*ranges["speed"])
             initial_state[4] = rng.uniform(*ranges["length"])
             initial_state[2:4] = rng.uniform(*ranges["theta"], size=2)
+        if links > 2:  # the lower links straight, at the lower link's angle
+            initial_state = chain_state_from_two_link(initial_state, links)
 
     params = config.params
     if config.randomize_physics:
@@ -305,10 +356,13 @@ def sample_scenario(rng: np.random.Generator, config: EnvConfig, options: Mappin
             payload_drag_coefficient=params.payload_drag_coefficient * drag,
             air_density=params.air_density * density,
         )
+    level = config.turbulence
+    if isinstance(level, tuple):
+        level = level[int(rng.integers(len(level)))]
     turbulence = None
-    parameters = turbulence_spec(config.turbulence, initial_state[1] - GROUND_HEIGHT,
-                                 float(np.hypot(initial_state[5], initial_state[6])))
+    parameters = turbulence_spec(level, initial_state[1] - GROUND_HEIGHT,
+                                 float(np.hypot(initial_state[links + 3], initial_state[links + 4])))
     if parameters is not None:
         turbulence = sample_turbulence(rng, parameters, config.time_limit + TURBULENCE_MARGIN,
-                                       turbulence_knot_spacing(config.turbulence), config.aircraft_lag)
-    return Scenario(initial_state, target, gusts, params, turbulence)
+                                       turbulence_knot_spacing(level), config.aircraft_lag)
+    return Scenario(initial_state, target, gusts, params, turbulence, level)

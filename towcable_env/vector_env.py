@@ -22,7 +22,7 @@ from gymnasium.vector.utils import batch_space
 from .batch import EpisodeBatch
 from .env import CableRendezvousEnv, validate_actions
 from .kernel import RUNNING
-from .observation import OBSERVATION_HIGH, OBSERVATION_LOW
+from .observation import observation_bounds
 from .scenario import EnvConfig, sample_scenario
 
 
@@ -62,7 +62,8 @@ class CableRendezvousVectorEnv(VectorEnv):
         self.render_mode = render_mode
         self.config = EnvConfig.from_kwargs(**kwargs)
         self.single_action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
-        self.single_observation_space = spaces.Box(OBSERVATION_LOW, OBSERVATION_HIGH, dtype=np.float32)
+        self.single_observation_space = spaces.Box(
+            *observation_bounds(self.config.cable_links, self.config.observation), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._batch = EpisodeBatch(self.num_envs, self.config)
@@ -150,7 +151,8 @@ class CableRendezvousVectorEnv(VectorEnv):
             self._renderer = CableRenderer(self.render_mode, self.metadata["render_fps"])
         batch = self._batch
         return self._renderer.render(
-            batch.states[0], batch.targets[0], float(batch.times[0]), batch.winds[0], batch.scenarios[0].params
+            batch.states[0], batch.targets[0], float(batch.times[0]), batch.winds[0], batch.scenarios[0].params,
+            links=self.config.cable_links,
         )
 
     def close_extras(self, **kwargs: Any) -> None:

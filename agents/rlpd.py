@@ -1,0 +1,91 @@
+"""Off-policy fine-tuning from demonstrations that does not forget them: RLPD's symmetric sampling.
+
+Ball, Smith, Kostrikov and Levine, "Efficient Online Reinforcement Learning with Offline Data"
+(RLPD, ICML 2023): an off-policy learner fine-tuned online forgets what its prior data taught it
+when that data drowns in its own early, poor transitions. RLPD samples every batch half from the
+prior data and half from the online buffer ("symmetric sampling"), and that alone keeps the
+critic anchored on the good behaviour; with a high update-to-data ratio (SB3's
+``gradient_steps``) it learns fast. Here the prior data are the transitions flown while the
+policy was pretrained (:mod:`agents.demonstrations`: the expert's, then the learner's under
+DAgger), rewards as the env paid them.
+
+:class:`DemonstrationReplayBuffer` is SB3's n-step replay buffer with that sampling; ``towcable
+train`` uses it for SAC when a file's ``towcable:`` section sets ``demonstration_fraction``.
+"""
+from __future__ import annotations
+
+import numpy as np
+from stable_baselines3.common.buffers import NStepReplayBuffer
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
+
+__all__ = ["DemonstrationReplayBuffer", "prior_data"]
+
+
+def prior_data(transitions) -> tuple:
+    """One set of transitions from several (each ``agents.demonstrations.collect``'s, in order): the arrays
+    concatenated, the episodes numbered apart (the same seeds flown in two rounds are two episodes)."""
+    if not transitions:
+        raise ValueError("no demonstrations' transitions to learn from")
+    parts = list(zip(*transitions))
+    offsets = np.cumsum([0] + [int(np.max(seeds)) + 1 for seeds in parts[5][:-1]])
+    episodes = np.concatenate([seeds + offset for seeds, offset in zip(parts[5], offsets)])
+    return (*(np.concatenate(part) for part in parts[:5]), episodes)
+
+
+class DemonstrationReplayBuffer(NStepReplayBuffer):
+    """SB3's n-step replay buffer (``n_steps`` 1: one-step); ``demonstration_fraction`` of every sampled batch comes
+    from the transitions given to :meth:`add_demonstrations` (uniformly, with their own n-step returns), the rest
+    from the online buffer (all of a batch from the demonstrations while that is empty)."""
+
+    def __init__(self, *args, demonstration_fraction: float = 0.5, n_steps: int = 1, gamma: float = 0.99, **kwargs):
+        super().__init__(*args, n_steps=n_steps, gamma=gamma, **kwargs)
+        fraction = demonstration_fraction
+        if isinstance(fraction, bool) or not isinstance(fraction, (int, float)) or not 0.0 <= fraction <= 1.0:
+            raise ValueError(f"demonstration_fraction must be a number from 0 to 1, got {fraction!r}")
+        self.demonstration_fraction = float(fraction)
+        self.demonstrations: tuple | None = None
+
+    def add_demonstrations(self, observations, actions, rewards, next_observations, dones, episodes) -> None:
+        """The prior transitions, one row each, in each episode's order: ``dones`` true at the step that ended the
+        episode, ``episodes`` an id per row. Their n-step returns are formed within each episode, as
+        ``NStepReplayBuffer`` forms the online ones."""
+        observations, actions = np.asarray(observations, dtype=np.float32), np.asarray(actions, dtype=np.float32)
+        next_observations = np.asarray(next_observations, dtype=np.float32)
+        rewards, dones = np.asarray(rewards, dtype=np.float64), np.asarray(dones, dtype=bool)
+        episodes = np.asarray(episodes)
+        n = len(observations)
+        if n == 0 or any(len(a) != n for a in (actions, rewards, next_observations, dones, episodes)):
+            raise ValueError("demonstrations must be non-empty arrays of one length, got "
+                             f"{[len(a) for a in (observations, actions, rewards, next_observations, dones, episodes)]}")
+        if observations.shape[1:] != self.obs_shape or actions.shape[1:] != (self.action_dim,):
+            raise ValueError(f"demonstrations' observations and actions must have shapes (n, *{self.obs_shape}) and "
+                             f"(n, {self.action_dim}), got {observations.shape} and {actions.shape}")
+        returns, last = np.zeros(n), np.zeros(n, dtype=np.int64)
+        steps = np.zeros(n)
+        for episode in np.unique(episodes):
+            rows = np.flatnonzero(episodes == episode)  # in the episode's order
+            for position, row in enumerate(rows):
+                window = rows[position:position + self.n_steps]
+                ended = np.flatnonzero(dones[window])
+                window = window[:ended[0] + 1] if ended.size else window
+                returns[row] = np.sum(rewards[window] * self.gamma ** np.arange(len(window)))
+                last[row], steps[row] = window[-1], len(window)
+        self.demonstrations = (observations, actions, next_observations[last],
+                               dones[last].astype(np.float32).reshape(-1, 1), returns.astype(np.float32).reshape(-1, 1),
+                               (self.gamma ** steps).astype(np.float32).reshape(-1, 1))
+
+    def sample(self, batch_size: int, env=None) -> ReplayBufferSamples:
+        if self.demonstrations is None or self.demonstration_fraction == 0.0:
+            return super().sample(batch_size, env=env)
+        online_size = self.buffer_size if self.full else self.pos
+        prior = batch_size if online_size == 0 else int(round(batch_size * self.demonstration_fraction))
+        index = np.random.randint(0, len(self.demonstrations[0]), size=prior)
+        demonstrated = ReplayBufferSamples(*(self.to_torch(a[index]) for a in self.demonstrations))
+        if prior == batch_size:
+            return demonstrated
+        import torch
+
+        online = super().sample(batch_size - prior, env=env)
+        if online.discounts is None:  # one-step: the discount is gamma
+            online = online._replace(discounts=torch.full_like(online.rewards, self.gamma))
+        return ReplayBufferSamples(*(torch.cat([a, b]) for a, b in zip(online, demonstrated)))

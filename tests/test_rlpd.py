@@ -1,0 +1,103 @@
+"""RLPD's symmetric sampling (agents.rlpd): half of every batch from the demonstrations, with n-step returns."""
+import numpy as np
+import pytest
+from gymnasium import spaces
+
+from agents.rlpd import DemonstrationReplayBuffer, prior_data
+
+OBSERVATIONS = spaces.Box(-10.0, 10.0, (2,), np.float32)
+ACTIONS = spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+
+def buffer(n_steps=3, gamma=0.9, fraction=0.5):
+    return DemonstrationReplayBuffer(1000, OBSERVATIONS, ACTIONS, device="cpu", n_envs=1,
+                                     demonstration_fraction=fraction, n_steps=n_steps, gamma=gamma)
+
+
+def demonstrations():
+    """Two episodes interleaved as the collector records them: A of 4 steps (ends), B of 2 (ends)."""
+    episodes = np.array([7, 9, 7, 9, 7, 7])
+    steps = np.array([0, 0, 1, 1, 2, 3])
+    observations = np.stack([episodes, steps], axis=1).astype(np.float32)
+    next_observations = observations + [0.0, 1.0]
+    rewards = np.array([1.0, 10.0, 2.0, 20.0, 3.0, 4.0])
+    dones = np.array([False, False, False, True, False, True])
+    return observations, np.zeros((6, 1)), rewards, next_observations, dones, episodes
+
+
+def test_the_demonstrations_get_n_step_returns_within_their_own_episode():
+    replay = buffer(n_steps=3, gamma=0.9)
+    replay.add_demonstrations(*demonstrations())
+    observations, _, following, dones, returns, discounts = replay.demonstrations
+    # Episode 7 from step 0: 1 + 0.9 * 2 + 0.81 * 3, bootstrapped from after step 2, discount 0.9^3.
+    assert returns[0, 0] == pytest.approx(1 + 0.9 * 2 + 0.81 * 3)
+    np.testing.assert_array_equal(following[0], [7.0, 3.0])
+    assert dones[0, 0] == 0.0 and discounts[0, 0] == pytest.approx(0.729)
+    # Episode 9 from step 0 ends after two steps: no bootstrap past its end.
+    assert returns[1, 0] == pytest.approx(10 + 0.9 * 20) and dones[1, 0] == 1.0
+    assert discounts[1, 0] == pytest.approx(0.81)
+    # Episode 7's last step: its own reward, done.
+    assert returns[5, 0] == pytest.approx(4.0) and dones[5, 0] == 1.0
+
+
+def test_half_of_each_batch_comes_from_the_demonstrations_all_of_it_while_the_buffer_is_empty():
+    replay = buffer()
+    replay.add_demonstrations(*demonstrations())
+    early = replay.sample(64)
+    assert early.observations.shape == (64, 2) and set(early.observations[:, 0].tolist()) <= {7.0, 9.0}
+    for step in range(50):  # online transitions, observations (-1, step)
+        replay.add(np.array([[-1.0, step]]), np.array([[-1.0, step + 1]]), np.zeros((1, 1)), np.array([0.5]),
+                   np.array([step % 10 == 9]), [{}])
+    batch = replay.sample(64)
+    online = (batch.observations[:, 0] == -1.0).sum().item()
+    assert online == 32 and batch.discounts.shape == (64, 1)
+
+
+def test_prior_data_keeps_episodes_of_two_rounds_apart():
+    first, second = demonstrations(), demonstrations()
+    merged = prior_data([first, second])
+    assert len(merged[0]) == 12 and len(np.unique(merged[5])) == 4  # the same seeds, two rounds: four episodes
+
+
+def test_bad_demonstrations_raise():
+    with pytest.raises(ValueError, match="demonstration_fraction must be a number from 0 to 1"):
+        buffer(fraction=1.5)
+    observations, actions, rewards, following, dones, episodes = demonstrations()
+    with pytest.raises(ValueError, match="one length"):
+        buffer().add_demonstrations(observations, actions, rewards[:3], following, dones, episodes)
+    with pytest.raises(ValueError, match=r"shapes \(n, \*\(2,\)\)"):
+        buffer().add_demonstrations(observations[:, :1], actions, rewards, following, dones, episodes)
+
+
+def test_sac_fine_tunes_with_the_demonstrations_in_its_replay(tmp_path):
+    """A tiny SAC run: pretrained by behaviour cloning, its replay holds the demonstrations' transitions."""
+    import yaml
+
+    from agents.train import load_hyperparams, train
+    from agents.zoo_config import ConfigError, load_config
+
+    block = {**load_hyperparams("agents/hyperparams/sac.yml"), "n_envs": 2, "learning_starts": 0, "batch_size": 32,
+             "buffer_size": 1000, "train_freq": 4, "gradient_steps": 1, "env_kwargs": {"time_limit": 5.0}}
+    project = {"eval_freq": 0, "checkpoint_freq": 0, "actor_warmup_steps": 0, "demonstration_fraction": 0.5,
+               "demonstrations": {"episodes": 2, "dagger_rounds": 0, "epochs": 1, "batch_size": 256}}
+    path = tmp_path / "rlpd.yml"
+    path.write_text(yaml.safe_dump({"CableRendezvous-v0": block, "towcable": project}))
+    seen = {}
+    import agents.rlpd as rlpd
+
+    original = rlpd.DemonstrationReplayBuffer.add_demonstrations
+
+    def spy(self, *arrays):
+        seen["transitions"], seen["n_steps"] = len(arrays[0]), self.n_steps
+        return original(self, *arrays)
+
+    rlpd.DemonstrationReplayBuffer.add_demonstrations = spy
+    try:
+        train("sac", seed=0, n_timesteps=64, hyperparams_path=path, log_dir=tmp_path, progress_bar=False,
+              final_eval_episodes=0, tensorboard=False, verbose=0)
+    finally:
+        rlpd.DemonstrationReplayBuffer.add_demonstrations = original
+    assert seen == {"transitions": 200, "n_steps": block["n_steps"]}  # two 5-s expert episodes, the file's n-step
+    path.write_text(yaml.safe_dump({"CableRendezvous-v0": block, "towcable": {**project, "demonstrations": None}}))
+    with pytest.raises(ConfigError, match="demonstration_fraction: needs algo sac"):
+        load_config(path, "sac")
