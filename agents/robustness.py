@@ -560,7 +560,7 @@ def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPI
     """Fly every (policy, cell) not yet kept in ``output_dir/cells`` under its key; return every episode's row.
 
     ``cable_links``: the cable every episode flies (:func:`cell_kwargs`; the policies are what they are, designed
-    on two links).
+    on two links: :mod:`agents.fidelity`).
 
     ``extra_policies``: names of :data:`OPTIONAL_ROWS`, flown after the default policies. ``ray_address``: run
     the jobs on that Ray cluster (``"local"``, ``"auto"``, an address: ``ray.init``'s) instead of ``processes``

@@ -7,6 +7,7 @@
     towcable compare              every policy on one seeded scenario set: tables, CSV, paired statistics, plots
     towcable delivery             the soft touchdown's price: the optimum against the touchdown-speed limit
     towcable robustness           Monte-Carlo study of every policy from calm air to severe turbulence
+    towcable fidelity             the reality gap: every policy designed on two links flown on a cable of N links
     towcable warmup               compile the environment's kernels into the cache now (container images, workers)
     towcable docs                 the documentation site (docs/, Sphinx): environment pages, animations, HTML
 """
@@ -256,6 +257,12 @@ def robustness(args) -> int:
     return robustness_main(args)
 
 
+def fidelity(args) -> int:
+    from agents.fidelity import main as fidelity_main
+
+    return fidelity_main(args)
+
+
 def task(args) -> int:
     from agents.tasks import TASKS, main as task_main
 
@@ -324,6 +331,20 @@ def positive_int(text: str) -> int:
         value = 0
     if value < 1:
         raise argparse.ArgumentTypeError(f"invalid value {text!r}: expected an integer >= 1")
+    return value
+
+
+def cable_links(text: str) -> int:
+    """A cable's number of links, as the env allows them (argparse type)."""
+    from towcable_env.chain import ENV_LINKS_RANGE
+
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    low, high = ENV_LINKS_RANGE
+    if not low <= value <= high:
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}: expected an integer from {low} to {high}")
     return value
 
 
@@ -499,6 +520,27 @@ def build_parser() -> argparse.ArgumentParser:
                                    help="CSV, Markdown, PNG and the finished cells (default: %(default)s)")
     robustness_parser.add_argument("--no-progress-bar", action="store_true")
     robustness_parser.set_defaults(run=robustness)
+
+    fidelity_parser = commands.add_parser(
+        "fidelity", help="the reality gap: every policy designed on two links flown on a cable of N links under "
+                         "random gusts, paired against itself on two")
+    fidelity_parser.add_argument("--links", nargs="+", type=cable_links, default=[2, 4, 8, 16], metavar="N",
+                                 help="the cables flown, 2 to 32 links each (default: %(default)s)")
+    fidelity_parser.add_argument("--episodes", type=positive_int, default=20, help="per N (default: %(default)s)")
+    fidelity_parser.add_argument("--seed", type=nonnegative_int, default=6000,
+                                 help="first seed (default: %(default)s; no training or selection used these)")
+    fidelity_parser.add_argument("--rows", nargs="+", default=[], metavar="NAME",
+                                 help="optional rows after the default policies (the robustness study's: "
+                                      "adaptive-hard, adaptive-penalty, oracle, ...)")
+    fidelity_parser.add_argument("--processes", type=positive_int, default=None,
+                                 help="worker processes (default: the CPU count)")
+    fidelity_parser.add_argument("--no-nmpc", action="store_true", help="leave NMPC out")
+    fidelity_parser.add_argument("--no-shipped", action="store_true", help="leave out agents/trained/ppo.zip, sac.zip")
+    fidelity_parser.add_argument("--model", nargs="*", default=[], help="more SB3 model files (.zip)")
+    fidelity_parser.add_argument("--output-dir", default="outputs/fidelity",
+                                 help="CSV, Markdown, PNG and the finished jobs (default: %(default)s)")
+    fidelity_parser.add_argument("--no-progress-bar", action="store_true")
+    fidelity_parser.set_defaults(run=fidelity)
 
     warmup_parser = commands.add_parser("warmup", help="compile the environment's kernels into the cache now "
                                                        "(TOWCABLE_CACHE_DIR chooses where)")

@@ -1,0 +1,217 @@
+"""The reality gap: every policy designed on two links, flown on a cable of N links.
+
+    towcable fidelity [--links 2 4 8 16] [--episodes 20] [--seed 6000] [--rows NAME ...]
+                      [--processes N] [--no-nmpc] [--no-shipped] [--model PATH ...]
+                      [--output-dir outputs/fidelity]
+
+Every policy here, planned or learned, is designed on the two-link cable of
+``docs/model.md``; a 1000 m cable bends along its length. This study flies each of them,
+as it is, on the N-link cable (``cable_links=N``, :mod:`towcable_env.chain`: the upper link
+reeled, the lower 500 m in ``N - 1`` equal rigid links) under the default random gusts, on
+the same seeded episodes for every N (seeds ``seed, seed + 1, ...``; by default 6000..6019,
+used by no training, evaluation or selection). The policies are those of the robustness
+study (:func:`agents.compare.default_policies`: open loop, both LQR trackers, NMPC, the
+shipped agents, any model file, and the optional rows ``--rows``, e.g. the adaptive NMPC),
+and the jobs are its jobs (:func:`agents.robustness.robustness_study` with ``cable_links``):
+worker processes, a progress bar, and every finished job kept in ``<output-dir>/cells/``
+under a key that holds the cable's links, so an interrupted study resumes and changed code
+flies again.
+
+Every policy observes the 17 entries of ``CableRendezvous-v0`` whatever N
+(:mod:`towcable_env.observation`): for N >= 3 entries 2-3 and 7-8 are the upper link and
+the *chord* from its lower end to the tip. A policy that reads them as the two-link
+model's lower link (NMPC and the trackers rebuild the two-link state from them,
+:func:`towcable_env.observation.state_from_observation`) places the tip 500 m along the
+chord, where the bent cable's tip is not; that is part of the gap this study measures.
+
+Outputs: ``fidelity.csv`` (per policy and N: success rate with its 95 % Wilson interval,
+miss median and 95th percentile, mean cost J, touchdowns; and, paired by seed against the
+same policy on two links, the exact McNemar p-value with the discordant counts and the mean
+paired differences of miss and J with 95 % paired-t intervals, :mod:`agents.statistics`),
+``fidelity.md`` (the success table, then the paired table), ``episodes.csv`` (one row per
+episode, with its ``cable_links``) and ``fidelity.png`` (success rate and median miss
+against N, one curve per policy).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from agents.robustness import EPISODE_COLUMNS as STUDY_EPISODE_COLUMNS
+from agents.robustness import check_rows, robustness_study
+from agents.statistics import paired_columns, wilson_interval
+from towcable_env.chain import check_env_links
+from towcable_env.files import write_rows_atomically, write_text_atomically
+
+__all__ = ["DEFAULT_LINKS", "DEFAULT_EPISODES", "DEFAULT_SEED", "REFERENCE_LINKS", "EPISODE_COLUMNS",
+           "SUMMARY_COLUMNS", "fidelity_study", "summarize", "markdown_table", "paired_markdown_table",
+           "plot_fidelity", "main"]
+
+DEFAULT_LINKS = (2, 4, 8, 16)
+DEFAULT_EPISODES = 20
+DEFAULT_SEED = 6000
+#: Each policy is paired against itself on the cable it was designed on.
+REFERENCE_LINKS = 2
+EPISODE_COLUMNS = ("policy", "cable_links", *STUDY_EPISODE_COLUMNS[1:])
+PAIRED_COLUMNS = ("reference_links", "pairs", "success_diff", "policy_only", "reference_only", "mcnemar_p",
+                  "miss_diff_mean_m", "miss_diff_low_m", "miss_diff_high_m", "cost_J_diff_mean", "cost_J_diff_low",
+                  "cost_J_diff_high")
+SUMMARY_COLUMNS = ("policy", "cable_links", "episodes", "successes", "success_rate", "success_ci_low",
+                   "success_ci_high", "miss_median_m", "miss_p95_m", "cost_J_mean", "touchdowns", *PAIRED_COLUMNS)
+
+
+def check_links(links) -> tuple[int, ...]:
+    """``links`` as a tuple of distinct cable link counts, each one the env allows (2 to 32)."""
+    values = tuple(links)
+    if not values:
+        raise ValueError("links must name at least one cable link count, got none")
+    checked = tuple(check_env_links(n) for n in values)
+    if len(set(checked)) != len(checked):
+        raise ValueError(f"links must not repeat, got {list(values)}")
+    return checked
+
+
+def fidelity_study(links=DEFAULT_LINKS, episodes: int = DEFAULT_EPISODES, seed: int = DEFAULT_SEED, models=(),
+                   include_shipped: bool = True, include_nmpc: bool = True, processes: int | None = None,
+                   output_dir="outputs/fidelity", progress: bool = True, extra_policies=()) -> list[dict]:
+    """Every policy on the same seeded random-gust episodes of a cable of each of ``links``; every episode's row
+    (:data:`EPISODE_COLUMNS`), kept under ``output_dir/cells`` as the robustness study keeps its own."""
+    links = check_links(links)
+    rows = []
+    for n in links:
+        study_rows = robustness_study(("none",), ("off",), episodes, seed, models, include_shipped=include_shipped,
+                                      include_nmpc=include_nmpc, processes=processes, output_dir=output_dir,
+                                      progress=progress, extra_policies=check_rows(extra_policies), cable_links=n)
+        rows += [{"policy": r["policy"], "cable_links": n, **{c: r[c] for c in STUDY_EPISODE_COLUMNS[1:]}}
+                 for r in study_rows]
+    return rows
+
+
+def _percentile(values, q) -> float:
+    values = np.asarray([v for v in values if math.isfinite(v)])
+    return float(np.percentile(values, q)) if values.size else math.nan
+
+
+def summarize(rows, reference_links: int = REFERENCE_LINKS) -> list[dict]:
+    """Per policy and N (:data:`SUMMARY_COLUMNS`), each paired by seed against the same policy on
+    ``reference_links`` links where it flew there (else the paired columns empty; ``ValueError`` if the seeds
+    differ)."""
+    groups: dict = {}
+    for row in rows:
+        groups.setdefault((row["policy"], int(row["cable_links"])), []).append(row)
+    summary = []
+    for (label, n), group in groups.items():
+        group = sorted(group, key=lambda r: r["seed"])
+        successes = sum(bool(r["success"]) for r in group)
+        low, high = wilson_interval(successes, len(group))
+        entry = {"policy": label, "cable_links": n, "episodes": len(group), "successes": successes,
+                 "success_rate": successes / len(group), "success_ci_low": low, "success_ci_high": high,
+                 "miss_median_m": _percentile([r["miss_m"] for r in group], 50),
+                 "miss_p95_m": _percentile([r["miss_m"] for r in group], 95),
+                 "cost_J_mean": float(np.mean([r["cost_J"] for r in group])),
+                 "touchdowns": sum(bool(r["touchdown"]) for r in group),
+                 **{column: None for column in PAIRED_COLUMNS}}
+        base = groups.get((label, reference_links))
+        if base is not None and n != reference_links:
+            base = sorted(base, key=lambda r: r["seed"])
+            if [r["seed"] for r in base] != [r["seed"] for r in group]:
+                raise ValueError(f"{label!r} flew other seeds on {n} links than on {reference_links}: pairing needs "
+                                 "the same seeds")
+            columns = paired_columns([r["success"] for r in group], [r["success"] for r in base],
+                                     [r["miss_m"] for r in group], [r["miss_m"] for r in base],
+                                     [r["cost_J"] for r in group], [r["cost_J"] for r in base])
+            entry.update({"reference_links": reference_links,
+                          **{c: columns[c] for c in PAIRED_COLUMNS if c != "reference_links"}})
+        summary.append(entry)
+    return summary
+
+
+def markdown_table(summary) -> str:
+    """Success rate (95 % interval) and median miss, a row per policy, a column per N."""
+    links = sorted({s["cable_links"] for s in summary})
+    lookup = {(s["policy"], s["cable_links"]): s for s in summary}
+    lines = ["| policy | " + " | ".join(f"N = {n}" for n in links) + " |", "|---|" + "---|" * len(links)]
+    for label in dict.fromkeys(s["policy"] for s in summary):
+        cells = []
+        for n in links:
+            s = lookup.get((label, n))
+            cells.append("" if s is None else
+                         f"{100 * s['success_rate']:.0f} % [{100 * s['success_ci_low']:.0f}, "
+                         f"{100 * s['success_ci_high']:.0f}], miss {s['miss_median_m']:.1f} m")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def paired_markdown_table(summary) -> str:
+    """Each policy on N links against itself on two: success, McNemar, miss and J differences."""
+    lines = ["| policy | N | pairs | success diff | only N / only 2 | McNemar p | miss diff (m) [95 %] | "
+             "J diff [95 %] |", "|---|---|---|---|---|---|---|---|"]
+    for s in summary:
+        if s["reference_links"] is None:
+            continue
+        lines.append("| " + " | ".join([
+            s["policy"], str(s["cable_links"]), str(s["pairs"]), f"{100 * s['success_diff']:+.0f} pp",
+            f"{s['policy_only']} / {s['reference_only']}", f"{s['mcnemar_p']:.2g}",
+            f"{s['miss_diff_mean_m']:+.2f} [{s['miss_diff_low_m']:+.2f}, {s['miss_diff_high_m']:+.2f}]",
+            f"{s['cost_J_diff_mean']:+.4f} [{s['cost_J_diff_low']:+.4f}, {s['cost_J_diff_high']:+.4f}]"]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_fidelity(summary, path) -> Path:
+    """Success rate (with its interval) and median miss against N, one curve per policy."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, (left, right) = plt.subplots(1, 2, figsize=(12, 4.6))
+    labels = list(dict.fromkeys(s["policy"] for s in summary))
+    for k, label in enumerate(labels):
+        points = sorted((s for s in summary if s["policy"] == label), key=lambda s: s["cable_links"])
+        n = np.array([s["cable_links"] for s in points], dtype=float) * 1.02 ** (k - len(labels) / 2)
+        rate = np.array([s["success_rate"] for s in points])
+        error = np.array([[s["success_rate"] - s["success_ci_low"] for s in points],
+                          [s["success_ci_high"] - s["success_rate"] for s in points]])
+        left.errorbar(n, 100 * rate, yerr=100 * error, marker="o", capsize=3, label=label)
+        right.plot(n, [max(s["miss_median_m"], 1e-3) for s in points], marker="o", label=label)
+    for ax in (left, right):
+        ax.set_xscale("log", base=2)
+        ax.set_xlabel("cable links N (flown; every policy designed on N = 2)")
+        ax.grid(alpha=0.3)
+    left.set_ylabel("success (%), 95 % Wilson interval")
+    left.set_ylim(-5, 105)
+    right.set_yscale("log")
+    right.set_ylabel("median miss (m)")
+    right.axhline(1.0, color="0.5", linestyle=":", linewidth=1)
+    left.legend(fontsize=8)
+    figure.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return path
+
+
+def main(args) -> int:
+    import time
+
+    started = time.perf_counter()
+    rows = fidelity_study(args.links, args.episodes, args.seed, args.model, include_shipped=not args.no_shipped,
+                          include_nmpc=not args.no_nmpc, processes=args.processes, output_dir=args.output_dir,
+                          progress=not args.no_progress_bar, extra_policies=args.rows)
+    summary = summarize(rows)
+    directory = Path(args.output_dir)
+    write_rows_atomically(directory / "episodes.csv", rows, EPISODE_COLUMNS)
+    write_rows_atomically(directory / "fidelity.csv", summary, SUMMARY_COLUMNS)
+    table = markdown_table(summary)
+    paired = ("Each policy on N links paired with itself on two, on the same seeds (N minus 2; 95 % intervals, exact "
+              "McNemar p):\n\n" + paired_markdown_table(summary))
+    write_text_atomically(directory / "fidelity.md", table + "\n" + paired)
+    figure = plot_fidelity(summary, directory / "fidelity.png")
+    print(table)
+    print(paired)
+    print(f"wrote {directory / 'fidelity.csv'}, fidelity.md, episodes.csv, {figure.name} "
+          f"({time.perf_counter() - started:.0f} s)")
+    return 0

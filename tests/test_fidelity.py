@@ -1,0 +1,68 @@
+"""The reality-gap study: the two-link policies flown on N links, kept and resumed, paired against N = 2."""
+import math
+import re
+
+import pytest
+
+from agents import fidelity, robustness
+from agents.fidelity import check_links, fidelity_study, markdown_table, paired_markdown_table, summarize
+from towcable import cli
+
+STUDY = dict(links=(2, 4), episodes=2, include_shipped=False, include_nmpc=False, processes=1, progress=False)
+
+
+def test_links_are_checked():
+    with pytest.raises(ValueError, match="from 2 to 32, got 1"):
+        check_links([1, 4])
+    with pytest.raises(ValueError, match="must not repeat"):
+        check_links([4, 4])
+    with pytest.raises(ValueError, match="at least one"):
+        check_links([])
+    with pytest.raises(SystemExit):
+        cli.build_parser().parse_args(["fidelity", "--links", "2", "33"])
+    assert cli.build_parser().parse_args(["fidelity", "--links", "2", "8"]).links == [2, 8]
+
+
+def test_study_flies_each_cable_keeps_its_jobs_and_pairs_against_two_links(tmp_path, monkeypatch):
+    rows = fidelity_study(**STUDY, output_dir=tmp_path)
+    assert sorted({(r["policy"], r["cable_links"]) for r in rows}) == [
+        ("LQR", 2), ("LQR", 4), ("open loop", 2), ("open loop", 4)]
+    # The same seeds and policy on another cable end elsewhere: the env flew N = 4.
+    end = {(r["policy"], r["cable_links"], r["seed"]): r["miss_m"] for r in rows}
+    assert all(abs(end[("open loop", 4, s)] - end[("open loop", 2, s)]) > 0.1 for s in (6000, 6001))
+    kept = sorted(re.sub("__[0-9a-f]{16}[.]", "__KEY.", p.name) for p in (tmp_path / "cells").glob("open-loop*.csv"))
+    assert kept == ["open-loop__none_physics-off__6000-6002__KEY.csv",
+                    "open-loop__none_physics-off_links-4__6000-6002__KEY.csv"]
+
+    def must_not_run(*args, **kwargs):
+        raise AssertionError("a kept job was flown again")
+
+    monkeypatch.setattr(robustness, "run_job", must_not_run)
+    assert fidelity_study(**STUDY, output_dir=tmp_path) == rows
+
+    summary = summarize(rows)
+    by = {(s["policy"], s["cable_links"]): s for s in summary}
+    assert by[("LQR", 2)]["reference_links"] is None and by[("LQR", 4)]["reference_links"] == 2
+    four, two = by[("open loop", 4)], by[("open loop", 2)]
+    assert four["pairs"] == 2 and four["success_diff"] == pytest.approx(four["success_rate"] - two["success_rate"])
+    misses = [end[("open loop", 4, s)] - end[("open loop", 2, s)] for s in (6000, 6001)]
+    assert four["miss_diff_mean_m"] == pytest.approx(sum(misses) / 2)
+    assert "| open loop | " in markdown_table(summary) and "N = 4" in markdown_table(summary)
+    assert paired_markdown_table(summary).count("\n") == 4  # header, rule and the two N = 4 rows
+
+
+def test_pairing_needs_the_same_seeds():
+    row = dict(policy="a", success=True, miss_m=1.0, cost_J=3.0, touchdown=True)
+    rows = [dict(row, cable_links=2, seed=1), dict(row, cable_links=4, seed=2)]
+    with pytest.raises(ValueError, match="other seeds on 4 links"):
+        summarize(rows)
+    assert math.isnan(fidelity._percentile([math.nan], 50))
+
+
+def test_command_writes_its_tables_and_figure(tmp_path):
+    arguments = ["fidelity", "--links", "2", "3", "--episodes", "1", "--no-nmpc", "--no-shipped", "--processes", "1",
+                 "--output-dir", str(tmp_path), "--no-progress-bar"]
+    assert cli.main(arguments) == 0
+    for name in ("fidelity.csv", "fidelity.md", "episodes.csv", "fidelity.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert "N = 3" in (tmp_path / "fidelity.md").read_text()
