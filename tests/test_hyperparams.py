@@ -232,7 +232,9 @@ def test_rl_zoo_trains_from_the_shipped_file(name, tmp_path):
                "--hyperparams", *ZOO_FAST[algo]]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]),
            "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    result = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    # A guard against a hang, not a speed bar: the first process to make the env compiles its kernels (80-90 s
+    # beside another test worker doing the same).
+    result = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=400)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     run = tmp_path / "logs" / algo / f"{env_id}_1"
     assert (run / f"{env_id}.zip").is_file(), sorted(p.name for p in run.iterdir())
