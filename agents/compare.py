@@ -59,7 +59,7 @@ from agents.episodes import (EPISODE_COLUMNS, SCENARIO_KWARGS, SUMMARY_COLUMNS, 
 from agents.statistics import paired_columns
 from baselines.experiment import decorate_side_view
 from towcable_env import model as cable_model
-from towcable_env.files import write_rows_atomically, write_text_atomically
+from towcable_env.files import save_figure_atomically, write_rows_atomically, write_text_atomically
 
 TRAINED_DIR = Path(__file__).resolve().parent / "trained"
 # The residual agents' base tracker: the optimum solved 30 m above the pull-out floor,
@@ -352,8 +352,7 @@ def plot_tip_paths(results, path) -> None:
         axis.plot(tips[:, 0], tips[:, 1], label=f"{result.policy} (miss {result.miss[0]:.1f} m)")
     decorate_side_view(axis, cable_model.TARGET_POSITION, "Tip paths, the paper's two gusts")
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
+    save_figure_atomically(figure, path)
 
 
 def plot_miss_distribution(results, path) -> None:
@@ -371,8 +370,7 @@ def plot_miss_distribution(results, path) -> None:
     axis.grid(alpha=0.3)
     axis.legend(fontsize=8)
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
+    save_figure_atomically(figure, path)
 
 
 def plot_regret_distribution(results, path) -> None:
@@ -395,8 +393,7 @@ def plot_regret_distribution(results, path) -> None:
         axis.grid(alpha=0.3)
         axis.legend(fontsize=8)
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
+    save_figure_atomically(figure, path)
 
 
 def main(args) -> int:

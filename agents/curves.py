@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from towcable_env.files import save_figure_atomically
+
 __all__ = ["read_evaluations", "plot_learning_curves", "EVAL_SEED"]
 
 #: The first evaluation seed of ``towcable train`` (the curves' y axis says so).
@@ -42,8 +44,4 @@ def plot_learning_curves(run_dirs, output) -> Path:
         if axis.get_legend_handles_labels()[0]:
             axis.legend(fontsize=8)
     figure.tight_layout()
-    output = Path(output)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(output, dpi=100)
-    plt.close(figure)
-    return output
+    return save_figure_atomically(figure, output, dpi=100)

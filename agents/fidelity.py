@@ -1,6 +1,6 @@
 """The reality gap: every policy designed on two links, flown on a cable of N links.
 
-    towcable fidelity [--links 2 4 8 16] [--episodes 20] [--seed 6000] [--rows NAME ...]
+    towcable fidelity [--links 2 4 8 16] [--episodes 50] [--seed 6000] [--rows NAME ...]
                       [--processes N] [--no-nmpc] [--no-shipped] [--model PATH ...]
                       [--output-dir outputs/fidelity]
 
@@ -8,7 +8,7 @@ Every policy here, planned or learned, is designed on the two-link cable of
 ``docs/model.md``; a 1000 m cable bends along its length. This study flies each of them,
 as it is, on the N-link cable (``cable_links=N``, :mod:`towcable_env.chain`: the upper link
 reeled, the lower 500 m in ``N - 1`` equal rigid links) under the default random gusts, on
-the same seeded episodes for every N (seeds ``seed, seed + 1, ...``; by default 6000..6019,
+the same seeded episodes for every N (seeds ``seed, seed + 1, ...``; by default 6000..6049,
 used by no training, evaluation or selection). The policies are those of the robustness
 study (:func:`agents.compare.default_policies`: open loop, both LQR trackers, NMPC, the
 shipped agents, any model file, and the optional rows ``--rows``, e.g. the adaptive NMPC),
@@ -22,14 +22,17 @@ Every policy observes the 17 entries of ``CableRendezvous-v0`` whatever N
 the *chord* from its lower end to the tip. A policy that reads them as the two-link
 model's lower link (NMPC and the trackers rebuild the two-link state from them,
 :func:`towcable_env.observation.state_from_observation`) places the tip 500 m along the
-chord, where the bent cable's tip is not; that is part of the gap this study measures.
+chord, where the bent cable's tip is not; that is part of the gap this study measures, and
+:func:`tip_reading_rows` measures it: how far that reading of the tip is from the env's
+``info["tip_position"]``, flown open loop on each cable.
 
 Outputs: ``fidelity.csv`` (per policy and N: success rate with its 95 % Wilson interval,
 miss median and 95th percentile, mean cost J, touchdowns; and, paired by seed against the
 same policy on two links, the exact McNemar p-value with the discordant counts and the mean
 paired differences of miss and J with 95 % paired-t intervals, :mod:`agents.statistics`),
 ``fidelity.md`` (the success table, then the paired table), ``episodes.csv`` (one row per
-episode, with its ``cable_links``) and ``fidelity.png`` (success rate and median miss
+episode, with its ``cable_links``), ``tip_reading.csv`` (:func:`tip_reading_rows` on the first
+seed) and ``fidelity.png`` (success rate and median miss
 against N, one curve per policy).
 """
 from __future__ import annotations
@@ -43,14 +46,15 @@ from agents.robustness import EPISODE_COLUMNS as STUDY_EPISODE_COLUMNS
 from agents.robustness import check_rows, robustness_study
 from agents.statistics import paired_columns, wilson_interval
 from towcable_env.chain import check_env_links
-from towcable_env.files import write_rows_atomically, write_text_atomically
+from towcable_env.scenario import EnvConfig
+from towcable_env.files import save_figure_atomically, write_rows_atomically, write_text_atomically
 
 __all__ = ["DEFAULT_LINKS", "DEFAULT_EPISODES", "DEFAULT_SEED", "REFERENCE_LINKS", "EPISODE_COLUMNS",
-           "SUMMARY_COLUMNS", "fidelity_study", "summarize", "markdown_table", "paired_markdown_table",
+           "SUMMARY_COLUMNS", "READING_COLUMNS", "fidelity_study", "tip_reading_rows", "summarize", "markdown_table", "paired_markdown_table",
            "plot_fidelity", "main"]
 
 DEFAULT_LINKS = (2, 4, 8, 16)
-DEFAULT_EPISODES = 20
+DEFAULT_EPISODES = 50
 DEFAULT_SEED = 6000
 #: Each policy is paired against itself on the cable it was designed on.
 REFERENCE_LINKS = 2
@@ -58,6 +62,9 @@ EPISODE_COLUMNS = ("policy", "cable_links", *STUDY_EPISODE_COLUMNS[1:])
 PAIRED_COLUMNS = ("reference_links", "pairs", "success_diff", "policy_only", "reference_only", "mcnemar_p",
                   "miss_diff_mean_m", "miss_diff_low_m", "miss_diff_high_m", "cost_J_diff_mean", "cost_J_diff_low",
                   "cost_J_diff_high")
+#: :func:`tip_reading_rows`: the tip a two-link reading of the observation gives, minus the env's tip (m).
+READING_COLUMNS = ("cable_links", "seed", "steps", "reading_error_max_m", "reading_error_end_m",
+                   "reading_error_end_x_m", "reading_error_end_y_m")
 SUMMARY_COLUMNS = ("policy", "cable_links", "episodes", "successes", "success_rate", "success_ci_low",
                    "success_ci_high", "miss_median_m", "miss_p95_m", "cost_J_mean", "touchdowns", *PAIRED_COLUMNS)
 
@@ -86,6 +93,40 @@ def fidelity_study(links=DEFAULT_LINKS, episodes: int = DEFAULT_EPISODES, seed: 
                                       progress=progress, extra_policies=check_rows(extra_policies), cable_links=n)
         rows += [{"policy": r["policy"], "cable_links": n, **{c: r[c] for c in STUDY_EPISODE_COLUMNS[1:]}}
                  for r in study_rows]
+    return rows
+
+
+def tip_reading_rows(links=DEFAULT_LINKS, seed: int = DEFAULT_SEED) -> list[dict]:
+    """How far a two-link policy's reading of the tip is from the tip, per cable of ``links``: one random-gust
+    episode (``seed``) flown open loop (the optimum's controls), at every decision the tip of the two-link state
+    :func:`towcable_env.observation.state_from_observation` rebuilds from the observation against the env's
+    ``info["tip_position"]``: the largest distance and, at the episode's last decision, the distance and its
+    ``x``, ``y`` parts (reading minus tip). Zero on two links, where the observation is the state."""
+    import gymnasium as gym
+
+    import towcable_env  # noqa: F401
+    from baselines.scenario_policies import ScenarioPolicy
+    from towcable_env import model
+    from towcable_env.observation import state_from_observation
+
+    rows = []
+    for n in check_links(links):
+        policy = ScenarioPolicy("open-loop")
+        env = gym.make("CableRendezvous-v0", cable_links=n, gusts="random")
+        observation, info = env.reset(seed=int(seed))
+        errors, state, start, done = [], None, True, False
+        while not done:
+            error = model.tip_position(state_from_observation(observation)[0]) - info["tip_position"]
+            errors.append(error)
+            action, state = policy.predict(observation[None], state=state, episode_start=np.array([start]))
+            start = False
+            observation, _, terminated, truncated, info = env.step(np.asarray(action).reshape(-1))
+            done = terminated or truncated
+        env.close()
+        distances = np.hypot(*np.array(errors).T)
+        rows.append({"cable_links": n, "seed": int(seed), "steps": len(errors),
+                     "reading_error_max_m": float(distances.max()), "reading_error_end_m": float(distances[-1]),
+                     "reading_error_end_x_m": float(errors[-1][0]), "reading_error_end_y_m": float(errors[-1][1])})
     return rows
 
 
@@ -176,22 +217,21 @@ def plot_fidelity(summary, path) -> Path:
                           [s["success_ci_high"] - s["success_rate"] for s in points]])
         left.errorbar(n, 100 * rate, yerr=100 * error, marker="o", capsize=3, label=label)
         right.plot(n, [max(s["miss_median_m"], 1e-3) for s in points], marker="o", label=label)
+    links = sorted({s["cable_links"] for s in summary})
     for ax in (left, right):
         ax.set_xscale("log", base=2)
+        ax.set_xticks(links, [str(n) for n in links])
+        ax.minorticks_off()
         ax.set_xlabel("cable links N (flown; every policy designed on N = 2)")
         ax.grid(alpha=0.3)
     left.set_ylabel("success (%), 95 % Wilson interval")
     left.set_ylim(-5, 105)
     right.set_yscale("log")
     right.set_ylabel("median miss (m)")
-    right.axhline(1.0, color="0.5", linestyle=":", linewidth=1)
+    right.axhline(EnvConfig().capture_radius, color="0.5", linestyle=":", linewidth=1, label="success radius")
     left.legend(fontsize=8)
     figure.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+    return save_figure_atomically(figure, path)
 
 
 def main(args) -> int:
@@ -210,8 +250,14 @@ def main(args) -> int:
               "McNemar p):\n\n" + paired_markdown_table(summary))
     write_text_atomically(directory / "fidelity.md", table + "\n" + paired)
     figure = plot_fidelity(summary, directory / "fidelity.png")
+    reading = tip_reading_rows(args.links, args.seed)
+    write_rows_atomically(directory / "tip_reading.csv", reading, READING_COLUMNS)
     print(table)
     print(paired)
-    print(f"wrote {directory / 'fidelity.csv'}, fidelity.md, episodes.csv, {figure.name} "
+    for r in reading:
+        print(f"  N = {r['cable_links']:2d}: a two-link reading of the tip, flown open loop (seed {r['seed']}), is up to "
+              f"{r['reading_error_max_m']:.1f} m off the tip, {r['reading_error_end_m']:.1f} m at the last decision "
+              f"(height {r['reading_error_end_y_m']:+.1f} m)")
+    print(f"wrote {directory / 'fidelity.csv'}, fidelity.md, episodes.csv, tip_reading.csv, {figure.name} "
           f"({time.perf_counter() - started:.0f} s)")
     return 0

@@ -95,7 +95,7 @@ from agents.env_ids import DEFAULT_ENV_ID
 from agents.episodes import SCENARIO_KWARGS, episode_env, run_episodes
 from agents.statistics import paired_columns, wilson_interval
 from towcable_env.chain import check_env_links
-from towcable_env.files import write_rows_atomically, write_text_atomically
+from towcable_env.files import save_figure_atomically, write_rows_atomically, write_text_atomically
 
 __all__ = ["LEVELS", "PHYSICS", "DEFAULT_EPISODES", "DEFAULT_SEED", "EPISODE_COLUMNS", "PAIRED_COLUMNS",
            "CEILING_COLUMNS", "BOUND_TOLERANCE", "SUMMARY_COLUMNS", "OPTIONAL_ROWS", "CEILING_ROW", "RAY_MISSING", "policy_row", "check_rows", "cell_name",
@@ -848,10 +848,7 @@ def plot_success(summary, path) -> Path:
     axes[0, 0].set_ylabel("success rate (%), 95 % Wilson interval")
     axes[0, 0].legend(fontsize=8, loc="upper right")
     figure.tight_layout()
-    path = Path(path)
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+    return save_figure_atomically(figure, path)
 
 
 def main(args) -> int:

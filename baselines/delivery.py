@@ -26,7 +26,7 @@ from baselines.optimum_cache import nominal_optimum
 from baselines.solution import RendezvousSolution
 from towcable_env import DELIVERY_ENV_ID, model  # DELIVERY_ENV_ID: the delivery task's env id
 from towcable_env.delivery_env import DELIVERY_SPEED_LIMIT
-from towcable_env.files import csv_text, write_text_atomically
+from towcable_env.files import csv_text, save_figure_atomically, write_text_atomically
 
 __all__ = ["TRADEOFF_LIMITS", "touchdown_tradeoff", "tradeoff_row", "tradeoff_csv", "plot_tradeoff", "write_tradeoff",
            "delivery_policies", "delivery_baselines", "summarize", "rows_csv"]
@@ -154,11 +154,7 @@ def plot_tradeoff(rows, solutions, path, compared: int = 1) -> Path:
     ax.legend(fontsize=8)
     ax.set_title("the reel")
     figure.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+    return save_figure_atomically(figure, path)
 
 
 def write_tradeoff(rows, solutions, directory) -> list[Path]:

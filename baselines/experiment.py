@@ -23,7 +23,7 @@ import numpy as np
 
 import towcable_env  # noqa: F401  (registers the environment)
 from towcable_env import model
-from towcable_env.files import write_rows_atomically
+from towcable_env.files import save_figure_atomically, write_rows_atomically
 
 #: The paper's aircraft: pushed by the gusts instantly (docs/model.md), as its experiment is reproduced.
 PAPER_AIRCRAFT_LAG = (0.0, 0.0)
@@ -167,8 +167,7 @@ def plot_paper_figures(flights: list[Flight], directory, target=model.TARGET_POS
         figure.suptitle(title)
         figure.tight_layout()
         paths.append(directory / name)
-        figure.savefig(paths[-1], dpi=110)
-        plt.close(figure)
+        save_figure_atomically(figure, paths[-1])
 
     figure, axis = plt.subplots(figsize=(8, 4.5))
     for flight in flights:
@@ -179,8 +178,7 @@ def plot_paper_figures(flights: list[Flight], directory, target=model.TARGET_POS
     decorate_side_view(axis, target, "Tip path (and the aircraft's)")
     figure.tight_layout()
     paths.append(directory / "fig9_tip_path.png")
-    figure.savefig(paths[-1], dpi=110)
-    plt.close(figure)
+    save_figure_atomically(figure, paths[-1])
     return paths
 
 

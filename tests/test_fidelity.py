@@ -63,6 +63,12 @@ def test_command_writes_its_tables_and_figure(tmp_path):
     arguments = ["fidelity", "--links", "2", "3", "--episodes", "1", "--no-nmpc", "--no-shipped", "--processes", "1",
                  "--output-dir", str(tmp_path), "--no-progress-bar"]
     assert cli.main(arguments) == 0
-    for name in ("fidelity.csv", "fidelity.md", "episodes.csv", "fidelity.png"):
+    for name in ("fidelity.csv", "fidelity.md", "episodes.csv", "tip_reading.csv", "fidelity.png"):
         assert (tmp_path / name).stat().st_size > 0
     assert "N = 3" in (tmp_path / "fidelity.md").read_text()
+
+
+def test_a_two_link_reading_of_the_tip_is_exact_on_two_links_and_off_on_more():
+    two, four = fidelity.tip_reading_rows((2, 4), seed=6000)
+    assert two["reading_error_max_m"] < 1e-3  # float32 observations: lengths good to about 0.1 mm
+    assert four["reading_error_max_m"] > 5.0 and four["steps"] > 100  # measured: 20.6 m

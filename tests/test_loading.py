@@ -240,6 +240,22 @@ def test_atomic_writes_leave_the_old_file_and_no_temporary_when_writing_fails(tm
     assert target.read_text() == "old\n" and [p.name for p in tmp_path.iterdir()] == ["evaluations.csv"]
 
 
+def test_a_figure_is_saved_whole_or_not_at_all(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from towcable_env.files import save_figure_atomically
+
+    figure = plt.figure()
+    path = save_figure_atomically(figure, tmp_path / "figure.png")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and not plt.fignum_exists(figure.number)
+    with pytest.raises(ValueError, match="not supported"):  # Matplotlib's error for an unknown format
+        save_figure_atomically(plt.figure(), tmp_path / "figure.unknown")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["figure.png"]
+
+
 SHIPPED_MODELS = sorted((Path(__file__).resolve().parents[1] / "agents" / "trained").glob("*.zip"))
 
 

@@ -23,6 +23,7 @@ COMPARE = "compare_seeds_1000_1199.md"
 
 
 ROBUSTNESS = "robustness.csv"
+FIDELITY = "fidelity.csv"
 REGRET = "regret_random_gusts_comparison.csv"
 REGRET_SCENARIO = "random gusts (seeds 1000..1099)"
 SOFT_5 = {"touchdown": "soft", "limit_m_s": "5"}
@@ -34,6 +35,10 @@ def _moderate(policy):
 
 def _severe(policy, column="success_rate", style="percent1"):
     return ROBUSTNESS, {"policy": policy, "turbulence": "severe", "physics": "on"}, column, style
+
+
+def _fidelity(policy, links, column="success_rate", style="percent0"):
+    return FIDELITY, {"policy": policy, "cable_links": str(links)}, column, style
 
 
 def _compared(policy, column="success [95 % CI]"):
@@ -79,6 +84,11 @@ HEADLINE = {
         [("delivery_baselines.csv", {"policy": "NMPC (soft)"}, "success_rate", "percent0"),
          ("delivery_baselines.csv", {"policy": "LQR, tip weights"}, "success_rate",
           "percent0")]),
+    "the two-link policies on a cable of 8 links, 50 random-gust seeds: NMPC, SAC, the open loop (on 2 links)": (
+        [_fidelity(NMPC, 8, "cable_links", "text"), _fidelity(NMPC, 8, "episodes", "text"),
+         _fidelity(NMPC, 2, "cable_links", "text")],
+        [_fidelity(NMPC, 8), _fidelity("SAC", 8), _fidelity("open loop", 8),
+         _fidelity(NMPC, 2), _fidelity("SAC", 2), _fidelity("open loop", 2)]),
 }
 
 NUMBER = re.compile(r"[-+]?\d+(?:[.,]\d+)*(?:[eE][-+]?\d+)?")
@@ -132,7 +142,7 @@ def linked_files(cell: str) -> list[str]:
 
 def test_the_headline_rows_are_the_ones_checked_here():
     assert [row["result"] for row in headline_rows()] == list(HEADLINE)
-    assert 6 <= len(HEADLINE) <= 10
+    assert 6 <= len(HEADLINE) <= 12
 
 
 @pytest.mark.parametrize("label", list(HEADLINE))

@@ -348,6 +348,16 @@ def cable_links(text: str) -> int:
     return value
 
 
+def _study_policy_arguments(parser: argparse.ArgumentParser, output_dir: str) -> None:
+    """A study's choice of policies, its output directory and its progress bar (robustness, fidelity)."""
+    parser.add_argument("--no-nmpc", action="store_true", help="leave NMPC out (about 2 s an episode)")
+    parser.add_argument("--no-shipped", action="store_true", help="leave out agents/trained/ppo.zip, sac.zip")
+    parser.add_argument("--model", nargs="*", default=[], help="more SB3 model files (.zip)")
+    parser.add_argument("--output-dir", default=output_dir,
+                        help="CSV, Markdown, PNG and the finished jobs (default: %(default)s)")
+    parser.add_argument("--no-progress-bar", action="store_true")
+
+
 def docs(args) -> int:
     from towcable.docs import main as docs_main
 
@@ -513,12 +523,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    help="the row whose success is the ceiling of the gap_closed column, (success - "
                                         "reference) / (ceiling - reference), a label or a unique part of one "
                                         "(default: the clairvoyant replay when flown, else no ceiling)")
-    robustness_parser.add_argument("--no-nmpc", action="store_true", help="leave NMPC out (about 2 s an episode)")
-    robustness_parser.add_argument("--no-shipped", action="store_true", help="leave out agents/trained/ppo.zip, sac.zip")
-    robustness_parser.add_argument("--model", nargs="*", default=[], help="more SB3 model files (.zip)")
-    robustness_parser.add_argument("--output-dir", default="outputs/robustness",
-                                   help="CSV, Markdown, PNG and the finished cells (default: %(default)s)")
-    robustness_parser.add_argument("--no-progress-bar", action="store_true")
+    _study_policy_arguments(robustness_parser, "outputs/robustness")
     robustness_parser.set_defaults(run=robustness)
 
     fidelity_parser = commands.add_parser(
@@ -526,7 +531,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "random gusts, paired against itself on two")
     fidelity_parser.add_argument("--links", nargs="+", type=cable_links, default=[2, 4, 8, 16], metavar="N",
                                  help="the cables flown, 2 to 32 links each (default: %(default)s)")
-    fidelity_parser.add_argument("--episodes", type=positive_int, default=20, help="per N (default: %(default)s)")
+    fidelity_parser.add_argument("--episodes", type=positive_int, default=50, help="per N (default: %(default)s)")
     fidelity_parser.add_argument("--seed", type=nonnegative_int, default=6000,
                                  help="first seed (default: %(default)s; no training or selection used these)")
     fidelity_parser.add_argument("--rows", nargs="+", default=[], metavar="NAME",
@@ -534,12 +539,7 @@ def build_parser() -> argparse.ArgumentParser:
                                       "adaptive-hard, adaptive-penalty, oracle, ...)")
     fidelity_parser.add_argument("--processes", type=positive_int, default=None,
                                  help="worker processes (default: the CPU count)")
-    fidelity_parser.add_argument("--no-nmpc", action="store_true", help="leave NMPC out")
-    fidelity_parser.add_argument("--no-shipped", action="store_true", help="leave out agents/trained/ppo.zip, sac.zip")
-    fidelity_parser.add_argument("--model", nargs="*", default=[], help="more SB3 model files (.zip)")
-    fidelity_parser.add_argument("--output-dir", default="outputs/fidelity",
-                                 help="CSV, Markdown, PNG and the finished jobs (default: %(default)s)")
-    fidelity_parser.add_argument("--no-progress-bar", action="store_true")
+    _study_policy_arguments(fidelity_parser, "outputs/fidelity")
     fidelity_parser.set_defaults(run=fidelity)
 
     warmup_parser = commands.add_parser("warmup", help="compile the environment's kernels into the cache now "

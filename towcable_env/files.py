@@ -48,6 +48,16 @@ def write_text_atomically(path, text: str) -> None:
     write_atomically(path, lambda temporary: temporary.write_text(text))
 
 
+def save_figure_atomically(figure, path, dpi: int = 110) -> Path:
+    """A Matplotlib ``figure`` to ``path`` (its format by the suffix) atomically, then closed; ``path``."""
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    write_atomically(path, lambda temporary: figure.savefig(temporary, dpi=dpi))
+    plt.close(figure)
+    return path
+
+
 def copy_atomically(source, path) -> None:
     write_atomically(path, lambda temporary: shutil.copyfile(source, temporary))
 
