@@ -41,6 +41,7 @@ from towcable_env.chain import (
     highest_link_frequency,
 )
 from towcable_env.model import DEFAULT_PARAMS, INITIAL_STATE, CableParams
+from checks import central_difference_jacobian
 
 P = DEFAULT_PARAMS.as_vector()
 
@@ -395,15 +396,9 @@ def test_casadi_jacobian_matches_finite_differences():
     jacobian = casadi.Function("jacobian", [s, u, w, r], [casadi.jacobian(out, casadi.vertcat(s, u))])
     for i in range(len(states)):
         exact = np.array(jacobian(states[i], controls[i], winds[i], rates[i]))
-        z = np.concatenate([states[i], controls[i]])
-        numeric = np.empty_like(exact)
-        for j in range(z.size):
-            h = 1e-6 * max(1.0, abs(z[j]))
-            plus, minus = z.copy(), z.copy()
-            plus[j] += h
-            minus[j] -= h
-            numeric[:, j] = (chain_state_derivative(plus[:dim], plus[dim:], winds[i], rates[i], links=links)
-                             - chain_state_derivative(minus[:dim], minus[dim:], winds[i], rates[i], links=links)) / (2 * h)
+        numeric = central_difference_jacobian(
+            lambda z: chain_state_derivative(z[:dim], z[dim:], winds[i], rates[i], links=links),
+            np.concatenate([states[i], controls[i]]))
         # Reached: at most 2.4e-6 relative where an entry exceeds 1e-3, 4e-7 absolute (central differences).
         np.testing.assert_allclose(exact, numeric, rtol=1e-5, atol=1e-8, err_msg=f"state {i}")
 

@@ -20,6 +20,7 @@ from towcable_env.env import CableRendezvousEnv
 from towcable_env.gusts import Gust, GustSchedule, wind_and_rate
 from towcable_env.model import CONTROL_BOUNDS, DEFAULT_PARAMS, INITIAL_STATE, TIME_SCALE
 from towcable_env.observation import state_from_observation
+from checks import assert_vector_env_follows_single_envs
 
 KWARGS = dict(randomize_target=True, randomize_initial_state=True, randomize_physics=True)
 
@@ -170,25 +171,7 @@ def test_vector_sub_envs_follow_single_envs_exactly_through_autoresets_on_eight_
     kwargs = dict(cable_links=8, time_limit=6.0, observation="full", **KWARGS)
     envs = gym.make_vec("CableRendezvous-v0", num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
     singles = [gym.make("CableRendezvous-v0", **kwargs) for _ in range(num_envs)]
-    vector_observation, _ = envs.reset(seed=seed)
-    done = [False] * num_envs
-    for i, env in enumerate(singles):
-        np.testing.assert_array_equal(vector_observation[i], env.reset(seed=seed + i)[0])
-    ends = 0
-    for t in range(steps):
-        vector_observation, rewards, terminated, truncated, infos = envs.step(actions[t])
-        for i, env in enumerate(singles):
-            if done[i]:
-                observation, info = env.reset()
-                reward, term, trunc = 0.0, False, False
-            else:
-                observation, reward, term, trunc, info = env.step(actions[t, i])
-            done[i] = term or trunc
-            ends += done[i]
-            np.testing.assert_array_equal(vector_observation[i], observation)
-            assert rewards[i] == reward and terminated[i] == term
-            np.testing.assert_array_equal(infos["tip_position"][i], info["tip_position"])
-            assert infos["cost_J"][i] == info["cost_J"] and infos["termination_reason"][i] == info["termination_reason"]
+    ends = assert_vector_env_follows_single_envs(envs, singles, actions, seed)
     assert ends >= 2 * num_envs  # through autoresets
 
 

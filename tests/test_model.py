@@ -43,6 +43,7 @@ from towcable_env.model import (
     to_nondimensional,
     to_si,
 )
+from checks import central_difference_jacobian
 
 RTOL = 1e-9
 ATOL = 1e-12
@@ -154,16 +155,8 @@ def test_casadi_jacobian_matches_finite_differences(samples):
         state, control = samples["state"][i], samples["u"][i]
         wind, rate = samples["w"][i], samples["wdot"][i]
         exact = np.array(jac(state, control, wind, rate))
-        z0 = np.concatenate([state, control])
-        numeric = np.empty_like(exact)
-        for j in range(z0.size):
-            h = 1e-6 * max(1.0, abs(z0[j]))
-            zp, zm = z0.copy(), z0.copy()
-            zp[j] += h
-            zm[j] -= h
-            fp = state_derivative(zp[:STATE_DIM], zp[STATE_DIM:], wind, rate)
-            fm = state_derivative(zm[:STATE_DIM], zm[STATE_DIM:], wind, rate)
-            numeric[:, j] = (fp - fm) / (2.0 * h)
+        numeric = central_difference_jacobian(
+            lambda z: state_derivative(z[:STATE_DIM], z[STATE_DIM:], wind, rate), np.concatenate([state, control]))
         np.testing.assert_allclose(exact, numeric, rtol=1e-5, atol=1e-8, err_msg=f"case {i}")
 
 

@@ -6,6 +6,7 @@ from gymnasium.vector import AutoresetMode
 import towcable_env  # noqa: F401
 from towcable_env.env import CableRendezvousEnv
 from towcable_env.vector_env import CableRendezvousVectorEnv
+from checks import assert_vector_env_follows_single_envs
 
 KWARGS = dict(randomize_target=True, randomize_initial_state=True, randomize_physics=True)
 
@@ -31,29 +32,7 @@ def test_vector_sub_envs_follow_single_envs_exactly_through_autoresets():
     envs = make_vec(num_envs, time_limit=12.0, **KWARGS)
     singles = [gym.make("CableRendezvous-v0", time_limit=12.0, **KWARGS) for _ in range(num_envs)]
 
-    vector_observation, _ = envs.reset(seed=seed)
-    single_done = [False] * num_envs
-    for i, env in enumerate(singles):
-        observation, _ = env.reset(seed=seed + i)
-        np.testing.assert_array_equal(vector_observation[i], observation)
-    ends = 0
-    for t in range(steps):
-        vector_observation, rewards, terminated, truncated, infos = envs.step(actions[t])
-        for i, env in enumerate(singles):
-            if single_done[i]:
-                observation, info = env.reset()
-                reward, term, trunc = 0.0, False, False
-            else:
-                observation, reward, term, trunc, info = env.step(actions[t, i])
-            single_done[i] = term or trunc
-            ends += single_done[i]
-            np.testing.assert_array_equal(vector_observation[i], observation)
-            assert rewards[i] == reward and terminated[i] == term and truncated[i] == trunc
-            assert infos["cost_J"][i] == info["cost_J"] and infos["is_success"][i] == info["is_success"]
-            assert infos["termination_reason"][i] == info["termination_reason"]
-            np.testing.assert_array_equal(infos["wind"][i], info["wind"])
-            if "miss_distance" in info:
-                assert infos["_miss_distance"][i] and infos["miss_distance"][i] == info["miss_distance"]
+    ends = assert_vector_env_follows_single_envs(envs, singles, actions, seed)
     assert ends >= 2 * num_envs  # the comparison went through autoresets
 
 

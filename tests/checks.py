@@ -1,0 +1,46 @@
+"""Checks shared by several test modules (imported by name: pytest puts tests/ on the path)."""
+import numpy as np
+
+
+def central_difference_jacobian(function, z, relative_step: float = 1e-6) -> np.ndarray:
+    """The Jacobian of ``function`` (a vector of ``z``) at ``z`` by central differences, each step
+    ``relative_step * max(1, |z_j|)``."""
+    z = np.asarray(z, dtype=float)
+    columns = []
+    for j in range(z.size):
+        h = relative_step * max(1.0, abs(z[j]))
+        plus, minus = z.copy(), z.copy()
+        plus[j] += h
+        minus[j] -= h
+        columns.append((np.asarray(function(plus)) - np.asarray(function(minus))) / (2.0 * h))
+    return np.stack(columns, axis=-1)
+
+
+def assert_vector_env_follows_single_envs(envs, singles, actions, seed: int) -> int:
+    """Vector sub-environment ``i`` equals single env ``i`` reset with ``seed + i`` (NEXT_STEP autoreset) under
+    ``actions`` (steps, n, 3): observations, rewards, ends and infos, exactly; returns how many episodes ended."""
+    vector_observation, _ = envs.reset(seed=seed)
+    done = [False] * len(singles)
+    for i, env in enumerate(singles):
+        observation, _ = env.reset(seed=seed + i)
+        np.testing.assert_array_equal(vector_observation[i], observation)
+    ends = 0
+    for step_actions in actions:
+        vector_observation, rewards, terminated, truncated, infos = envs.step(step_actions)
+        for i, env in enumerate(singles):
+            if done[i]:
+                observation, info = env.reset()
+                reward, term, trunc = 0.0, False, False
+            else:
+                observation, reward, term, trunc, info = env.step(step_actions[i])
+            done[i] = term or trunc
+            ends += done[i]
+            np.testing.assert_array_equal(vector_observation[i], observation)
+            assert rewards[i] == reward and terminated[i] == term and truncated[i] == trunc
+            assert infos["cost_J"][i] == info["cost_J"] and infos["is_success"][i] == info["is_success"]
+            assert infos["termination_reason"][i] == info["termination_reason"]
+            np.testing.assert_array_equal(infos["wind"][i], info["wind"])
+            np.testing.assert_array_equal(infos["tip_position"][i], info["tip_position"])
+            if "miss_distance" in info:
+                assert infos["_miss_distance"][i] and infos["miss_distance"][i] == info["miss_distance"]
+    return ends
