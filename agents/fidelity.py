@@ -37,21 +37,20 @@ against N, one curve per policy).
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 
 from agents.robustness import EPISODE_COLUMNS as STUDY_EPISODE_COLUMNS
-from agents.robustness import check_rows, robustness_study
-from agents.statistics import paired_columns, wilson_interval
+from agents.robustness import robustness_study
+from agents.statistics import finite_percentile, paired_columns, wilson_interval
 from towcable_env.chain import check_env_links
-from towcable_env.scenario import EnvConfig
 from towcable_env.files import save_figure_atomically, write_rows_atomically, write_text_atomically
+from towcable_env.scenario import EnvConfig
 
 __all__ = ["DEFAULT_LINKS", "DEFAULT_EPISODES", "DEFAULT_SEED", "REFERENCE_LINKS", "EPISODE_COLUMNS",
-           "SUMMARY_COLUMNS", "READING_COLUMNS", "fidelity_study", "tip_reading_rows", "summarize", "markdown_table", "paired_markdown_table",
-           "plot_fidelity", "main"]
+           "SUMMARY_COLUMNS", "READING_COLUMNS", "fidelity_study", "tip_reading_rows", "summarize", "markdown_table",
+           "paired_markdown_table", "plot_fidelity", "main"]
 
 DEFAULT_LINKS = (2, 4, 8, 16)
 DEFAULT_EPISODES = 50
@@ -90,7 +89,7 @@ def fidelity_study(links=DEFAULT_LINKS, episodes: int = DEFAULT_EPISODES, seed: 
     for n in links:
         study_rows = robustness_study(("none",), ("off",), episodes, seed, models, include_shipped=include_shipped,
                                       include_nmpc=include_nmpc, processes=processes, output_dir=output_dir,
-                                      progress=progress, extra_policies=check_rows(extra_policies), cable_links=n)
+                                      progress=progress, extra_policies=extra_policies, cable_links=n)
         rows += [{"policy": r["policy"], "cable_links": n, **{c: r[c] for c in STUDY_EPISODE_COLUMNS[1:]}}
                  for r in study_rows]
     return rows
@@ -130,11 +129,6 @@ def tip_reading_rows(links=DEFAULT_LINKS, seed: int = DEFAULT_SEED) -> list[dict
     return rows
 
 
-def _percentile(values, q) -> float:
-    values = np.asarray([v for v in values if math.isfinite(v)])
-    return float(np.percentile(values, q)) if values.size else math.nan
-
-
 def summarize(rows, reference_links: int = REFERENCE_LINKS) -> list[dict]:
     """Per policy and N (:data:`SUMMARY_COLUMNS`), each paired by seed against the same policy on
     ``reference_links`` links where it flew there (else the paired columns empty; ``ValueError`` if the seeds
@@ -149,8 +143,8 @@ def summarize(rows, reference_links: int = REFERENCE_LINKS) -> list[dict]:
         low, high = wilson_interval(successes, len(group))
         entry = {"policy": label, "cable_links": n, "episodes": len(group), "successes": successes,
                  "success_rate": successes / len(group), "success_ci_low": low, "success_ci_high": high,
-                 "miss_median_m": _percentile([r["miss_m"] for r in group], 50),
-                 "miss_p95_m": _percentile([r["miss_m"] for r in group], 95),
+                 "miss_median_m": finite_percentile([r["miss_m"] for r in group], 50),
+                 "miss_p95_m": finite_percentile([r["miss_m"] for r in group], 95),
                  "cost_J_mean": float(np.mean([r["cost_J"] for r in group])),
                  "touchdowns": sum(bool(r["touchdown"]) for r in group),
                  **{column: None for column in PAIRED_COLUMNS}}
@@ -255,7 +249,8 @@ def main(args) -> int:
     print(table)
     print(paired)
     for r in reading:
-        print(f"  N = {r['cable_links']:2d}: a two-link reading of the tip, flown open loop (seed {r['seed']}), is up to "
+        print(f"  N = {r['cable_links']:2d}: a two-link reading of the tip, flown open loop (seed {r['seed']}), is "
+              f"up to "
               f"{r['reading_error_max_m']:.1f} m off the tip, {r['reading_error_end_m']:.1f} m at the last decision "
               f"(height {r['reading_error_end_y_m']:+.1f} m)")
     print(f"wrote {directory / 'fidelity.csv'}, fidelity.md, episodes.csv, tip_reading.csv, {figure.name} "

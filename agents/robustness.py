@@ -93,7 +93,7 @@ import numpy as np
 
 from agents.env_ids import DEFAULT_ENV_ID
 from agents.episodes import SCENARIO_KWARGS, episode_env, run_episodes
-from agents.statistics import paired_columns, wilson_interval
+from agents.statistics import finite_percentile, paired_columns, wilson_interval
 from towcable_env.chain import check_env_links
 from towcable_env.files import save_figure_atomically, write_rows_atomically, write_text_atomically
 
@@ -464,8 +464,8 @@ def run_job(label: str, level: str, physics: str, seeds, models=(), include_ship
     policy = policies[label]
     if digest is not None and key_digest(job_key(label, policy, level, physics, seeds,
                                                  row_names.get(label), cable_links)) != digest:
-        raise ValueError(f"{label!r} on {cell_name(level, physics, cable_links)}: the policy this process loaded is not the one "
-                         "the study keyed (its model file, its settings or the code changed during the study)")
+        raise ValueError(f"{label!r} on {cell_name(level, physics, cable_links)}: the policy this process loaded is "
+                         "not the one the study keyed (its model file, its settings or the code changed during the study)")
     if hasattr(policy, "reset"):
         policy.reset()  # per-episode baselines: forget the controllers of the jobs before
     result = run_episodes(policy, list(seeds), env_kwargs=cell_kwargs(level, physics, cable_links), label=label,
@@ -663,11 +663,6 @@ def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPI
     return rows
 
 
-def _percentile(values, q) -> float:
-    values = np.asarray([v for v in values if math.isfinite(v)])
-    return float(np.percentile(values, q)) if values.size else math.nan
-
-
 def _paired(group, base, label, reference, cell) -> dict:
     """``group`` (one policy's rows of a cell) against ``base`` (the reference's), paired by seed."""
     seeds, base_seeds = [r["seed"] for r in group], [r["seed"] for r in base]
@@ -718,9 +713,10 @@ def summarize(rows, reference: str | None = None, ceiling: str | None = None) ->
         entry = {
             "policy": label, "turbulence": level, "physics": setting, "episodes": len(group),
             "successes": successes, "success_rate": successes / len(group), "success_ci_low": low,
-            "success_ci_high": high, "miss_median_m": _percentile([r["miss_m"] for r in group], 50),
-            "miss_p95_m": _percentile([r["miss_m"] for r in group], 95),
-            "touchdown_speed_median_m_s": _percentile(speeds, 50), "touchdown_speed_p95_m_s": _percentile(speeds, 95),
+            "success_ci_high": high, "miss_median_m": finite_percentile([r["miss_m"] for r in group], 50),
+            "miss_p95_m": finite_percentile([r["miss_m"] for r in group], 95),
+            "touchdown_speed_median_m_s": finite_percentile(speeds, 50),
+            "touchdown_speed_p95_m_s": finite_percentile(speeds, 95),
             "cost_J_mean": float(np.mean([r["cost_J"] for r in group])),
             "touchdowns": sum(r["touchdown"] for r in group),
             **dict.fromkeys(PAIRED_COLUMNS), **dict.fromkeys(CEILING_COLUMNS),

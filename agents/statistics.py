@@ -12,12 +12,13 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 from scipy import stats
 
-__all__ = ["McNemarResult", "PairedDifference", "mcnemar_exact", "paired_columns", "paired_difference",
-           "wilson_interval"]
+__all__ = ["McNemarResult", "PairedDifference", "finite_percentile", "mcnemar_exact", "paired_columns",
+           "paired_difference", "wilson_interval"]
 
 
 def _check_confidence(confidence: float) -> float:
@@ -130,3 +131,10 @@ def paired_columns(success, reference_success, miss, reference_miss, cost_J, ref
             "miss_diff_mean_m": miss.mean, "miss_diff_low_m": miss.low, "miss_diff_high_m": miss.high,
             "miss_pairs": miss.pairs,
             "cost_J_diff_mean": cost.mean, "cost_J_diff_low": cost.low, "cost_J_diff_high": cost.high}
+
+
+def finite_percentile(values, q) -> float:
+    """The ``q``-th percentile of the finite ``values`` (a miss, a touchdown speed: NaN where none); NaN if none
+    is finite."""
+    values = np.asarray([v for v in values if math.isfinite(v)])
+    return float(np.percentile(values, q)) if values.size else math.nan

@@ -6,6 +6,7 @@ import pytest
 
 from agents import fidelity, robustness
 from agents.fidelity import check_links, fidelity_study, markdown_table, paired_markdown_table, summarize
+from agents.statistics import finite_percentile
 from towcable import cli
 
 STUDY = dict(links=(2, 4), episodes=2, include_shipped=False, include_nmpc=False, processes=1, progress=False)
@@ -56,7 +57,7 @@ def test_pairing_needs_the_same_seeds():
     rows = [dict(row, cable_links=2, seed=1), dict(row, cable_links=4, seed=2)]
     with pytest.raises(ValueError, match="other seeds on 4 links"):
         summarize(rows)
-    assert math.isnan(fidelity._percentile([math.nan], 50))
+    assert math.isnan(finite_percentile([math.nan], 50)) and finite_percentile([1.0, math.nan, 3.0], 50) == 2.0
 
 
 def test_command_writes_its_tables_and_figure(tmp_path):

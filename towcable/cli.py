@@ -335,17 +335,13 @@ def positive_int(text: str) -> int:
 
 
 def cable_links(text: str) -> int:
-    """A cable's number of links, as the env allows them (argparse type)."""
-    from towcable_env.chain import ENV_LINKS_RANGE
+    """A cable's number of links, as the env allows them (argparse type; the env's own check)."""
+    from towcable_env.chain import check_env_links
 
     try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    low, high = ENV_LINKS_RANGE
-    if not low <= value <= high:
-        raise argparse.ArgumentTypeError(f"invalid value {text!r}: expected an integer from {low} to {high}")
-    return value
+        return check_env_links(int(text))
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f"invalid value {text!r}: {error}") from None
 
 
 def _study_policy_arguments(parser: argparse.ArgumentParser, output_dir: str) -> None:
