@@ -103,14 +103,12 @@ def tip_reading_rows(links=DEFAULT_LINKS, seed: int = DEFAULT_SEED) -> list[dict
     ``x``, ``y`` parts (reading minus tip). Zero on two links, where the observation is the state."""
     import gymnasium as gym
 
-    import towcable_env  # noqa: F401
     from baselines.scenario_policies import ScenarioPolicy
     from towcable_env import model
     from towcable_env.observation import state_from_observation
 
-    rows = []
+    rows, policy = [], ScenarioPolicy("open-loop")  # one controller per episode (episode_start)
     for n in check_links(links):
-        policy = ScenarioPolicy("open-loop")
         env = gym.make("CableRendezvous-v0", cable_links=n, gusts="random")
         observation, info = env.reset(seed=int(seed))
         errors, state, start, done = [], None, True, False
