@@ -3,7 +3,7 @@
     towcable robustness [--episodes 200] [--seed 3000] [--levels none light moderate severe]
                         [--physics off on] [--reference LABEL] [--ceiling LABEL] [--rows NAME ...]
                         [--processes N | --ray ADDRESS] [--no-nmpc] [--model PATH ...]
-                        [--no-shipped] [--output-dir outputs/robustness]
+                        [--no-shipped] [--output-dir outputs/robustness] [--cells-dir DIR]
 
 A *cell* is a turbulence level (``none``, or Dryden's ``light``, ``moderate``, ``severe``:
 :mod:`towcable_env.turbulence`) and physics randomization off or on (``randomize_physics``:
@@ -42,7 +42,8 @@ Gymnasium), imported only then. A cluster's nodes need the same towcable, code a
 ``--model`` paths: each job checks its key against the study's (:func:`run_job`), so a node
 with other code or another model file fails its jobs rather than fly other episodes. Both
 ways keep the same files and rows. Every finished job is
-kept in ``<output-dir>/cells/`` as ``<label>__<cell>__<first>-<stop>__<key>.csv``, where
+kept in ``<output-dir>/cells/`` (or ``--cells-dir DIR``, ``cells_dir=``: a directory shared by several runs, such
+as the study's own kept jobs committed under ``docs/results/robustness_cells/``) as ``<label>__<cell>__<first>-<stop>__<key>.csv``, where
 ``<key>`` is 16 hex digits of the SHA-256 of the job's key (:func:`job_key`, kept beside it as
 the ``.json`` of the same name): the label, the cell, the seeds, the env id and keyword
 arguments flown, the policy's settings (an agent: its model file's SHA-256; a baseline: its
@@ -556,8 +557,9 @@ def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPI
                      models=(), include_shipped: bool = True, include_nmpc: bool = True,
                      processes: int | None = None, output_dir="outputs/robustness",
                      progress: bool = True, ray_address: str | None = None, extra_policies=(),
-                     cable_links: int = 2) -> list[dict]:
-    """Fly every (policy, cell) not yet kept in ``output_dir/cells`` under its key; return every episode's row.
+                     cable_links: int = 2, cells_dir=None) -> list[dict]:
+    """Fly every (policy, cell) not yet kept in ``cells_dir`` (default ``output_dir/cells``) under its key; return
+    every episode's row.
 
     ``cable_links``: the cable every episode flies (:func:`cell_kwargs`; the policies are what they are, designed
     on two links: :mod:`agents.fidelity`).
@@ -590,7 +592,7 @@ def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPI
     models = tuple(str(m) for m in models)
     seeds = range(int(seed), int(seed) + int(episodes))
     policies, row_names = _built(models, include_shipped, include_nmpc, rows_selected)
-    cells_dir = Path(output_dir) / "cells"
+    cells_dir = Path(output_dir) / "cells" if cells_dir is None else Path(cells_dir)
     cells_dir.mkdir(parents=True, exist_ok=True)
     # Jobs of at most CHUNK episodes, so that the workers share the slow policies evenly.
     chunks = [range(start, min(start + CHUNK, seeds.stop)) for start in range(seeds.start, seeds.stop, CHUNK)]
@@ -863,7 +865,7 @@ def main(args) -> int:
                             include_shipped=include_shipped, include_nmpc=include_nmpc,
                             processes=args.processes, output_dir=args.output_dir,
                             progress=not args.no_progress_bar, ray_address=getattr(args, "ray", None),
-                            extra_policies=extra)
+                            extra_policies=extra, cells_dir=getattr(args, "cells_dir", None))
     summary = summarize(rows, reference, ceiling)
     directory = Path(args.output_dir)
     write_rows_atomically(directory / "episodes.csv", rows, EPISODE_COLUMNS)

@@ -94,6 +94,19 @@ def _spy_on_jobs(monkeypatch):
     return flown
 
 
+def test_a_study_resumes_from_cells_kept_in_another_directory(tmp_path, monkeypatch):
+    shared = tmp_path / "kept"
+    first = robustness_study(**CALM, output_dir=tmp_path / "one", cells_dir=shared)
+    assert sorted(p.suffix for p in shared.iterdir()) == [".csv", ".csv", ".json", ".json"]
+    assert not (tmp_path / "one" / "cells").exists()  # the jobs went where they were told
+    flown = _spy_on_jobs(monkeypatch)
+    again = robustness_study(**CALM, output_dir=tmp_path / "two", cells_dir=shared)
+    assert flown == [] and csv_text(again, robustness.EPISODE_COLUMNS) == csv_text(first, robustness.EPISODE_COLUMNS)
+    parser = cli.build_parser()
+    assert parser.parse_args(["robustness", "--cells-dir", str(shared)]).cells_dir == str(shared)
+    assert parser.parse_args(["robustness"]).cells_dir is None
+
+
 def test_a_retrained_model_at_the_same_path_is_flown_again(tmp_path, monkeypatch):
     model = tmp_path / "agent.zip"
     shutil.copyfile(TRAINED / "sac.zip", model)

@@ -520,6 +520,9 @@ def build_parser() -> argparse.ArgumentParser:
                                         "reference) / (ceiling - reference), a label or a unique part of one "
                                         "(default: the clairvoyant replay when flown, else no ceiling)")
     _study_policy_arguments(robustness_parser, "outputs/robustness")
+    robustness_parser.add_argument("--cells-dir", default=None, metavar="DIR",
+                                   help="where the finished jobs are kept and resumed from, under their keys "
+                                        "(default: OUTPUT_DIR/cells)")
     robustness_parser.set_defaults(run=robustness)
 
     fidelity_parser = commands.add_parser(
