@@ -191,6 +191,11 @@ OPTIONAL_ROWS: dict = {
     # The back-off measured against the plain NMPC's fixed 1 m margin (issue 17).
     "adaptive-1m": functools.partial(policy_row, "adaptive NMPC (hard terminal, 1 m margin)",
                                      "baselines.adaptive_mpc:AdaptiveNMPCPolicy", terminal="hard", back_off=0.0),
+    # Designed on the cable flown (issue 19): the default start's optimum on N links, on the full observation.
+    "chain-open-loop": functools.partial(policy_row, "open loop (N-link optimum)",
+                                         "baselines.chain_policies:ChainOptimumPolicy", kind="open-loop"),
+    "chain-lqr": functools.partial(policy_row, "LQR (N-link optimum)", "baselines.chain_policies:ChainOptimumPolicy",
+                                   kind="lqr"),
 }
 #: The optional row whose label is the default ceiling (:func:`study_ceiling`) when it is flown.
 CEILING_ROW = "clairvoyant"

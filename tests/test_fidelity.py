@@ -73,3 +73,16 @@ def test_a_two_link_reading_of_the_tip_is_exact_on_two_links_and_off_on_more():
     two, four = fidelity.tip_reading_rows((2, 4), seed=6000)
     assert two["reading_error_max_m"] < 1e-3  # float32 observations: lengths good to about 0.1 mm
     assert four["reading_error_max_m"] > 5.0 and four["steps"] > 100  # measured: 20.6 m
+
+
+def test_the_re_planned_rows_fly_the_cable_they_were_designed_on(tmp_path):
+    study = dict(STUDY, links=(2, 3), extra_policies=("chain-open-loop",), output_dir=tmp_path)
+    rows = fidelity_study(**study)
+    replayed = {(r["cable_links"], r["seed"]): r for r in rows if r["policy"] == "open loop (N-link optimum)"}
+    two_link = {(r["cable_links"], r["seed"]): r for r in rows if r["policy"] == "open loop"}
+    assert sorted(replayed) == [(2, 6000), (2, 6001), (3, 6000), (3, 6001)]
+    # On two links it is the two-link optimum's replay (another mesh: J within 1e-5), so it ends where that does.
+    assert all(abs(replayed[(2, s)]["miss_m"] - two_link[(2, s)]["miss_m"]) < 0.05 for s in (6000, 6001))
+    assert any(replayed[(3, s)]["miss_m"] < two_link[(3, s)]["miss_m"] for s in (6000, 6001))
+    key = next(tmp_path.glob("cells/open-loop-n-link-optimum__none_physics-off_links-3__*.json")).read_text()
+    assert '"observation": "full"' in key and '"cable_links": 3' in key and "chain_policies" in key

@@ -1,0 +1,129 @@
+"""The baselines re-planned on an N-link cable: its optimum replayed open loop, or tracked by time-varying LQR.
+
+:class:`ChainOptimumPolicy` flies ``CableRendezvous-v0`` with ``observation="full"`` (every link's angle and rate,
+:mod:`towcable_env.observation`), on whatever cable the env has: the link count is read off the observation's
+width, and the policy flies that cable's calm-air optimum from the paper's start
+(:func:`baselines.chain_optimum.solve_chain_rendezvous`, solved once per process and link count). It is the
+two-link ``ScenarioPolicy("open-loop")`` and ``ScenarioPolicy("lqr")`` of the default start, designed on the cable
+it flies instead of on two links (the reality-gap study's re-planned rows, docs/studies/fidelity.md).
+
+The tracker (:class:`ChainTracker`) is the paper's LQR (``Q = 10 I``, ``R = I`` in docs/model.md's units) on the
+N-link model: the dynamics linearized at the optimum's state and held control of each control period,
+discretized by the second-order series of the matrix exponential, and the discrete Riccati recursion from
+``P = Q`` at the end, as :class:`baselines.adaptive_mpc.PlanTracker` does on two links.
+"""
+from __future__ import annotations
+
+import functools
+import math
+
+import casadi
+import numpy as np
+
+from baselines.chain_optimum import ChainSolution, chain_dynamics_nd, chain_state_scale, solve_chain_rendezvous
+from baselines.policies import held_control
+from towcable_env import model
+from towcable_env.chain import chain_state_dim
+from towcable_env.observation import OBSERVATION_DIM, state_from_observation
+from towcable_env.validation import real_number
+
+__all__ = ["ChainTracker", "ChainOptimumPolicy", "chain_optimum", "KINDS"]
+
+#: What :class:`ChainOptimumPolicy` does with the optimum.
+KINDS = ("open-loop", "lqr")
+#: The paper's LQR weights (non-dimensional), per state and per control.
+STATE_WEIGHT, CONTROL_WEIGHT = 10.0, 1.0
+
+
+@functools.lru_cache(maxsize=None)
+def chain_optimum(links: int) -> ChainSolution:
+    """The calm-air optimum on ``links`` links from the paper's start, solved once per process."""
+    return solve_chain_rendezvous(links, progress=False)
+
+
+@functools.lru_cache(maxsize=None)
+def _jacobians(links: int, params: model.CableParams) -> casadi.Function:
+    d = chain_state_dim(links)
+    x, u = casadi.SX.sym("x", d), casadi.SX.sym("u", 3)
+    f = chain_dynamics_nd(links, params)(x, u)
+    return casadi.Function("chain_jacobians", [x, u], [casadi.jacobian(f, x), casadi.jacobian(f, u)])
+
+
+class ChainTracker:
+    """Discrete time-varying LQR about an N-link optimum ``solution``, at every ``control_period`` (s) from 0 to
+    its end; :meth:`control` is ``u_k - K_k (x - x_k)`` (SI), after the end the last gain and control."""
+
+    def __init__(self, solution: ChainSolution, control_period: float = 0.1, state_weight: float = STATE_WEIGHT,
+                 control_weight: float = CONTROL_WEIGHT):
+        dt = real_number(control_period, "control_period (s)", above=0.0)
+        links, d = solution.links, chain_state_dim(solution.links)
+        steps = max(int(math.ceil((solution.final_time - solution.initial_time) / dt - 1e-9)), 1)
+        times = solution.initial_time + dt * np.arange(steps)
+        scale = chain_state_scale(links)
+        states, controls = solution.state_at(times), held_control(solution, times, dt)
+        a, b = _jacobians(links, solution.params).map(steps)(states.T / scale[:, None],
+                                                             controls.T / model.ACCELERATION_SCALE)
+        a = np.asarray(a).reshape(d, steps, d).transpose(1, 0, 2)  # (steps, d, d): the map lays A_k side by side
+        b = np.asarray(b).reshape(d, steps, 3).transpose(1, 0, 2)
+        h = dt / model.TIME_SCALE
+        a_h = a * h
+        a_d = np.eye(d) + a_h + 0.5 * a_h @ a_h
+        b_d = (np.eye(d) + 0.5 * a_h) @ b * h
+        q, r = state_weight * np.eye(d), control_weight * np.eye(3)
+        gains, p = np.empty((steps, 3, d)), q.copy()
+        for k in range(steps - 1, -1, -1):
+            bp = b_d[k].T @ p
+            gains[k] = np.linalg.solve(r + bp @ b_d[k], bp @ a_d[k])
+            p = q + a_d[k].T @ p @ (a_d[k] - b_d[k] @ gains[k])
+        if not np.all(np.isfinite(gains)):
+            raise np.linalg.LinAlgError(f"the {links}-link tracker's Riccati recursion diverged")
+        self.solution, self.control_period, self.scale = solution, dt, scale
+        self.times, self.states, self.controls, self.gains = times, states, controls, gains
+
+    def control(self, states, times) -> np.ndarray:
+        """Controls (m/s^2, ``(n, 3)``, unclipped) for SI states ``(n, 2 N + 6)`` at times ``(n,)`` (s)."""
+        k = np.clip(np.rint((np.asarray(times, dtype=float) - self.solution.initial_time) / self.control_period),
+                    0, self.times.size - 1).astype(int)
+        deviation = (np.asarray(states, dtype=float) - self.states[k]) / self.scale
+        feedback = np.einsum("nij,nj->ni", self.gains[k], deviation) * model.ACCELERATION_SCALE
+        return self.controls[k] - feedback
+
+
+class ChainOptimumPolicy:
+    """The N-link optimum flown ``kind`` (:data:`KINDS`) on the full observation of any cable (the module's
+    docstring); SB3's ``predict`` call. ``env_id`` and ``env_kwargs`` say what it flies (an episode runner's
+    :func:`agents.episodes.episode_env` reads them): the rendezvous with ``observation="full"``."""
+
+    env_id = "CableRendezvous-v0"
+    env_kwargs = {"observation": "full"}
+
+    def __init__(self, kind: str = "lqr", control_period: float = 0.1):
+        if kind not in KINDS:
+            raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+        self.kind, self.control_period = kind, real_number(control_period, "control_period (s)", above=0.0)
+
+    @functools.lru_cache(maxsize=None)
+    def tracker(self, links: int) -> ChainTracker:
+        """The tracker about :func:`chain_optimum` of ``links`` links, built once per policy."""
+        return ChainTracker(chain_optimum(links), self.control_period)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """Action(s) for full observation(s) ``(17 + 2 N,)`` or ``(n, 17 + 2 N)``; returns ``(action, state)``,
+        ``state`` unchanged (the policy is memoryless: the time is in the observation)."""
+        observation = np.asarray(observation, dtype=float)
+        width = observation.shape[-1] if observation.ndim else 0
+        links = (width - OBSERVATION_DIM) // 2
+        if observation.ndim not in (1, 2) or links < 2 or width != OBSERVATION_DIM + 2 * links:
+            raise ValueError(f"{self!r} flies the full observation (observation='full'), 17 + 2 N entries for N >= 2 "
+                             f"links, one or a batch; got shape {observation.shape}")
+        batch = np.atleast_2d(observation)
+        states, times, _ = state_from_observation(batch, links=links)
+        if self.kind == "open-loop":
+            control = held_control(chain_optimum(links), times, self.control_period)
+        else:
+            control = self.tracker(links).control(states, times)
+        action = np.clip(control / model.CONTROL_BOUNDS, -1.0, 1.0).astype(np.float32)
+        return (action if observation.ndim == 2 else action[0]), state
+
+    def __repr__(self) -> str:
+        return f"ChainOptimumPolicy(kind={self.kind!r}, control_period={self.control_period:g})"
