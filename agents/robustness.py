@@ -3,7 +3,7 @@
     towcable robustness [--episodes 200] [--seed 3000] [--levels none light moderate severe]
                         [--physics off on] [--reference LABEL] [--ceiling LABEL] [--rows NAME ...]
                         [--processes N | --ray ADDRESS] [--no-nmpc] [--model PATH ...]
-                        [--no-shipped] [--output-dir outputs/robustness] [--cells-dir DIR]
+                        [--no-shipped] [--output-dir outputs/robustness] [--cells-dir DIR] [--kept-only]
 
 A *cell* is a turbulence level (``none``, or Dryden's ``light``, ``moderate``, ``severe``:
 :mod:`towcable_env.turbulence`) and physics randomization off or on (``randomize_physics``:
@@ -53,7 +53,8 @@ the policy's own module and every project module those import, closed over the i
 the shipped optima: a change to another baseline's module keeps a policy's rows) and the versions of Python and of the numerical
 packages. A run reuses a kept file only under the same key, so a retrained model, a changed
 env argument or changed code flies its jobs again (and the file it replaces is removed); an
-interrupted study resumes where it stopped. A job that raises does not stop the others: the
+interrupted study resumes where it stopped, and ``--kept-only`` (:func:`kept_rows`) summarizes what it has kept
+so far, flying nothing: each (policy, cell) whose jobs are all kept, the others named and left out whole. A job that raises does not stop the others: the
 finished ones are kept, and the study then raises ``RuntimeError`` naming every failed job's
 label, cell and seeds.
 
@@ -98,7 +99,7 @@ from agents.statistics import finite_percentile, paired_columns, wilson_interval
 from towcable_env.chain import check_env_links
 from towcable_env.files import save_figure_atomically, write_rows_atomically, write_text_atomically
 
-__all__ = ["LEVELS", "PHYSICS", "DEFAULT_EPISODES", "DEFAULT_SEED", "EPISODE_COLUMNS", "PAIRED_COLUMNS",
+__all__ = ["kept_rows", "LEVELS", "PHYSICS", "DEFAULT_EPISODES", "DEFAULT_SEED", "EPISODE_COLUMNS", "PAIRED_COLUMNS",
            "CEILING_COLUMNS", "BOUND_TOLERANCE", "SUMMARY_COLUMNS", "OPTIONAL_ROWS", "CEILING_ROW", "RAY_MISSING", "policy_row", "check_rows", "cell_name",
            "cell_kwargs", "policy_labels", "policy_settings", "source_files", "source_sha256", "code_bytes", "job_key", "key_digest",
            "study_reference", "study_ceiling", "run_job", "robustness_study", "gap_closed", "summarize",
@@ -558,6 +559,61 @@ def _read_cell(path: Path) -> list[dict]:
     return rows
 
 
+def _check_study(levels, physics, episodes, seed, extra_policies, cable_links) -> tuple[str, ...]:
+    """``ValueError`` for a bad study argument; the optional rows' names (:func:`check_rows`)."""
+    if isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1:
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    if isinstance(seed, bool) or int(seed) != seed or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    for level in levels:
+        for setting in physics:
+            cell_kwargs(level, setting, cable_links)
+    return check_rows(extra_policies)
+
+
+def _study_jobs(levels, physics, episodes, seed, models, include_shipped, include_nmpc, extra_policies, cable_links,
+                cells_dir):
+    """``(policies, rows selected, jobs not kept, rows kept)`` of a study (:func:`robustness_study`'s arguments
+    checked, ``cells_dir`` made)."""
+    rows_selected = _check_study(levels, physics, episodes, seed, extra_policies, cable_links)
+    models = tuple(str(m) for m in models)
+    seeds = range(int(seed), int(seed) + int(episodes))
+    policies, row_names = _built(models, include_shipped, include_nmpc, rows_selected)
+    cells_dir = Path(cells_dir)
+    cells_dir.mkdir(parents=True, exist_ok=True)
+    # Jobs of at most CHUNK episodes, so that the workers share the slow policies evenly.
+    chunks = [range(start, min(start + CHUNK, seeds.stop)) for start in range(seeds.start, seeds.stop, CHUNK)]
+    jobs, rows = [], []
+    for label, policy in policies.items():  # every key first: an agent of another env raises before any episode
+        for level in levels:
+            for setting in physics:
+                for chunk in chunks:
+                    key = job_key(label, policy, level, setting, chunk, row_names.get(label), cable_links)
+                    job = _Job(label, level, setting, chunk, key, cells_dir, int(cable_links))
+                    if job.path.exists():
+                        rows += _read_cell(job.path)
+                    else:
+                        jobs.append(job)
+    return policies, rows_selected, jobs, rows
+
+
+def kept_rows(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPISODES, seed: int = DEFAULT_SEED,
+              models=(), include_shipped: bool = True, include_nmpc: bool = True, extra_policies=(),
+              cable_links: int = 2, cells_dir="outputs/robustness/cells") -> tuple[list[dict], list[tuple]]:
+    """What a study (:func:`robustness_study`'s arguments) has kept in ``cells_dir``, flying nothing: the rows of
+    every (policy, cell) whose jobs are all kept, and the ``(label, turbulence, physics)`` of those with a job
+    missing, left out whole (never summarized from part of their seeds), so that a long study's finished cells
+    can be read while it runs or between its runs."""
+    policies, _, jobs, rows = _study_jobs(levels, physics, episodes, seed, models, include_shipped, include_nmpc,
+                                          extra_policies, cable_links, cells_dir)
+    missing = {(job.label, job.level, job.physics) for job in jobs}
+    order = {label: k for k, label in enumerate(policies)}
+    kept = [r for r in rows if (r["policy"], r["turbulence"], r["physics"]) not in missing]
+    kept.sort(key=lambda r: (order[r["policy"]], LEVELS.index(r["turbulence"]), PHYSICS.index(r["physics"]),
+                             r["seed"]))
+    return kept, sorted(missing, key=lambda m: (order[m[0]], LEVELS.index(m[1]), PHYSICS.index(m[2])))
+
+
 def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPISODES, seed: int = DEFAULT_SEED,
                      models=(), include_shipped: bool = True, include_nmpc: bool = True,
                      processes: int | None = None, output_dir="outputs/robustness",
@@ -577,14 +633,7 @@ def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPI
     """
     from tqdm.auto import tqdm
 
-    if isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1:
-        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
-    if isinstance(seed, bool) or int(seed) != seed or seed < 0:
-        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
-    for level in levels:
-        for setting in physics:
-            cell_kwargs(level, setting, cable_links)
-    rows_selected = check_rows(extra_policies)
+    _check_study(levels, physics, episodes, seed, extra_policies, cable_links)
     ray = None
     if ray_address is not None:
         if not isinstance(ray_address, str) or not ray_address.strip():
@@ -595,23 +644,9 @@ def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPI
                              "each job is a task of one CPU on the cluster")
         ray = _import_ray()
     models = tuple(str(m) for m in models)
-    seeds = range(int(seed), int(seed) + int(episodes))
-    policies, row_names = _built(models, include_shipped, include_nmpc, rows_selected)
     cells_dir = Path(output_dir) / "cells" if cells_dir is None else Path(cells_dir)
-    cells_dir.mkdir(parents=True, exist_ok=True)
-    # Jobs of at most CHUNK episodes, so that the workers share the slow policies evenly.
-    chunks = [range(start, min(start + CHUNK, seeds.stop)) for start in range(seeds.start, seeds.stop, CHUNK)]
-    jobs, rows = [], []
-    for label, policy in policies.items():  # every key first: an agent of another env raises before any episode
-        for level in levels:
-            for setting in physics:
-                for chunk in chunks:
-                    key = job_key(label, policy, level, setting, chunk, row_names.get(label), cable_links)
-                    job = _Job(label, level, setting, chunk, key, cells_dir, int(cable_links))
-                    if job.path.exists():
-                        rows += _read_cell(job.path)
-                    else:
-                        jobs.append(job)
+    policies, rows_selected, jobs, rows = _study_jobs(levels, physics, episodes, seed, models, include_shipped,
+                                                      include_nmpc, extra_policies, cable_links, cells_dir)
     processes = (os.cpu_count() or 1) if processes is None else int(processes)
     bar = tqdm(total=sum(len(job.seeds) for job in jobs), desc="robustness episodes", unit="ep",
                disable=not progress)
@@ -866,11 +901,29 @@ def main(args) -> int:
         print(f"paired statistics against {reference!r}, the first policy (NMPC left out; --reference LABEL "
               "picks another)")
     ceiling = study_ceiling(getattr(args, "ceiling", None), args.model, include_shipped, include_nmpc, extra)
-    rows = robustness_study(args.levels, args.physics, args.episodes, args.seed, args.model,
-                            include_shipped=include_shipped, include_nmpc=include_nmpc,
-                            processes=args.processes, output_dir=args.output_dir,
-                            progress=not args.no_progress_bar, ray_address=getattr(args, "ray", None),
-                            extra_policies=extra, cells_dir=getattr(args, "cells_dir", None))
+    if getattr(args, "kept_only", False):
+        cells_dir = getattr(args, "cells_dir", None) or Path(args.output_dir) / "cells"
+        rows, missing = kept_rows(args.levels, args.physics, args.episodes, args.seed, args.model, include_shipped,
+                                  include_nmpc, extra, cells_dir=cells_dir)
+        # A cell is summarized only where the reference (and the ceiling) were flown whole too.
+        flown = {(r["policy"], r["turbulence"], r["physics"]) for r in rows}
+        needed = [label for label in (reference, ceiling) if label is not None]
+        partial = sorted({(r["turbulence"], r["physics"]) for r in rows
+                          if any((label, r["turbulence"], r["physics"]) not in flown for label in needed)})
+        rows = [r for r in rows if (r["turbulence"], r["physics"]) not in partial]
+        print(f"--kept-only: {len(rows)} episodes kept in {cells_dir}; left out, a job not kept: "
+              + (", ".join(f"{label!r} on {cell_name(level, setting)}" for label, level, setting in missing) or "none")
+              + ("; cells without the reference's or the ceiling's: "
+                 + ", ".join(cell_name(*cell) for cell in partial) if partial else ""))
+        if not rows:
+            raise ValueError(f"--kept-only: no cell of {cells_dir} is kept whole for the reference {reference!r} "
+                             "and a policy: nothing to summarize")
+    else:
+        rows = robustness_study(args.levels, args.physics, args.episodes, args.seed, args.model,
+                                include_shipped=include_shipped, include_nmpc=include_nmpc,
+                                processes=args.processes, output_dir=args.output_dir,
+                                progress=not args.no_progress_bar, ray_address=getattr(args, "ray", None),
+                                extra_policies=extra, cells_dir=getattr(args, "cells_dir", None))
     summary = summarize(rows, reference, ceiling)
     directory = Path(args.output_dir)
     write_rows_atomically(directory / "episodes.csv", rows, EPISODE_COLUMNS)

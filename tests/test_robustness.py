@@ -107,6 +107,28 @@ def test_a_study_resumes_from_cells_kept_in_another_directory(tmp_path, monkeypa
     assert parser.parse_args(["robustness"]).cells_dir is None
 
 
+def test_kept_rows_read_the_whole_pairs_and_name_the_others(tmp_path, monkeypatch):
+    study = dict(CALM, episodes=3, output_dir=tmp_path)
+    monkeypatch.setattr(robustness, "CHUNK", 2)  # jobs of 2 and 1 episodes
+    rows = robustness_study(**study)
+    lqr_tail = next((tmp_path / "cells").glob("lqr__none_physics-off__3002-3003__*.csv"))
+    lqr_tail.unlink()  # one of LQR's two jobs lost: its cell is left out whole
+    kept, missing = robustness.kept_rows(("none",), ("off",), 3, include_shipped=False, include_nmpc=False,
+                                         cells_dir=tmp_path / "cells")
+    assert missing == [("LQR", "none", "off")]
+    assert kept == [r for r in rows if r["policy"] == "open loop"] and len(kept) == 3
+
+    def must_not_run(*args, **kwargs):
+        raise AssertionError("--kept-only flew a job")
+
+    monkeypatch.setattr(robustness, "run_job", must_not_run)
+    arguments = ["robustness", "--levels", "none", "--physics", "off", "--episodes", "3", "--no-nmpc", "--no-shipped",
+                 "--output-dir", str(tmp_path / "report"), "--cells-dir", str(tmp_path / "cells"), "--kept-only"]
+    assert cli.main(arguments) == 0
+    summary = (tmp_path / "report" / "robustness.csv").read_text()
+    assert "open loop" in summary and "LQR" not in summary
+
+
 def test_a_retrained_model_at_the_same_path_is_flown_again(tmp_path, monkeypatch):
     model = tmp_path / "agent.zip"
     shutil.copyfile(TRAINED / "sac.zip", model)

@@ -523,6 +523,9 @@ def build_parser() -> argparse.ArgumentParser:
     robustness_parser.add_argument("--cells-dir", default=None, metavar="DIR",
                                    help="where the finished jobs are kept and resumed from, under their keys "
                                         "(default: OUTPUT_DIR/cells)")
+    robustness_parser.add_argument("--kept-only", action="store_true",
+                                   help="fly nothing: summarize the (policy, cell) pairs whose jobs are all kept, "
+                                        "naming those left out (a long study read while it runs)")
     robustness_parser.set_defaults(run=robustness)
 
     fidelity_parser = commands.add_parser(
