@@ -46,7 +46,7 @@ from towcable_env.chain import (chain_state_derivative, chain_state_dim, chain_s
                                 chain_state_names, chain_tip_position, links_of_state, make_chain_kinematics)
 from towcable_env.validation import integer, real_number
 
-__all__ = ["chain_state_scale", "refine_links", "ChainTranscription", "transcribe_chain", "ChainSolution",
+__all__ = ["chain_state_scale", "chain_dynamics_nd", "refine_links", "ChainTranscription", "transcribe_chain", "ChainSolution",
            "solve_chain_rendezvous", "check_mesh", "chain_mesh",
            "START_LAYER", "SEGMENT_NODES", "optimum_table", "TABLE_COLUMNS"]
 
@@ -174,7 +174,7 @@ def check_mesh(mesh) -> tuple[tuple, tuple]:
     return tuple(f for f, _ in pairs), tuple(integer(c, "a segment's node count", minimum=2) for _, c in pairs)
 
 
-def _dynamics_nd(links: int, params: model.CableParams) -> casadi.Function:
+def chain_dynamics_nd(links: int, params: model.CableParams) -> casadi.Function:
     """``f_nd(x_nd, u_nd)``: the N-link dynamics in docs/model.md's units."""
     d = chain_state_dim(links)
     x, u = casadi.SX.sym("x", d), casadi.SX.sym("u", 3)
@@ -198,7 +198,7 @@ def transcribe_chain(links: int, mesh: tuple, params: model.CableParams = model.
     X = casadi.reshape(z[:d * n], d, n)
     U = casadi.reshape(z[d * n:(d + 3) * n], 3, n)
     t_f = z[-1]
-    f = _dynamics_nd(links, params)
+    f = chain_dynamics_nd(links, params)
     # Collocation per segment, D X_k = (h / 2) f(X_k, U_k), the states continuous across the edges.
     derivatives, dynamics, continuity, effort, column = [], [], [], 0, 0
     for k, (nodes, weights) in enumerate(meshes):
@@ -310,8 +310,9 @@ def solve_chain_rendezvous(cable_links: int, *, meshes=None, target=model.TARGET
 
     ``initial_state``: an N-link state (``2 N + 6``) or a two-link one (10: every lower link at its lower
     link's angle, :func:`towcable_env.chain.chain_state_from_two_link`); default: the paper's start, every link
-    hanging. ``guess``: a solution on as many links or fewer to start from: its controls are flown on N links
-    from ``initial_state`` and its final time is the first stage's (default: the optimum on half as many
+    hanging. ``guess``: a solution on as many links or fewer to start from, its final time the first stage's:
+    one on fewer links is flown under its controls on N links from ``initial_state``, one on as many read at the
+    new nodes (default: the optimum on half as many
     links from the paper's start, down to the kept two-link optimum, whatever ``initial_state`` and
     ``target``). ``meshes``: the stages, each a mesh of :func:`check_mesh`'s form, each stage from the last
     (default: one, :func:`chain_mesh`). ``solution.stages`` records each stage's mesh, IPOPT's status,
@@ -336,7 +337,8 @@ def solve_chain_rendezvous(cable_links: int, *, meshes=None, target=model.TARGET
     stages = []
     for k, mesh in enumerate(tqdm(meshes, desc=f"{links}-link optimum stages", disable=not progress)):
         transcription = transcribe_chain(links, mesh, params, warm=True)
-        z0 = _guess_point(transcription, previous, start, fly=k == 0)
+        # A guess on fewer links is flown (its states do not meet this cable's dynamics); one on as many is read.
+        z0 = _guess_point(transcription, previous, start, fly=links_of_state(previous.states) < links)
         began = time.perf_counter()
         result = transcription.solver(x0=z0, **transcription.bounds(start, target, safety_margin))
         stats = transcription.solver.stats()
