@@ -369,8 +369,8 @@ DEFAULT_TABLE = "docs/results/chain_optimum.csv"
 
 def optimum_table(links=(2, 4, 8), refine: bool = True, progress: bool = True) -> list[dict]:
     """One row per link count: the optimum on :func:`chain_mesh`, its re-integration (:meth:`ChainSolution.verify`)
-    and, with ``refine``, the optimum on the mesh refined 1.5 times (from the first), so that a reader sees J and
-    t_f converged. Each count starts from the previous one's optimum when that has at least half as many links."""
+    and, with ``refine``, the optimum on the mesh refined 1.5 times (solved from the same start), so that a reader
+    sees J and t_f converged. Each count starts from the previous one's optimum when that has at least half as many links."""
     rows, previous = [], None
     for count in links:
         count = integer(count, "links", minimum=2)
@@ -388,7 +388,8 @@ def optimum_table(links=(2, 4, 8), refine: bool = True, progress: bool = True) -
                "refined_final_time_s": float("nan"), "refined_cost_J": float("nan"), "refined_segments": 0}
         if refine:
             mesh = chain_mesh(count, refinement=1.5)
-            refined = solve_chain_rendezvous(count, meshes=(mesh,), guess=solution, progress=progress)
+            # From the same start as the first, not from it: two independent solves on two meshes agree or not.
+            refined = solve_chain_rendezvous(count, meshes=(mesh,), guess=guess, progress=progress)
             row.update(refined_final_time_s=refined.final_time, refined_cost_J=refined.cost, refined_segments=len(mesh))
         rows.append(row)
         previous = solution

@@ -56,10 +56,11 @@ def test_two_links_give_the_two_link_optimum_from_another_start():
 
 def test_three_links_converge_with_the_mesh_and_re_integrate():
     solution = solve_chain_rendezvous(3, progress=False)
-    refined = solve_chain_rendezvous(3, meshes=(chain_mesh(3, refinement=1.5),), guess=solution, progress=False)
-    # J and t_f moved by 1.1e-8 and about 1e-6 s when both segment counts were raised 1.5 times.
-    assert refined.cost == pytest.approx(solution.cost, abs=5e-8)
-    assert refined.final_time == pytest.approx(solution.final_time, abs=1e-4)
+    refined = solve_chain_rendezvous(3, meshes=(chain_mesh(3, refinement=1.5),), progress=False)
+    # Solved apart from the same start, J and t_f moved by 7e-11 and 2.8e-7 s when both segment counts were raised
+    # 1.5 times.
+    assert refined.cost == pytest.approx(solution.cost, abs=5e-10)
+    assert refined.final_time == pytest.approx(solution.final_time, abs=2e-6)
     check = solution.verify()
     assert check["max_error_percent"] < 1e-5 and check["tip_miss"] < 1e-4  # 1.5e-6 % and 2.2e-6 m reached
     np.testing.assert_allclose(chain_tip_position(solution.states[-1], 3), model.TARGET_POSITION, atol=1e-6)
