@@ -1,5 +1,20 @@
 """Checks shared by several test modules (imported by name: pytest puts tests/ on the path)."""
+import gymnasium as gym
 import numpy as np
+
+import towcable_env  # noqa: F401  (registers the envs)
+
+
+def fly_episode(policy, seed: int, env_id: str = "CableRendezvous-v0", **env_kwargs) -> dict:
+    """One episode of ``env_id`` (made with ``env_kwargs``, reset with ``seed``) flown by ``policy.predict`` on
+    single observations; its last ``info``."""
+    env = gym.make(env_id, **env_kwargs)
+    observation, info = env.reset(seed=seed)
+    while True:
+        action, _ = policy.predict(observation)
+        observation, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            return info
 
 
 def central_difference_jacobian(function, z, relative_step: float = 1e-6) -> np.ndarray:

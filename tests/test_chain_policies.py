@@ -5,22 +5,15 @@ import pytest
 
 import towcable_env  # noqa: F401  (registers the envs)
 from baselines.chain_policies import ChainOptimumPolicy, ChainTracker, chain_optimum
+from checks import fly_episode
 
 
-def _fly(policy, links, gusts, seed):
-    env = gym.make("CableRendezvous-v0", cable_links=links, observation="full", gusts=gusts)
-    observation, _ = env.reset(seed=seed)
-    while True:
-        action, _ = policy.predict(observation)
-        observation, _, terminated, truncated, info = env.step(action)
-        if terminated or truncated:
-            return info
 
 
 def test_the_three_link_optimum_replayed_on_three_links_lands_on_the_target():
-    info = _fly(ChainOptimumPolicy("open-loop"), 3, "none", 0)
+    info = fly_episode(ChainOptimumPolicy("open-loop"), 0, cable_links=3, observation="full", gusts="none")
     assert info["is_success"] and info["miss_distance"] < 0.03  # 8 mm reached (0.1 s holds of the optimum)
-    info = _fly(ChainOptimumPolicy("lqr"), 3, "none", 0)
+    info = fly_episode(ChainOptimumPolicy("lqr"), 0, cable_links=3, observation="full", gusts="none")
     assert info["is_success"] and info["miss_distance"] < 0.1  # 23 mm reached
 
 

@@ -15,18 +15,11 @@ from baselines.scenario_policies import ScenarioPolicy
 from baselines.solution import RendezvousSolution
 from towcable_env.gusts import GustSchedule
 from towcable_env.vector_env import CableRendezvousVectorEnv
+from checks import fly_episode
 
 SEED = 1003  # one gust (0.5 s of solving)
 
 
-def _fly(policy, seed, **env_kwargs):
-    env = gym.make("CableRendezvous-v0", **env_kwargs)
-    observation, info = env.reset(seed=seed)
-    while True:
-        action, _ = policy.predict(observation)
-        observation, _, terminated, truncated, info = env.step(action)
-        if terminated or truncated:
-            return info
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +41,7 @@ def test_vector_env_exposes_the_single_envs_scenarios(scenario):
 def test_clairvoyant_replay_touches_down_on_the_target(scenario):
     best = clairvoyant_optimum(scenario)
     assert best.wind == scenario.gusts and len(best.segment_starts) > 1
-    info = _fly(best.as_policy(), SEED)
+    info = fly_episode(best.as_policy(), SEED)
     # 0.014 m reached; with docs/model.md's exact floors (no safety margin) the replay may fail the pull-out check.
     assert info["termination_reason"] == "touchdown" and info["miss_distance"] < 0.05
 
@@ -61,7 +54,7 @@ def test_clairvoyant_cost_is_mesh_converged(scenario):
 
 def test_clairvoyant_cost_is_below_the_trackers(scenario):
     best = clairvoyant_optimum(scenario)
-    info = _fly(ScenarioPolicy("lqr"), SEED)
+    info = fly_episode(ScenarioPolicy("lqr"), SEED)
     assert info["is_success"] and 0.0 < info["cost_J"] - best.cost < 0.03  # 0.0074 reached
 
 
@@ -84,7 +77,7 @@ def _any_scenario():
 
 
 def test_scenario_policy_flies_a_random_target_and_start():
-    info = _fly(ScenarioPolicy("lqr"), 2001, randomize_target=True, randomize_initial_state=True, gusts="none")
+    info = fly_episode(ScenarioPolicy("lqr"), 2001, randomize_target=True, randomize_initial_state=True, gusts="none")
     assert info["is_success"] and info["miss_distance"] < 0.05
 
 
