@@ -50,7 +50,8 @@ from towcable_env.scenario import EnvConfig
 
 __all__ = ["DEFAULT_LINKS", "DEFAULT_EPISODES", "DEFAULT_SEED", "REFERENCE_LINKS", "EPISODE_COLUMNS",
            "SUMMARY_COLUMNS", "READING_COLUMNS", "fidelity_study", "tip_reading_rows", "summarize", "markdown_table",
-           "paired_markdown_table", "plot_fidelity", "main"]
+           "paired_markdown_table", "plot_fidelity", "main", "COUNTERPARTS", "COUNTERPART_COLUMNS", "counterpart_rows",
+           "counterpart_markdown_table"]
 
 DEFAULT_LINKS = (2, 4, 8, 16)
 DEFAULT_EPISODES = 50
@@ -161,6 +162,55 @@ def summarize(rows, reference_links: int = REFERENCE_LINKS) -> list[dict]:
     return summary
 
 
+#: The rows re-planned on the cable flown, each against the policy of the same design on two links (its
+#: counterpart), paired on every N both flew (:func:`counterpart_rows`).
+COUNTERPARTS = {"open loop (N-link optimum)": "open loop", "LQR (N-link optimum)": "LQR"}
+#: :func:`counterpart_rows`' columns.
+COUNTERPART_COLUMNS = ("policy", "counterpart", "cable_links", "success_rate", "counterpart_success_rate",
+                       *(c for c in PAIRED_COLUMNS if c != "reference_links"))
+
+
+def counterpart_rows(rows, counterparts=None) -> list[dict]:
+    """Each re-planned policy against its two-link counterpart (``counterparts``, default :data:`COUNTERPARTS`:
+    label -> label) on the same N and seeds, for every N both flew: the exact McNemar test and the paired
+    differences of miss and J (policy minus counterpart; ``ValueError`` if the seeds differ)."""
+    counterparts = COUNTERPARTS if counterparts is None else dict(counterparts)
+    groups: dict = {}
+    for row in rows:
+        groups.setdefault((row["policy"], int(row["cable_links"])), []).append(row)
+    paired = []
+    for label, other in counterparts.items():
+        for n in sorted({n for (policy, n) in groups if policy == label}):
+            base = groups.get((other, n))
+            if base is None:
+                continue
+            mine, theirs = sorted(groups[(label, n)], key=lambda r: r["seed"]), sorted(base, key=lambda r: r["seed"])
+            if [r["seed"] for r in mine] != [r["seed"] for r in theirs]:
+                raise ValueError(f"{label!r} and {other!r} flew other seeds on {n} links: pairing needs the same seeds")
+            columns = paired_columns([r["success"] for r in mine], [r["success"] for r in theirs],
+                                     [r["miss_m"] for r in mine], [r["miss_m"] for r in theirs],
+                                     [r["cost_J"] for r in mine], [r["cost_J"] for r in theirs])
+            paired.append({"policy": label, "counterpart": other, "cable_links": n,
+                           "success_rate": sum(bool(r["success"]) for r in mine) / len(mine),
+                           "counterpart_success_rate": sum(bool(r["success"]) for r in theirs) / len(theirs),
+                           **{c: columns[c] for c in COUNTERPART_COLUMNS[5:]}})
+    return paired
+
+
+def counterpart_markdown_table(paired) -> str:
+    """:func:`counterpart_rows` as Markdown: success of both, McNemar, miss and J differences."""
+    lines = ["| policy | against | N | success (policy / against) | only policy / only against | McNemar p | "
+             "miss diff (m) [95 %] | J diff [95 %] |", "|---|---|---|---|---|---|---|---|"]
+    for s in paired:
+        lines.append("| " + " | ".join([
+            s["policy"], s["counterpart"], str(s["cable_links"]),
+            f"{100 * s['success_rate']:.0f} % / {100 * s['counterpart_success_rate']:.0f} %",
+            f"{s['policy_only']} / {s['reference_only']}", f"{s['mcnemar_p']:.2g}",
+            f"{s['miss_diff_mean_m']:+.2f} [{s['miss_diff_low_m']:+.2f}, {s['miss_diff_high_m']:+.2f}]",
+            f"{s['cost_J_diff_mean']:+.4f} [{s['cost_J_diff_low']:+.4f}, {s['cost_J_diff_high']:+.4f}]"]) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def markdown_table(summary) -> str:
     """Success rate (95 % interval) and median miss, a row per policy, a column per N."""
     links = sorted({s["cable_links"] for s in summary})
@@ -240,6 +290,12 @@ def main(args) -> int:
     table = markdown_table(summary)
     paired = ("Each policy on N links paired with itself on two, on the same seeds (N minus 2; 95 % intervals, exact "
               "McNemar p):\n\n" + paired_markdown_table(summary))
+    versus = counterpart_rows(rows)
+    if versus:  # the re-planned rows against the two-link designs they replace, on the same cable
+        write_rows_atomically(directory / "counterparts.csv", versus, COUNTERPART_COLUMNS)
+        paired += ("\nEach policy re-planned on the cable flown against its two-link design, on the same N and seeds "
+                   "(policy minus the two-link design; 95 % intervals, exact McNemar p):\n\n"
+                   + counterpart_markdown_table(versus))
     write_text_atomically(directory / "fidelity.md", table + "\n" + paired)
     figure = plot_fidelity(summary, directory / "fidelity.png")
     reading = tip_reading_rows(args.links, args.seed)

@@ -86,3 +86,21 @@ def test_the_re_planned_rows_fly_the_cable_they_were_designed_on(tmp_path):
     assert any(replayed[(3, s)]["miss_m"] < two_link[(3, s)]["miss_m"] for s in (6000, 6001))
     key = next(tmp_path.glob("cells/open-loop-n-link-optimum__none_physics-off_links-3__*.json")).read_text()
     assert '"observation": "full"' in key and '"cable_links": 3' in key and "chain_policies" in key
+
+
+def test_a_re_planned_row_is_paired_with_its_two_link_design_on_the_same_cable():
+    row = dict(miss_m=1.0, cost_J=3.0, touchdown=True)
+    rows = [dict(row, policy=label, cable_links=4, seed=seed, success=success, miss_m=miss)
+            for label, successes, misses in (("open loop (N-link optimum)", (True, True, False), (0.5, 0.6, 9.0)),
+                                             ("open loop", (False, True, False), (10.0, 0.9, 12.0)))
+            for seed, success, miss in zip((1, 2, 3), successes, misses)]
+    (paired,) = fidelity.counterpart_rows(rows)
+    assert (paired["policy"], paired["counterpart"], paired["cable_links"]) == ("open loop (N-link optimum)",
+                                                                                "open loop", 4)
+    assert paired["success_rate"] == pytest.approx(2 / 3) and paired["counterpart_success_rate"] == pytest.approx(1 / 3)
+    assert (paired["policy_only"], paired["reference_only"], paired["mcnemar_p"]) == (1, 0, 1.0)
+    assert paired["miss_diff_mean_m"] == pytest.approx((-9.5 - 0.3 - 3.0) / 3)
+    assert "| open loop (N-link optimum) | open loop | 4 | 67 % / 33 % | 1 / 0 | 1 |" in \
+        fidelity.counterpart_markdown_table([paired])
+    with pytest.raises(ValueError, match="other seeds on 4 links"):
+        fidelity.counterpart_rows([dict(r, seed=r["seed"] + 10) if r["policy"] == "open loop" else r for r in rows])
