@@ -559,6 +559,25 @@ def _read_cell(path: Path) -> list[dict]:
     return rows
 
 
+def _cells_dir(output_dir, cells_dir) -> Path:
+    """Where a study keeps its finished jobs: ``cells_dir``, by default ``output_dir/cells``."""
+    return Path(output_dir) / "cells" if cells_dir is None else Path(cells_dir)
+
+
+def _study_order(policies):
+    """A study's order of rows (``key(row)``) and of ``(label, turbulence, physics)`` cells (``cell_key``): the
+    policies' order, then the turbulence level, the physics (and a row's seed)."""
+    order = {label: k for k, label in enumerate(policies)}
+
+    def cell_key(label, level, setting):
+        return order.get(label, len(order)), LEVELS.index(level), PHYSICS.index(setting)
+
+    def key(row):
+        return (*cell_key(row["policy"], row["turbulence"], row["physics"]), row["seed"])
+
+    return key, cell_key
+
+
 def _check_study(levels, physics, episodes, seed, extra_policies, cable_links) -> tuple[str, ...]:
     """``ValueError`` for a bad study argument; the optional rows' names (:func:`check_rows`)."""
     if isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1:
@@ -599,19 +618,18 @@ def _study_jobs(levels, physics, episodes, seed, models, include_shipped, includ
 
 def kept_rows(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPISODES, seed: int = DEFAULT_SEED,
               models=(), include_shipped: bool = True, include_nmpc: bool = True, extra_policies=(),
-              cable_links: int = 2, cells_dir="outputs/robustness/cells") -> tuple[list[dict], list[tuple]]:
-    """What a study (:func:`robustness_study`'s arguments) has kept in ``cells_dir``, flying nothing: the rows of
+              cable_links: int = 2, output_dir="outputs/robustness", cells_dir=None) -> tuple[list[dict], list[tuple]]:
+    """What a study (:func:`robustness_study`'s arguments) has kept in ``cells_dir`` (default ``output_dir/cells``),
+    flying nothing: the rows of
     every (policy, cell) whose jobs are all kept, and the ``(label, turbulence, physics)`` of those with a job
     missing, left out whole (never summarized from part of their seeds), so that a long study's finished cells
     can be read while it runs or between its runs."""
     policies, _, jobs, rows = _study_jobs(levels, physics, episodes, seed, models, include_shipped, include_nmpc,
-                                          extra_policies, cable_links, cells_dir)
+                                          extra_policies, cable_links, _cells_dir(output_dir, cells_dir))
     missing = {(job.label, job.level, job.physics) for job in jobs}
-    order = {label: k for k, label in enumerate(policies)}
-    kept = [r for r in rows if (r["policy"], r["turbulence"], r["physics"]) not in missing]
-    kept.sort(key=lambda r: (order[r["policy"]], LEVELS.index(r["turbulence"]), PHYSICS.index(r["physics"]),
-                             r["seed"]))
-    return kept, sorted(missing, key=lambda m: (order[m[0]], LEVELS.index(m[1]), PHYSICS.index(m[2])))
+    key, cell_key = _study_order(policies)
+    kept = sorted((r for r in rows if (r["policy"], r["turbulence"], r["physics"]) not in missing), key=key)
+    return kept, sorted(missing, key=lambda cell: cell_key(*cell))
 
 
 def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPISODES, seed: int = DEFAULT_SEED,
@@ -644,7 +662,7 @@ def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPI
                              "each job is a task of one CPU on the cluster")
         ray = _import_ray()
     models = tuple(str(m) for m in models)
-    cells_dir = Path(output_dir) / "cells" if cells_dir is None else Path(cells_dir)
+    cells_dir = _cells_dir(output_dir, cells_dir)
     policies, rows_selected, jobs, rows = _study_jobs(levels, physics, episodes, seed, models, include_shipped,
                                                       include_nmpc, extra_policies, cable_links, cells_dir)
     processes = (os.cpu_count() or 1) if processes is None else int(processes)
@@ -699,9 +717,7 @@ def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPI
         raise RuntimeError(f"{len(failures)} of {len(jobs)} jobs failed; the {len(jobs) - len(failures)} finished "
                            f"are kept in {cells_dir}, and a re-run flies only the missing ones:\n{listed}") \
             from failures[0][1]
-    order = {label: k for k, label in enumerate(policies)}
-    rows.sort(key=lambda r: (order.get(r["policy"], len(order)), LEVELS.index(r["turbulence"]),
-                             PHYSICS.index(r["physics"]), r["seed"]))
+    rows.sort(key=_study_order(policies)[0])
     return rows
 
 
@@ -902,7 +918,7 @@ def main(args) -> int:
               "picks another)")
     ceiling = study_ceiling(getattr(args, "ceiling", None), args.model, include_shipped, include_nmpc, extra)
     if getattr(args, "kept_only", False):
-        cells_dir = getattr(args, "cells_dir", None) or Path(args.output_dir) / "cells"
+        cells_dir = _cells_dir(args.output_dir, getattr(args, "cells_dir", None))
         rows, missing = kept_rows(args.levels, args.physics, args.episodes, args.seed, args.model, include_shipped,
                                   include_nmpc, extra, cells_dir=cells_dir)
         # A cell is summarized only where the reference (and the ceiling) were flown whole too.
