@@ -128,13 +128,30 @@ def tip_reading_rows(links=DEFAULT_LINKS, seed: int = DEFAULT_SEED) -> list[dict
     return rows
 
 
+def _groups(rows) -> dict:
+    """The rows by (policy, N)."""
+    groups: dict = {}
+    for row in rows:
+        groups.setdefault((row["policy"], int(row["cable_links"])), []).append(row)
+    return groups
+
+
+def _paired_by_seed(group, base, mismatch: str) -> dict:
+    """``group`` against ``base`` on the same seeds (:func:`agents.statistics.paired_columns`); ``ValueError``
+    saying ``mismatch`` if their seeds differ."""
+    group, base = sorted(group, key=lambda r: r["seed"]), sorted(base, key=lambda r: r["seed"])
+    if [r["seed"] for r in base] != [r["seed"] for r in group]:
+        raise ValueError(f"{mismatch}: pairing needs the same seeds")
+    return paired_columns([r["success"] for r in group], [r["success"] for r in base],
+                          [r["miss_m"] for r in group], [r["miss_m"] for r in base],
+                          [r["cost_J"] for r in group], [r["cost_J"] for r in base])
+
+
 def summarize(rows, reference_links: int = REFERENCE_LINKS) -> list[dict]:
     """Per policy and N (:data:`SUMMARY_COLUMNS`), each paired by seed against the same policy on
     ``reference_links`` links where it flew there (else the paired columns empty; ``ValueError`` if the seeds
     differ)."""
-    groups: dict = {}
-    for row in rows:
-        groups.setdefault((row["policy"], int(row["cable_links"])), []).append(row)
+    groups = _groups(rows)
     summary = []
     for (label, n), group in groups.items():
         group = sorted(group, key=lambda r: r["seed"])
@@ -149,13 +166,7 @@ def summarize(rows, reference_links: int = REFERENCE_LINKS) -> list[dict]:
                  **{column: None for column in PAIRED_COLUMNS}}
         base = groups.get((label, reference_links))
         if base is not None and n != reference_links:
-            base = sorted(base, key=lambda r: r["seed"])
-            if [r["seed"] for r in base] != [r["seed"] for r in group]:
-                raise ValueError(f"{label!r} flew other seeds on {n} links than on {reference_links}: pairing needs "
-                                 "the same seeds")
-            columns = paired_columns([r["success"] for r in group], [r["success"] for r in base],
-                                     [r["miss_m"] for r in group], [r["miss_m"] for r in base],
-                                     [r["cost_J"] for r in group], [r["cost_J"] for r in base])
+            columns = _paired_by_seed(group, base, f"{label!r} flew other seeds on {n} links than on {reference_links}")
             entry.update({"reference_links": reference_links,
                           **{c: columns[c] for c in PAIRED_COLUMNS if c != "reference_links"}})
         summary.append(entry)
@@ -175,24 +186,18 @@ def counterpart_rows(rows, counterparts=None) -> list[dict]:
     label -> label) on the same N and seeds, for every N both flew: the exact McNemar test and the paired
     differences of miss and J (policy minus counterpart; ``ValueError`` if the seeds differ)."""
     counterparts = COUNTERPARTS if counterparts is None else dict(counterparts)
-    groups: dict = {}
-    for row in rows:
-        groups.setdefault((row["policy"], int(row["cable_links"])), []).append(row)
+    groups = _groups(rows)
     paired = []
     for label, other in counterparts.items():
         for n in sorted({n for (policy, n) in groups if policy == label}):
             base = groups.get((other, n))
             if base is None:
                 continue
-            mine, theirs = sorted(groups[(label, n)], key=lambda r: r["seed"]), sorted(base, key=lambda r: r["seed"])
-            if [r["seed"] for r in mine] != [r["seed"] for r in theirs]:
-                raise ValueError(f"{label!r} and {other!r} flew other seeds on {n} links: pairing needs the same seeds")
-            columns = paired_columns([r["success"] for r in mine], [r["success"] for r in theirs],
-                                     [r["miss_m"] for r in mine], [r["miss_m"] for r in theirs],
-                                     [r["cost_J"] for r in mine], [r["cost_J"] for r in theirs])
+            mine = groups[(label, n)]
+            columns = _paired_by_seed(mine, base, f"{label!r} and {other!r} flew other seeds on {n} links")
             paired.append({"policy": label, "counterpart": other, "cable_links": n,
                            "success_rate": sum(bool(r["success"]) for r in mine) / len(mine),
-                           "counterpart_success_rate": sum(bool(r["success"]) for r in theirs) / len(theirs),
+                           "counterpart_success_rate": sum(bool(r["success"]) for r in base) / len(base),
                            **{c: columns[c] for c in COUNTERPART_COLUMNS[5:]}})
     return paired
 
