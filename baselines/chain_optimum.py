@@ -47,7 +47,7 @@ from towcable_env.chain import (chain_state_derivative, chain_state_dim, chain_s
 from towcable_env.validation import integer, real_number
 
 __all__ = ["chain_state_scale", "chain_dynamics_nd", "refine_links", "ChainTranscription", "transcribe_chain", "ChainSolution",
-           "solve_chain_rendezvous", "check_mesh", "chain_mesh",
+           "solve_chain_rendezvous", "check_mesh", "chain_mesh", "fly_controls",
            "START_LAYER", "SEGMENT_NODES", "optimum_table", "TABLE_COLUMNS"]
 
 #: The part of the flight (a fraction of t_f) where the hanging start's transient rings the lower links' zigzag.
@@ -238,6 +238,22 @@ def transcribe_chain(links: int, mesh: tuple, params: model.CableParams = model.
                               np.concatenate([m[1] for m in meshes]), solver, params)
 
 
+def fly_controls(solution, links: int, params: model.CableParams, initial_state, times, rtol: float,
+                 what: str) -> np.ndarray:
+    """The states ``(len(times), 2 links + 6)`` of the N-link flight from ``initial_state`` at ``times[0]`` under
+    ``solution``'s interpolated controls (DOP853, relative tolerance ``rtol``, absolute ``rtol`` times each state's
+    scale); ``RuntimeError`` naming ``what`` if the integration fails."""
+    def rhs(t, x):
+        return chain_state_derivative(x, solution.control_at(t), params=params, links=links)
+
+    times = np.asarray(times, dtype=float)
+    flown = solve_ivp(rhs, (times[0], times[-1]), initial_state, method="DOP853", rtol=rtol,
+                      atol=rtol * chain_state_scale(links), dense_output=True)
+    if not flown.success:
+        raise RuntimeError(f"{what} failed: {flown.message}")
+    return flown.sol(times).T  # the mesh's edge nodes appear twice: t_eval would refuse them
+
+
 @dataclasses.dataclass
 class ChainSolution(RendezvousSolution):
     """A :class:`~baselines.solution.RendezvousSolution` on ``links`` links: ``states`` ``(n, 2 links + 6)``."""
@@ -250,16 +266,8 @@ class ChainSolution(RendezvousSolution):
         difference from the nodes' states in percent of its range over the nodes), ``max_error_percent``,
         ``tip_miss`` (m, the integrated tip's distance from the target at t_f) and ``states``."""
         rtol = real_number(rtol, "rtol", above=0.0, maximum=0.5)
-
-        def rhs(t, x):
-            return chain_state_derivative(x, self.control_at(t), params=self.params, links=self.links)
-
         scale = chain_state_scale(self.links)
-        result = solve_ivp(rhs, (self.initial_time, self.final_time), self.initial_state, method="DOP853",
-                           rtol=rtol, atol=rtol * scale, dense_output=True)
-        if not result.success:
-            raise RuntimeError(f"re-integration failed: {result.message}")
-        integrated = result.sol(self.times).T
+        integrated = fly_controls(self, self.links, self.params, self.initial_state, self.times, rtol, "re-integration")
         spread = np.ptp(self.states, axis=0)
         spread = np.where(spread > 0, spread, scale)
         percent = 100.0 * np.max(np.abs(integrated - self.states), axis=0) / spread
@@ -278,14 +286,8 @@ def _guess_point(transcription: ChainTranscription, guess: RendezvousSolution, i
     times = guess.initial_time + transcription.local_times(duration)
     links = transcription.links
     if fly:
-        def rhs(t, x):
-            return chain_state_derivative(x, guess.control_at(t), params=transcription.params, links=links)
-
-        flown = solve_ivp(rhs, (times[0], times[-1]), initial_state, method="DOP853", rtol=1e-10,
-                          atol=1e-10 * chain_state_scale(links), dense_output=True)
-        if not flown.success:
-            raise RuntimeError(f"the guess's flight on {links} links failed: {flown.message}")
-        states = flown.sol(times).T
+        states = fly_controls(guess, links, transcription.params, initial_state, times, 1e-10,
+                              f"the guess's flight on {links} links")
     else:
         states = refine_links(guess.state_at(times), links)
         states[0] = initial_state
