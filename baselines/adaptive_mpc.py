@@ -357,16 +357,11 @@ class OracleNMPCPolicy(AdaptiveNMPCPolicy):
         pass
 
     def start(self, state, time, target, **scenario) -> AdaptiveController:
+        """The adaptive NMPC's start (the nominal optimum, tracked on the true model), its first re-solve one
+        ``resolve_period`` in. Not at once: from the hanging start, whose lower-link transient one 30-node
+        segment does not resolve, that re-solve ran past the 50-iteration budget or into a poorer optimum, and
+        the re-solves after it from that plan failed on, in 8 of 200 calm, physics-randomized episodes (seeds
+        3014, 3027, 3034, 3119, 3122, 3145, 3178, 3184), each flight leaving its bounds or missing."""
         if scenario.get("scenario") is None:
             raise ValueError("OracleNMPCPolicy is privileged: start needs scenario=")
-        controller = super().start(state, time, target, **scenario)
-        # It knows the parameters from the start: its first plan is re-solved with them at once.
-        belief = self.belief(controller, state, time)
-        controller.vertical_winds.clear()
-        try:
-            plan = self._solve(state, time, controller.target, controller.plan, belief)
-            controller.plan, controller.tracker = plan, self._tracker(plan, time, belief)
-        except SolverError as error:
-            controller.failures += 1
-            self.failed.append(error.status)
-        return controller
+        return super().start(state, time, target, **scenario)

@@ -92,11 +92,13 @@ def test_tracker_pulls_a_perturbed_flight_back_to_the_plan(nominal):
 
 def test_oracle_knows_the_physics():
     """Told the true parameters, NMPC flies every physics-randomized calm episode to the target (nominal
-    NMPC: 45 % of the study's)."""
+    NMPC: 45 % of the study's), every re-solve converged. Seeds 3014 and 3027 are two of the eight of 200
+    where an oracle that re-solved at once from the hanging start failed its re-solves and left its bounds."""
     policy = OracleNMPCPolicy()
-    result = run_episodes(policy, list(range(3000, 3004)), env_kwargs=cell_kwargs("none", "on"), label="oracle")
+    result = run_episodes(policy, [3000, 3001, 3014, 3027], env_kwargs=cell_kwargs("none", "on"), label="oracle")
     assert result.success.all(), (result.miss, result.reasons)
     assert np.nanmax(result.miss) < 0.5
+    assert policy.solve_statistics()["failures"] == 0, policy.failed
 
 
 def test_bad_arguments():
