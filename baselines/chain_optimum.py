@@ -48,12 +48,31 @@ from towcable_env.validation import integer, real_number
 
 __all__ = ["chain_state_scale", "chain_dynamics_nd", "refine_links", "ChainTranscription", "transcribe_chain", "ChainSolution",
            "solve_chain_rendezvous", "check_mesh", "chain_mesh", "fly_controls",
-           "START_LAYER", "SEGMENT_NODES", "optimum_table", "TABLE_COLUMNS"]
+           "START_LAYER", "SEGMENT_NODES", "CHAIN_IPOPT_OPTIONS", "optimum_table", "TABLE_COLUMNS"]
 
 #: The part of the flight (a fraction of t_f) where the hanging start's transient rings the lower links' zigzag.
 START_LAYER = 0.1
 #: Every segment's node count N_k.
 SEGMENT_NODES = 30
+#: IPOPT's options on the chain per ``ending``, over :data:`~baselines.solver_defaults.BASE_IPOPT_OPTIONS`.
+#: ``"strict"``: the monotone barrier to ``tol``. At eight links it stalls at a barrier of 1e-5 once J is reached
+#: (the dual infeasibility stays at 5e-4 to 1e-2, every step cut by backtracking: 279 iterations in 35 minutes, no
+#: convergence). ``"acceptable"``: the adaptive barrier, ending at the acceptable level (constraints and
+#: complementarity met to 1e-6, J changing by less than 1e-6 an iteration for 10 iterations, the dual
+#: infeasibility below 1e-2), which ends eight links in 54 iterations and four in 12 instead of 141; J is then
+#: known to about the ending's 1e-6 a step, times the steps left (three links: 8e-9 above the strict ending's).
+CHAIN_IPOPT_OPTIONS = {
+    "strict": {},
+    "acceptable": {
+        "mu_strategy": "adaptive",
+        "acceptable_tol": 1e-2,
+        "acceptable_dual_inf_tol": 1e-2,
+        "acceptable_constr_viol_tol": 1e-6,
+        "acceptable_compl_inf_tol": 1e-6,
+        "acceptable_obj_change_tol": 1e-6,
+        "acceptable_iter": 10,
+    },
+}
 
 _casadi_kinematics = make_chain_kinematics(casadi.sin, casadi.cos)
 
@@ -185,11 +204,14 @@ def chain_dynamics_nd(links: int, params: model.CableParams) -> casadi.Function:
 
 @functools.lru_cache(maxsize=None)
 def transcribe_chain(links: int, mesh: tuple, params: model.CableParams = model.DEFAULT_PARAMS,
-                     warm: bool = False) -> ChainTranscription:
+                     warm: bool = False, ending: str = "acceptable") -> ChainTranscription:
     """The N-link rendezvous NLP on the LGL segments of ``mesh``, ``((fraction of t_f, N_k), ...)`` (built once
-    per process and arguments), IPOPT's options :data:`~baselines.solver_defaults.BASE_IPOPT_OPTIONS`, with
-    ``warm`` also :data:`~baselines.solver_defaults.WARM_IPOPT_OPTIONS` (a start near the optimum)."""
+    per process and arguments), IPOPT's options :data:`~baselines.solver_defaults.BASE_IPOPT_OPTIONS` and
+    ``ending``'s :data:`CHAIN_IPOPT_OPTIONS`, with ``warm`` also :data:`~baselines.solver_defaults.WARM_IPOPT_OPTIONS` (a start
+    near the optimum)."""
     links = integer(links, "links", minimum=2)
+    if ending not in CHAIN_IPOPT_OPTIONS:
+        raise ValueError(f"ending must be one of {', '.join(map(repr, CHAIN_IPOPT_OPTIONS))}, got {ending!r}")
     fractions, counts = check_mesh(mesh)
     d, n, K = chain_state_dim(links), sum(counts) + len(counts), len(counts)
     L, V = model.LENGTH_SCALE, model.SPEED_SCALE
@@ -231,7 +253,8 @@ def transcribe_chain(links: int, mesh: tuple, params: model.CableParams = model.
     p = casadi.MX.sym("p", 0)
     options = {"print_time": False, "jac_g": casadi.Function("jac_g", [z, p], [constraints, jacobian],
                                                              ["x", "p"], ["g", "jac_g_x"])}
-    options.update({f"ipopt.{k}": v for k, v in {**BASE_IPOPT_OPTIONS, **(WARM_IPOPT_OPTIONS if warm else {})}.items()})
+    ipopt = {**BASE_IPOPT_OPTIONS, **CHAIN_IPOPT_OPTIONS[ending], **(WARM_IPOPT_OPTIONS if warm else {})}
+    options.update({f"ipopt.{k}": v for k, v in ipopt.items()})
     solver = casadi.nlpsol(f"chain_{links}_{len(counts)}_segments_{sum(counts)}", "ipopt",
                            {"x": z, "f": objective, "g": constraints}, options)
     return ChainTranscription(links, counts, fractions, np.concatenate([m[0] for m in meshes]),
@@ -295,19 +318,20 @@ def _guess_point(transcription: ChainTranscription, guess: RendezvousSolution, i
                               duration / model.TIME_SCALE)
 
 
-def _coarser_guess(links: int, params, safety_margin, progress) -> RendezvousSolution:
+def _coarser_guess(links: int, params, safety_margin, ending, progress) -> RendezvousSolution:
     """The optimum on half as many links (two: the kept two-link optimum), the start of ``links``'."""
     if links <= 4:
         from baselines.optimum_cache import nominal_optimum
 
         return nominal_optimum(params=params, safety_margin=safety_margin)
-    return solve_chain_rendezvous(max(2, links // 2), params=params, safety_margin=safety_margin, progress=progress)
+    return solve_chain_rendezvous(max(2, links // 2), params=params, safety_margin=safety_margin, ending=ending,
+                                  progress=progress)
 
 
 def solve_chain_rendezvous(cable_links: int, *, meshes=None, target=model.TARGET_POSITION,
                            initial_state=None, params: model.CableParams | None = None,
                            safety_margin: float = DEFAULT_SAFETY_MARGIN, guess: RendezvousSolution | None = None,
-                           progress: bool = True) -> ChainSolution:
+                           ending: str = "acceptable", progress: bool = True) -> ChainSolution:
     """The calm-air rendezvous optimum on ``cable_links`` links (the module's docstring).
 
     ``initial_state``: an N-link state (``2 N + 6``) or a two-link one (10: every lower link at its lower
@@ -317,7 +341,8 @@ def solve_chain_rendezvous(cable_links: int, *, meshes=None, target=model.TARGET
     new nodes (default: the optimum on half as many
     links from the paper's start, down to the kept two-link optimum, whatever ``initial_state`` and
     ``target``). ``meshes``: the stages, each a mesh of :func:`check_mesh`'s form, each stage from the last
-    (default: one, :func:`chain_mesh`). ``solution.stages`` records each stage's mesh, IPOPT's status,
+    (default: one, :func:`chain_mesh`). ``ending``: IPOPT's ending, ``"acceptable"`` or ``"strict"``
+    (:data:`CHAIN_IPOPT_OPTIONS`; the optimum on fewer links that starts it ends as this one). ``solution.stages`` records each stage's mesh, IPOPT's status,
     iterations and solve time (s). ``SolverError`` (IPOPT's status) if a stage fails; ``ValueError`` for bad
     arguments.
     """
@@ -335,10 +360,12 @@ def solve_chain_rendezvous(cable_links: int, *, meshes=None, target=model.TARGET
         raise ValueError(f"initial_state must be {chain_state_dim(links)} finite entries for {links} links (or a "
                          f"two-link state of 10), got shape {start.shape}")
     target = np.asarray(target, dtype=float)
-    previous = _coarser_guess(links, params, safety_margin, progress) if guess is None else guess
+    if ending not in CHAIN_IPOPT_OPTIONS:
+        raise ValueError(f"ending must be one of {', '.join(map(repr, CHAIN_IPOPT_OPTIONS))}, got {ending!r}")
+    previous = _coarser_guess(links, params, safety_margin, ending, progress) if guess is None else guess
     stages = []
     for k, mesh in enumerate(tqdm(meshes, desc=f"{links}-link optimum stages", disable=not progress)):
-        transcription = transcribe_chain(links, mesh, params, warm=True)
+        transcription = transcribe_chain(links, mesh, params, warm=True, ending=ending)
         # A guess on fewer links is flown (its states do not meet this cable's dynamics); one on as many is read.
         z0 = _guess_point(transcription, previous, start, fly=links_of_state(previous.states) < links)
         began = time.perf_counter()

@@ -37,6 +37,8 @@ def test_meshes_are_checked_and_the_default_follows_the_link_count():
         check_mesh((30, 30))
     with pytest.raises(ValueError, match="refinement"):
         chain_mesh(4, refinement=0.0)
+    with pytest.raises(ValueError, match="ending must be one of 'strict', 'acceptable', got 'loose'"):
+        solve_chain_rendezvous(4, ending="loose", progress=False)
 
 
 def test_two_links_give_the_two_link_optimum_from_another_start():
@@ -55,10 +57,10 @@ def test_two_links_give_the_two_link_optimum_from_another_start():
 
 
 def test_three_links_converge_with_the_mesh_and_re_integrate():
-    solution = solve_chain_rendezvous(3, progress=False)
-    refined = solve_chain_rendezvous(3, meshes=(chain_mesh(3, refinement=1.5),), progress=False)
-    # Solved apart from the same start, J and t_f moved by 7e-11 and 2.8e-7 s when both segment counts were raised
-    # 1.5 times.
+    solution = solve_chain_rendezvous(3, ending="strict", progress=False)
+    refined = solve_chain_rendezvous(3, meshes=(chain_mesh(3, refinement=1.5),), ending="strict", progress=False)
+    # Solved apart from the same start to IPOPT's strict ending, J and t_f moved by 7e-11 and 2.8e-7 s when both
+    # segment counts were raised 1.5 times.
     assert refined.cost == pytest.approx(solution.cost, abs=5e-10)
     assert refined.final_time == pytest.approx(solution.final_time, abs=2e-6)
     check = solution.verify()
@@ -67,6 +69,12 @@ def test_three_links_converge_with_the_mesh_and_re_integrate():
     assert np.all(solution.states[-1, 5 + 3:] == pytest.approx(0.0, abs=1e-9))  # every link's rate and the reel's
     # A bending cable is a cheaper rendezvous than the straight lower link (2.98080): a flexible tip swings.
     assert solution.cost < nominal_optimum().cost - 0.01
+    # The default ending, at IPOPT's acceptable level (what eight links need), stops short of the strict one by
+    # about its 1e-6 a step in J: 6.9e-9 above it here, t_f 5.5e-5 s off.
+    acceptable = solve_chain_rendezvous(3, progress=False)
+    assert acceptable.stages[0]["status"] == "Solved_To_Acceptable_Level"
+    assert 0.0 <= acceptable.cost - solution.cost < 3e-8
+    assert acceptable.final_time == pytest.approx(solution.final_time, abs=1e-4)
 
 
 def test_the_table_command_writes_a_row_per_link_count(tmp_path, capsys):
