@@ -59,7 +59,7 @@ SEGMENT_NODES = 30
 #: (the dual infeasibility stays at 5e-4 to 1e-2, every step cut by backtracking: 279 iterations in 35 minutes, no
 #: convergence). ``"acceptable"``: the adaptive barrier, ending at the acceptable level (constraints and
 #: complementarity met to 1e-6, J changing by less than 1e-6 an iteration for 10 iterations, the dual
-#: infeasibility below 1e-2), which ends eight links in 54 iterations and four in 12 instead of 141; J is then
+#: infeasibility below 1e-2), which ends eight links in 65 iterations (233 s) and four in 115; J is then
 #: known to about the ending's 1e-6 a step, times the steps left (three links: 8e-9 above the strict ending's).
 CHAIN_IPOPT_OPTIONS = {
     "strict": {},
