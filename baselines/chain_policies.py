@@ -9,8 +9,9 @@ it flies instead of on two links (the reality-gap study's re-planned rows, docs/
 
 The tracker (:class:`ChainTracker`) is the paper's LQR (``Q = 10 I``, ``R = I`` in docs/model.md's units) on the
 N-link model: the dynamics linearized at the optimum's state and held control of each control period,
-discretized by the second-order series of the matrix exponential, and the discrete Riccati recursion from
-``P = Q`` at the end, as :class:`baselines.adaptive_mpc.PlanTracker` does on two links.
+discretized exactly for the held control (the matrix exponential; the second-order series that
+:class:`baselines.adaptive_mpc.PlanTracker` uses on two links is wrong for the faster links of a longer chain),
+and the discrete Riccati recursion from ``P = Q`` at the end.
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ import math
 
 import casadi
 import numpy as np
+import scipy.linalg
 
 from baselines.chain_optimum import ChainSolution, chain_dynamics_nd, chain_state_scale, solve_chain_rendezvous
 from baselines.policies import held_control
@@ -65,10 +67,14 @@ class ChainTracker:
                                                              controls.T / model.ACCELERATION_SCALE)
         a = np.asarray(a).reshape(d, steps, d).transpose(1, 0, 2)  # (steps, d, d): the map lays A_k side by side
         b = np.asarray(b).reshape(d, steps, 3).transpose(1, 0, 2)
+        # The control held over each period (zero-order hold), exactly: exp([[A, B], [0, 0]] h). The second-order
+        # series of the two-link tracker is wrong here: about the eight-link optimum the fastest mode is 20 /s,
+        # |lambda| dt = 2.0 at 0.1 s (two links 0.83, four 1.0), far outside the series' accuracy.
         h = dt / model.TIME_SCALE
-        a_h = a * h
-        a_d = np.eye(d) + a_h + 0.5 * a_h @ a_h
-        b_d = (np.eye(d) + 0.5 * a_h) @ b * h
+        block = np.zeros((steps, d + 3, d + 3))
+        block[:, :d, :d], block[:, :d, d:] = a * h, b * h
+        hold = scipy.linalg.expm(block)
+        a_d, b_d = hold[:, :d, :d], hold[:, :d, d:]
         q, r = state_weight * np.eye(d), control_weight * np.eye(3)
         gains, p = np.empty((steps, 3, d)), q.copy()
         for k in range(steps - 1, -1, -1):
