@@ -25,7 +25,7 @@ extensions = [
 source_suffix = {".md": "markdown"}
 root_doc = "index"
 exclude_patterns = [
-    "_build", "_generated", "results/*.md", "**/README.md", "Thumbs.db", ".DS_Store",
+    "_build", "_generated", "results/**.md", "**/README.md", "Thumbs.db", ".DS_Store",
 ]
 
 # MyST: $...$ and $$...$$ math, amsmath environments, ::: fences, definition lists, and
