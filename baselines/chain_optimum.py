@@ -60,7 +60,7 @@ SEGMENT_NODES = 30
 #: convergence). ``"acceptable"``: the adaptive barrier, ending at the acceptable level (constraints and
 #: complementarity met to 1e-6, J changing by less than 1e-6 an iteration for 10 iterations, the dual
 #: infeasibility below 1e-2), which ends eight links in 65 iterations (233 s) and four in 115; J is then
-#: known to about the ending's 1e-6 a step, times the steps left (three links: 8e-9 above the strict ending's).
+#: known to about the ending's 1e-6 a step, times the steps left (three links: 6.9e-9 above the strict ending's).
 CHAIN_IPOPT_OPTIONS = {
     "strict": {},
     "acceptable": {
@@ -75,6 +75,13 @@ CHAIN_IPOPT_OPTIONS = {
 }
 
 _casadi_kinematics = make_chain_kinematics(casadi.sin, casadi.cos)
+
+
+def _ending_options(ending: str) -> dict:
+    """``ending``'s :data:`CHAIN_IPOPT_OPTIONS`; ``ValueError`` naming the endings for any other."""
+    if ending not in CHAIN_IPOPT_OPTIONS:
+        raise ValueError(f"ending must be one of {', '.join(map(repr, CHAIN_IPOPT_OPTIONS))}, got {ending!r}")
+    return CHAIN_IPOPT_OPTIONS[ending]
 
 
 def chain_state_scale(links) -> np.ndarray:
@@ -207,11 +214,10 @@ def transcribe_chain(links: int, mesh: tuple, params: model.CableParams = model.
                      warm: bool = False, ending: str = "acceptable") -> ChainTranscription:
     """The N-link rendezvous NLP on the LGL segments of ``mesh``, ``((fraction of t_f, N_k), ...)`` (built once
     per process and arguments), IPOPT's options :data:`~baselines.solver_defaults.BASE_IPOPT_OPTIONS` and
-    ``ending``'s :data:`CHAIN_IPOPT_OPTIONS`, with ``warm`` also :data:`~baselines.solver_defaults.WARM_IPOPT_OPTIONS` (a start
-    near the optimum)."""
+    ``ending``'s :data:`CHAIN_IPOPT_OPTIONS`, with ``warm`` also
+    :data:`~baselines.solver_defaults.WARM_IPOPT_OPTIONS` (a start near the optimum)."""
     links = integer(links, "links", minimum=2)
-    if ending not in CHAIN_IPOPT_OPTIONS:
-        raise ValueError(f"ending must be one of {', '.join(map(repr, CHAIN_IPOPT_OPTIONS))}, got {ending!r}")
+    ending_options = _ending_options(ending)
     fractions, counts = check_mesh(mesh)
     d, n, K = chain_state_dim(links), sum(counts) + len(counts), len(counts)
     L, V = model.LENGTH_SCALE, model.SPEED_SCALE
@@ -253,7 +259,7 @@ def transcribe_chain(links: int, mesh: tuple, params: model.CableParams = model.
     p = casadi.MX.sym("p", 0)
     options = {"print_time": False, "jac_g": casadi.Function("jac_g", [z, p], [constraints, jacobian],
                                                              ["x", "p"], ["g", "jac_g_x"])}
-    ipopt = {**BASE_IPOPT_OPTIONS, **CHAIN_IPOPT_OPTIONS[ending], **(WARM_IPOPT_OPTIONS if warm else {})}
+    ipopt = {**BASE_IPOPT_OPTIONS, **ending_options, **(WARM_IPOPT_OPTIONS if warm else {})}
     options.update({f"ipopt.{k}": v for k, v in ipopt.items()})
     solver = casadi.nlpsol(f"chain_{links}_{len(counts)}_segments_{sum(counts)}", "ipopt",
                            {"x": z, "f": objective, "g": constraints}, options)
@@ -342,9 +348,9 @@ def solve_chain_rendezvous(cable_links: int, *, meshes=None, target=model.TARGET
     links from the paper's start, down to the kept two-link optimum, whatever ``initial_state`` and
     ``target``). ``meshes``: the stages, each a mesh of :func:`check_mesh`'s form, each stage from the last
     (default: one, :func:`chain_mesh`). ``ending``: IPOPT's ending, ``"acceptable"`` or ``"strict"``
-    (:data:`CHAIN_IPOPT_OPTIONS`; the optimum on fewer links that starts it ends as this one). ``solution.stages`` records each stage's mesh, IPOPT's status,
-    iterations and solve time (s). ``SolverError`` (IPOPT's status) if a stage fails; ``ValueError`` for bad
-    arguments.
+    (:data:`CHAIN_IPOPT_OPTIONS`; the optimum on fewer links that starts it ends as this one).
+    ``solution.stages`` records each stage's mesh, IPOPT's status, iterations and solve time (s).
+    ``SolverError`` (IPOPT's status) if a stage fails; ``ValueError`` for bad arguments.
     """
     links = integer(cable_links, "cable_links", minimum=2)
     params = params or model.DEFAULT_PARAMS
@@ -360,8 +366,7 @@ def solve_chain_rendezvous(cable_links: int, *, meshes=None, target=model.TARGET
         raise ValueError(f"initial_state must be {chain_state_dim(links)} finite entries for {links} links (or a "
                          f"two-link state of 10), got shape {start.shape}")
     target = np.asarray(target, dtype=float)
-    if ending not in CHAIN_IPOPT_OPTIONS:
-        raise ValueError(f"ending must be one of {', '.join(map(repr, CHAIN_IPOPT_OPTIONS))}, got {ending!r}")
+    _ending_options(ending)  # a bad ending fails before the coarser optimum is solved
     previous = _coarser_guess(links, params, safety_margin, ending, progress) if guess is None else guess
     stages = []
     for k, mesh in enumerate(tqdm(meshes, desc=f"{links}-link optimum stages", disable=not progress)):
