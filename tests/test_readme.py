@@ -22,7 +22,9 @@ PAPER = "paper_comparison.csv"
 COMPARE = "compare_seeds_1000_1199.md"
 
 
-ROBUSTNESS = "robustness.csv"
+# The study re-flown at its defaults with a budget of IPOPT iterations (docs/studies/uncertainty.md).
+ROBUSTNESS = "robustness_kept.csv"
+ADAPTIVE = "adaptive NMPC (terminal penalty)"
 FIDELITY = "fidelity.csv"
 REGRET = "regret_random_gusts_comparison.csv"
 REGRET_SCENARIO = "random gusts (seeds 1000..1099)"
@@ -73,8 +75,13 @@ HEADLINE = {
     "moderate Dryden turbulence, 200 seeds: success of NMPC, the shipped SAC, the tuned tracker": (
         [(ROBUSTNESS, {"policy": NMPC, "turbulence": "moderate", "physics": "off"}, "episodes", "text")],
         [_moderate(NMPC), _moderate("SAC"), _moderate(TUNED)]),
-    "severe turbulence and randomized physics, 200 seeds: NMPC, the shipped SAC": (
-        [_severe(NMPC, "episodes", "text")], [_severe(NMPC), _severe("SAC")]),
+    "severe turbulence and randomized physics, 200 seeds: NMPC, the shipped SAC, the adaptive NMPC (terminal "
+    "penalty)": (
+        [_severe(NMPC, "episodes", "text")], [_severe(NMPC), _severe("SAC"), _severe(ADAPTIVE)]),
+    "calm air, randomized physics (a wrong model), 200 seeds: NMPC, the adaptive NMPC (terminal penalty)": (
+        [(ROBUSTNESS, {"policy": NMPC, "turbulence": "none", "physics": "on"}, "episodes", "text")],
+        [(ROBUSTNESS, {"policy": NMPC, "turbulence": "none", "physics": "on"}, "success_rate", "percent1"),
+         (ROBUSTNESS, {"policy": ADAPTIVE, "turbulence": "none", "physics": "on"}, "success_rate", "percent1")]),
     "a soft delivery, the tip at most 5 m/s over the ground: the optimum's cost J and rendezvous time": (
         [("delivery_tradeoff.csv", SOFT_5, "limit_m_s", "text")],
         [("delivery_tradeoff.csv", SOFT_5, "cost_J", ".4f"),
