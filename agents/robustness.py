@@ -185,6 +185,10 @@ def policy_row(label: str, target: str, **kwargs) -> tuple[str, object]:
 OPTIONAL_ROWS: dict = {
     "clairvoyant": functools.partial(policy_row, "clairvoyant replay", "baselines.clairvoyant:ClairvoyantPolicy"),
     "oracle": functools.partial(policy_row, "oracle NMPC", "baselines.adaptive_mpc:OracleNMPCPolicy"),
+    # The oracle with the penalty ending: the adaptive NMPC's penalty ending landed more than the hard-ending oracle
+    # in severe air (issue 17), so the ceiling of a controller that senses the present perfectly needs both endings.
+    "oracle-penalty": functools.partial(policy_row, "oracle NMPC (terminal penalty)",
+                                        "baselines.adaptive_mpc:OracleNMPCPolicy", terminal="penalty"),
     "adaptive-hard": functools.partial(policy_row, "adaptive NMPC (hard terminal)",
                                        "baselines.adaptive_mpc:AdaptiveNMPCPolicy", terminal="hard"),
     "adaptive-penalty": functools.partial(policy_row, "adaptive NMPC (terminal penalty)",

@@ -120,9 +120,12 @@ def test_study_rows_build_with_settings_for_keys():
     its settings: the back-off row against the 1 m margin differs only in back_off."""
     from agents.robustness import OPTIONAL_ROWS
 
-    built = {name: OPTIONAL_ROWS[name]()[1] for name in ("oracle", "adaptive-hard", "adaptive-penalty", "adaptive-1m")}
-    assert [policy.privileged for policy in built.values()] == [True, False, False, False]
+    names = ("oracle", "oracle-penalty", "adaptive-hard", "adaptive-penalty", "adaptive-1m")
+    built = {name: OPTIONAL_ROWS[name]()[1] for name in names}
+    assert [policy.privileged for policy in built.values()] == [True, True, False, False, False]
     assert built["adaptive-penalty"].terminal == "penalty" and built["adaptive-hard"].terminal == "hard"
+    assert repr(built["oracle-penalty"]) == repr(built["oracle"]).replace("terminal='hard'", "terminal='penalty'")
+    assert repr(built["oracle-penalty"]) != repr(built["oracle"])
     assert built["adaptive-1m"].back_off == 0.0 < built["adaptive-hard"].back_off
     assert repr(built["adaptive-1m"]).replace("back_off=0", "back_off=3") == repr(built["adaptive-hard"])
     assert all("0x" not in repr(policy) for policy in built.values())
