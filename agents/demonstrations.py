@@ -22,10 +22,13 @@ import time
 import numpy as np
 
 #: The experts a policy can be pretrained from: the tuned LQR tracker, NMPC, and the oracle NMPC (privileged:
-#: the episode's parameters and the present wind; the learner still sees only its observations).
-EXPERTS = ("lqr", "nmpc", "oracle-nmpc")
+#: the episode's parameters and the present wind; the learner still sees only its observations) with the hard
+#: terminal conditions or the penalty ending (which landed more in severe air: docs/studies/uncertainty.md).
+EXPERTS = ("lqr", "nmpc", "oracle-nmpc", "oracle-nmpc-penalty")
+#: The oracle experts' ending (:class:`baselines.adaptive_mpc.AdaptiveNMPCPolicy`'s ``terminal``).
+ORACLE_TERMINALS = {"oracle-nmpc": "hard", "oracle-nmpc-penalty": "penalty"}
 
-__all__ = ["EXPERTS", "DemonstrationConfig", "collect", "deterministic_actions", "fit_policy", "policy_parameters", "pretrain"]
+__all__ = ["EXPERTS", "ORACLE_TERMINALS", "DemonstrationConfig", "collect", "deterministic_actions", "fit_policy", "policy_parameters", "pretrain"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,7 +37,7 @@ class DemonstrationConfig:
 
     ``expert``: ``"nmpc"`` (:class:`baselines.mpc.NMPCPolicy`, of ``touchdown``), ``"oracle-nmpc"``
     (:class:`baselines.adaptive_mpc.OracleNMPCPolicy`, privileged: told each episode's parameters and present
-    wind) or ``"lqr"`` (the LQR tracker, :func:`agents.residual.lqr_policy`) with
+    wind; ``"oracle-nmpc-penalty"`` the same with the penalty ending) or ``"lqr"`` (the LQR tracker, :func:`agents.residual.lqr_policy`) with
     ``safety_margin`` (m) and ``terminal_tip_weight``, about the optimum of ``touchdown``:
     ``"fly-through"`` (the paper's, CableRendezvous-v0's) or ``"soft"`` (the delivery's,
     the tip at most 5 m/s over the ground: CableDelivery-v0's; shipped for the default
@@ -103,10 +106,10 @@ class DemonstrationConfig:
             from baselines.mpc import NMPCPolicy
 
             return NMPCPolicy(touchdown=self.touchdown, control_period=control_period)
-        if self.expert == "oracle-nmpc":
+        if self.expert in ORACLE_TERMINALS:
             from baselines.adaptive_mpc import OracleNMPCPolicy
 
-            return OracleNMPCPolicy(control_period=control_period)
+            return OracleNMPCPolicy(control_period=control_period, terminal=ORACLE_TERMINALS[self.expert])
         from agents.residual import lqr_policy
 
         if self.touchdown == "fly-through" and not self.terminal_tip_velocity_weight:

@@ -199,3 +199,21 @@ def test_a_recurrent_agent_trains_and_flies_many_episodes_as_each_alone(tmp_path
     path.write_text(yaml.safe_dump({"CableRendezvous-v0": block, "towcable": {"demonstrations": {"episodes": 2}}}))
     with pytest.raises(ConfigError, match="need a feed-forward policy"):
         load_config(path, "ppo_lstm")
+
+
+@pytest.mark.parametrize("expert, terminal", [("oracle-nmpc", "hard"), ("oracle-nmpc-penalty", "penalty")])
+def test_the_oracle_experts_end_as_named(expert, terminal):
+    """Each oracle expert is the privileged OracleNMPCPolicy with its ending, acting every control period."""
+    from agents.demonstrations import DemonstrationConfig
+    from baselines.adaptive_mpc import OracleNMPCPolicy
+
+    built = DemonstrationConfig(expert=expert).make_expert(control_period=0.5)
+    assert isinstance(built, OracleNMPCPolicy) and built.privileged
+    assert built.terminal == terminal and built.control_period == 0.5
+
+
+def test_an_unknown_expert_is_named_with_the_allowed():
+    from agents.demonstrations import DemonstrationConfig
+
+    with pytest.raises(ValueError, match="oracle-nmpc-penalty.*got 'oracle'"):
+        DemonstrationConfig(expert="oracle")

@@ -1,4 +1,5 @@
 # The robust task (agents.tasks): PPO on the observation history, pretrained by DAgger from the oracle NMPC
+# with the penalty ending
 # (privileged: the episode's parameters and present wind; the learner sees only its observations).
 #   towcable train --algo ppo --hyperparams agents/hyperparams/ppo_robust.yml --max-minutes 60
 #   python -m rl_zoo3.train --algo ppo --env CableRendezvousRobust-v0 --gym-packages towcable_env \
@@ -32,7 +33,7 @@ towcable:
   checkpoint_freq: 0
   actor_warmup_steps: 300000
   demonstrations:              # DAgger from the oracle NMPC (agents.demonstrations): the same starts every round
-    expert: oracle-nmpc
+    expert: oracle-nmpc-penalty  # the ending with which the adaptive NMPC landed more in severe air
     episodes: 80
     dagger_rounds: 3
     new_episodes_every_round: false

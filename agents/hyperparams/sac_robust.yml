@@ -1,5 +1,6 @@
-# The robust task (agents.tasks): SAC on the observation history, pretrained by DAgger from the oracle NMPC, then
-# fine-tuned with RLPD's symmetric sampling (agents.rlpd: half of every batch from the demonstrations' transitions).
+# The robust task (agents.tasks): SAC on the observation history, pretrained by DAgger from the oracle NMPC
+# (penalty ending), then fine-tuned with RLPD's symmetric sampling (agents.rlpd: half of every batch from the
+# demonstrations' transitions).
 #   towcable train --algo sac --hyperparams agents/hyperparams/sac_robust.yml --max-minutes 60
 CableRendezvousRobust-v0:
   n_envs: 8
@@ -32,7 +33,7 @@ towcable:
   actor_warmup_steps: 50000    # the critics learn the pretrained policy's returns first
   demonstration_fraction: 0.5  # RLPD's symmetric sampling
   demonstrations:
-    expert: oracle-nmpc
+    expert: oracle-nmpc-penalty  # the ending with which the adaptive NMPC landed more in severe air
     episodes: 80
     dagger_rounds: 3
     new_episodes_every_round: false
