@@ -21,12 +21,13 @@ import time
 
 import numpy as np
 
-#: The experts a policy can be pretrained from: the tuned LQR tracker, NMPC, and the oracle NMPC (privileged:
-#: the episode's parameters and the present wind; the learner still sees only its observations) with the hard
-#: terminal conditions or the penalty ending (which landed more in severe air: docs/studies/uncertainty.md).
-EXPERTS = ("lqr", "nmpc", "oracle-nmpc", "oracle-nmpc-penalty")
 #: The oracle experts' ending (:class:`baselines.adaptive_mpc.AdaptiveNMPCPolicy`'s ``terminal``).
 ORACLE_TERMINALS = {"oracle-nmpc": "hard", "oracle-nmpc-penalty": "penalty"}
+#: The experts a policy can be pretrained from: the tuned LQR tracker, NMPC, and the oracle NMPC (privileged:
+#: the episode's parameters and the present wind; the learner still sees only its observations) with the hard
+#: terminal conditions or the penalty ending (with which the adaptive NMPC landed more in severe air:
+#: docs/studies/uncertainty.md).
+EXPERTS = ("lqr", "nmpc", *ORACLE_TERMINALS)
 
 __all__ = ["EXPERTS", "ORACLE_TERMINALS", "DemonstrationConfig", "collect", "deterministic_actions", "fit_policy", "policy_parameters", "pretrain"]
 
@@ -37,7 +38,8 @@ class DemonstrationConfig:
 
     ``expert``: ``"nmpc"`` (:class:`baselines.mpc.NMPCPolicy`, of ``touchdown``), ``"oracle-nmpc"``
     (:class:`baselines.adaptive_mpc.OracleNMPCPolicy`, privileged: told each episode's parameters and present
-    wind; ``"oracle-nmpc-penalty"`` the same with the penalty ending) or ``"lqr"`` (the LQR tracker, :func:`agents.residual.lqr_policy`) with
+    wind; ``"oracle-nmpc-penalty"`` the same with the penalty ending) or ``"lqr"`` (the LQR tracker,
+    :func:`agents.residual.lqr_policy`) with
     ``safety_margin`` (m) and ``terminal_tip_weight``, about the optimum of ``touchdown``:
     ``"fly-through"`` (the paper's, CableRendezvous-v0's) or ``"soft"`` (the delivery's,
     the tip at most 5 m/s over the ground: CableDelivery-v0's; shipped for the default

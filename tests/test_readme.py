@@ -31,12 +31,16 @@ REGRET_SCENARIO = "random gusts (seeds 1000..1099)"
 SOFT_5 = {"touchdown": "soft", "limit_m_s": "5"}
 
 
+def _study(policy, turbulence, physics, column="success_rate", style="percent1"):
+    return ROBUSTNESS, {"policy": policy, "turbulence": turbulence, "physics": physics}, column, style
+
+
 def _moderate(policy):
-    return ROBUSTNESS, {"policy": policy, "turbulence": "moderate", "physics": "off"}, "success_rate", "percent1"
+    return _study(policy, "moderate", "off")
 
 
 def _severe(policy, column="success_rate", style="percent1"):
-    return ROBUSTNESS, {"policy": policy, "turbulence": "severe", "physics": "on"}, column, style
+    return _study(policy, "severe", "on", column, style)
 
 
 def _fidelity(policy, links, column="success_rate", style="percent0"):
@@ -73,15 +77,13 @@ HEADLINE = {
         [(REGRET, {"policy": NMPC, "scenario": REGRET_SCENARIO}, "success_rate", "percent0"),
          (REGRET, {"policy": NMPC, "scenario": REGRET_SCENARIO}, "regret_mean", ".4f")]),
     "moderate Dryden turbulence, 200 seeds: success of NMPC, the shipped SAC, the tuned tracker": (
-        [(ROBUSTNESS, {"policy": NMPC, "turbulence": "moderate", "physics": "off"}, "episodes", "text")],
+        [_study(NMPC, "moderate", "off", "episodes", "text")],
         [_moderate(NMPC), _moderate("SAC"), _moderate(TUNED)]),
     "severe turbulence and randomized physics, 200 seeds: NMPC, the shipped SAC, the adaptive NMPC (terminal "
     "penalty)": (
         [_severe(NMPC, "episodes", "text")], [_severe(NMPC), _severe("SAC"), _severe(ADAPTIVE)]),
     "calm air, randomized physics (a wrong model), 200 seeds: NMPC, the adaptive NMPC (terminal penalty)": (
-        [(ROBUSTNESS, {"policy": NMPC, "turbulence": "none", "physics": "on"}, "episodes", "text")],
-        [(ROBUSTNESS, {"policy": NMPC, "turbulence": "none", "physics": "on"}, "success_rate", "percent1"),
-         (ROBUSTNESS, {"policy": ADAPTIVE, "turbulence": "none", "physics": "on"}, "success_rate", "percent1")]),
+        [_study(NMPC, "none", "on", "episodes", "text")], [_study(NMPC, "none", "on"), _study(ADAPTIVE, "none", "on")]),
     "a soft delivery, the tip at most 5 m/s over the ground: the optimum's cost J and rendezvous time": (
         [("delivery_tradeoff.csv", SOFT_5, "limit_m_s", "text")],
         [("delivery_tradeoff.csv", SOFT_5, "cost_J", ".4f"),
