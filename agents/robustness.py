@@ -66,7 +66,8 @@ discordant counts and the mean paired differences, policy minus reference, of mi
 cost J with their 95 % paired-t intervals, :mod:`agents.statistics`; and ``gap_closed``, the
 fraction of the gap from the reference to the ceiling that the policy closes,
 :func:`gap_closed`, the ceiling ``--ceiling LABEL`` or by default the clairvoyant replay's
-row when flown, else none and the column empty; against the ceiling too, its J as a bound: of
+row when flown (:data:`CEILING_ROWS`: the environment's own ending, :mod:`baselines.env_ending`, before the
+paper's), else none and the column empty; against the ceiling too, its J as a bound: of
 the episodes both landed, how many cost less than the ceiling's J minus 1e-3 and the least
 difference, J to the touchdown instant), ``robustness.md`` (the success table, the gap and
 bound tables when there is a ceiling, then the paired table), ``episodes.csv`` (one row per
@@ -100,7 +101,7 @@ from towcable_env.chain import check_env_links
 from towcable_env.files import save_figure_atomically, write_rows_atomically, write_text_atomically
 
 __all__ = ["kept_rows", "LEVELS", "PHYSICS", "DEFAULT_EPISODES", "DEFAULT_SEED", "EPISODE_COLUMNS", "PAIRED_COLUMNS",
-           "CEILING_COLUMNS", "BOUND_TOLERANCE", "SUMMARY_COLUMNS", "OPTIONAL_ROWS", "CEILING_ROW", "RAY_MISSING", "policy_row", "check_rows", "cell_name",
+           "CEILING_COLUMNS", "BOUND_TOLERANCE", "SUMMARY_COLUMNS", "OPTIONAL_ROWS", "CEILING_ROWS", "RAY_MISSING", "policy_row", "check_rows", "cell_name",
            "cell_kwargs", "policy_labels", "policy_settings", "source_files", "source_sha256", "code_bytes", "job_key", "key_digest",
            "study_reference", "study_ceiling", "run_job", "robustness_study", "gap_closed", "summarize",
            "markdown_table", "gap_markdown_table", "bound_markdown_table", "paired_markdown_table", "plot_success", "main"]
@@ -184,6 +185,10 @@ def policy_row(label: str, target: str, **kwargs) -> tuple[str, object]:
 #: processes and Ray's import it by name). Flown after the default policies, in the order selected.
 OPTIONAL_ROWS: dict = {
     "clairvoyant": functools.partial(policy_row, "clairvoyant replay", "baselines.clairvoyant:ClairvoyantPolicy"),
+    # The environment's own ending (rates free): the paper's terminal rates cost about 0.11 of J that the
+    # environment does not ask for, so only this optimum bounds every landing's J (issue 17).
+    "clairvoyant-env": functools.partial(policy_row, "clairvoyant replay (env's ending)",
+                                         "baselines.env_ending:EnvEndingClairvoyantPolicy"),
     "oracle": functools.partial(policy_row, "oracle NMPC", "baselines.adaptive_mpc:OracleNMPCPolicy"),
     # The oracle with the penalty ending: the adaptive NMPC's penalty ending landed more than the hard-ending oracle
     # in severe air (issue 17), so the ceiling of a controller that senses the present perfectly needs both endings.
@@ -202,8 +207,9 @@ OPTIONAL_ROWS: dict = {
     "chain-lqr": functools.partial(policy_row, "LQR (N-link optimum)", "baselines.chain_policies:ChainOptimumPolicy",
                                    kind="lqr"),
 }
-#: The optional row whose label is the default ceiling (:func:`study_ceiling`) when it is flown.
-CEILING_ROW = "clairvoyant"
+#: The optional rows whose label is the default ceiling (:func:`study_ceiling`), the first of them flown: the
+#: optimum of the environment's own ending, else the paper's.
+CEILING_ROWS = ("clairvoyant-env", "clairvoyant")
 
 
 def check_rows(rows) -> tuple[str, ...]:
@@ -298,14 +304,15 @@ def study_reference(reference: str | None = None, models=(), include_shipped: bo
 def study_ceiling(ceiling: str | None = None, models=(), include_shipped: bool = True, include_nmpc: bool = True,
                   extra_policies=()) -> str | None:
     """The label of the study's ceiling (:func:`gap_closed`): ``ceiling`` (a label or a unique part of one), else
-    the :data:`CEILING_ROW` row's label when it is among ``extra_policies``, else ``None`` (no ceiling)."""
+    the label of the first :data:`CEILING_ROWS` row among ``extra_policies``, else ``None`` (no ceiling)."""
     from agents.compare import resolve_reference
 
     rows = check_rows(extra_policies)
     policies, row_names = _built(tuple(str(m) for m in models), include_shipped, include_nmpc, rows)
     if ceiling is not None:
         return resolve_reference(list(policies), ceiling)
-    return next((label for label, name in row_names.items() if name == CEILING_ROW), None)
+    labels = {name: label for label, name in row_names.items()}
+    return next((labels[name] for name in CEILING_ROWS if name in labels), None)
 
 
 def policy_settings(policy) -> dict:

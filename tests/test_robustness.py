@@ -367,11 +367,16 @@ def test_a_policy_whose_repr_is_an_address_is_refused(monkeypatch):
 
 def test_the_ceiling_defaults_to_the_clairvoyant_row(monkeypatch):
     monkeypatch.setitem(robustness.OPTIONAL_ROWS, "clairvoyant", MARGIN_ROW)  # a stand-in under the ceiling's name
+    monkeypatch.setitem(robustness.OPTIONAL_ROWS, "clairvoyant-env", functools.partial(
+        robustness.policy_row, "LQR (7 m margin)", "baselines.scenario_policies:ScenarioPolicy", kind="lqr",
+        safety_margin=7.0))  # the env's ending's stand-in
     monkeypatch.setitem(robustness.OPTIONAL_ROWS, "margin", MARGIN_ROW)
     plain = dict(include_shipped=False, include_nmpc=False)
     assert robustness.study_ceiling(**plain) is None
     assert robustness.study_ceiling(**plain, extra_policies=["margin"]) is None  # the same policy, another name
     assert robustness.study_ceiling(**plain, extra_policies=["clairvoyant"]) == "LQR (5 m margin)"
+    # The environment's own ending is the ceiling whenever it is flown, in whichever order the rows come.
+    assert robustness.study_ceiling(**plain, extra_policies=["clairvoyant", "clairvoyant-env"]) == "LQR (7 m margin)"
     assert robustness.study_ceiling("open", **plain) == "open loop"
     with pytest.raises(ValueError, match="reference 'oracle' matches none"):
         robustness.study_ceiling("oracle", **plain)

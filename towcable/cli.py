@@ -514,7 +514,7 @@ def build_parser() -> argparse.ArgumentParser:
                                         "with --no-nmpc the first policy, the open loop)")
     robustness_parser.add_argument("--rows", nargs="+", default=[], metavar="NAME",
                                    help="optional rows after the default policies, by name (agents.robustness."
-                                        "OPTIONAL_ROWS: clairvoyant, oracle, adaptive-hard, adaptive-penalty, ...)")
+                                        "OPTIONAL_ROWS: clairvoyant, clairvoyant-env, oracle, adaptive-hard, adaptive-penalty, ...)")
     robustness_parser.add_argument("--ceiling", default=None, metavar="LABEL",
                                    help="the row whose success is the ceiling of the gap_closed column, (success - "
                                         "reference) / (ceiling - reference), a label or a unique part of one "

@@ -1,0 +1,129 @@
+"""The clairvoyant optimum with the environment's own ending: the bound on every policy's J.
+
+:mod:`baselines.clairvoyant` solves docs/model.md's problem as the paper states it: the
+tip on the target with the link and reel rates zero at t_f (the tip crosses the ground
+at the aircraft's speed). The environment asks for less. ``CableRendezvous-v0`` counts
+a touchdown a success when the tip is within the capture radius and the aircraft can
+still pull out above the floor; it checks neither the rates nor the tip's speed. A
+policy may therefore land with the reel still running and the links still swinging.
+Such a policy can beat the paper's J*. On seeds 3000-3149 of the calm air without model
+error, 6 of the open loop's 48 landings were cheaper than the paper replay's J by more
+than 1e-3, and one of the adaptive NMPC's 150 was too. So the paper's J* does not bound
+what the environment accepts.
+
+This module drops the rates from the ending: the tip on the target at t_f, its speed
+unbounded (``touchdown="soft"``, ``max_touchdown_speed=math.inf`` in
+:func:`~baselines.pseudospectral.solve_rendezvous`), with everything else as the
+clairvoyant optimum has it: the wind-split mesh, the true parameters, the realization.
+It starts warm from the paper's optimum (:func:`baselines.clairvoyant.clairvoyant_optimum`),
+solved or read. On calm seeds 3000-3003 and 3020 it is 0.104-0.117 cheaper than the
+paper's optimum. It lands about 3 s sooner, with the reel paying out at about 12 m/s.
+
+Refined 1.5x (135 nodes, a turbulent edge every 2 s) warm from it, J* moved by 5e-5 (moderate
+turbulence, seed 3002). The ending has local optima. On that fine mesh, started from the
+paper's optimum instead, IPOPT stopped 0.046 higher, with t_f 40.05 s against 37.30 s. So J*
+is the best this start finds, not a proven global bound. The study checks it against every
+landing (:mod:`agents.robustness`' bound columns), and a policy that beat it would show there.
+
+The target is still a point. The environment accepts any touchdown within its 5 m
+capture radius, but moving the target 5 m either way changed J by 2e-4 (seed 3020),
+below the bound's 1e-3 tolerance. So the point target is kept rather than add a
+disc-shaped ending to the transcription.
+
+:class:`EnvEndingClairvoyantPolicy` flies this optimum 1 m above the floors, as
+:class:`~baselines.clairvoyant.ClairvoyantPolicy` flies the paper's. It is the study's
+``clairvoyant-env`` row. Its J is the bound the study checks every policy against
+(:mod:`agents.robustness`).
+
+    >>> env = gym.make("CableRendezvous-v0"); env.reset(seed=3000)       # doctest: +SKIP
+    >>> env_ending_optimum(env.unwrapped.scenario).cost                  # doctest: +SKIP
+"""
+from __future__ import annotations
+
+import functools
+import math
+
+from baselines.clairvoyant import (DEFAULT_FLOWN_MARGIN, DEFAULT_NODE_COUNT, DEFAULT_SEGMENT_SPACING,
+                                   TURBULENT_IPOPT_OPTIONS, ClairvoyantPolicy, clairvoyant_key, clairvoyant_optimum)
+from baselines.known_wind import MIN_SEGMENT_SPACING, KnownWind
+from baselines.optimum_cache import kept_optimum, solve_key
+from baselines.solution import RendezvousSolution
+from towcable_env.scenario import Scenario
+from towcable_env.validation import integer, real_number
+
+__all__ = ["env_ending_optimum", "env_ending_key", "env_ending_plan", "EnvEndingClairvoyantPolicy", "ENV_ENDING"]
+
+#: The ending the environment checks: the tip on the target at t_f, the rates and the tip's speed free.
+ENV_ENDING = {"touchdown": "soft", "max_touchdown_speed": math.inf, "speed_margin": 0.0}
+
+
+def _checked(scenario, node_count, safety_margin, segment_spacing) -> tuple:
+    if not isinstance(scenario, Scenario):
+        raise ValueError(f"scenario must be a towcable_env.scenario.Scenario (env.unwrapped.scenario), got "
+                         f"{type(scenario).__name__}")
+    return (scenario, integer(node_count, "node_count", minimum=3),
+            real_number(safety_margin, "safety_margin (m)", minimum=0.0),
+            real_number(segment_spacing, "segment_spacing (s, between the turbulent mesh's regular edges)",
+                        minimum=MIN_SEGMENT_SPACING))
+
+
+def _request(scenario: Scenario, node_count: int, safety_margin: float, segment_spacing: float) -> tuple:
+    """The start and the common arguments: one start at ``node_count`` nodes, warm from the paper's optimum
+    (margin 0) on the same mesh."""
+    wind = scenario.gusts if scenario.turbulence is None else KnownWind.of(scenario, segment_spacing)
+    paper = clairvoyant_key(scenario, node_count=node_count, segment_spacing=segment_spacing)
+    options = {"ipopt_options": dict(TURBULENT_IPOPT_OPTIONS)} if scenario.turbulence is not None else {}
+    starts = [dict(guess=paper, node_counts=(node_count,), **options)]
+    guesses = {paper: functools.partial(clairvoyant_optimum, scenario, node_count=node_count,
+                                        segment_spacing=segment_spacing)}
+    common = dict(initial_state=scenario.initial_state, target=scenario.target, params=scenario.params, wind=wind,
+                  progress=False, safety_margin=safety_margin, **ENV_ENDING)
+    return starts, guesses, common
+
+
+def env_ending_key(scenario: Scenario, *, node_count: int = DEFAULT_NODE_COUNT, safety_margin: float = 0.0,
+                   segment_spacing: float = DEFAULT_SEGMENT_SPACING) -> str:
+    """The key :func:`env_ending_optimum` keeps this optimum under (nothing is solved)."""
+    starts, _, common = _request(*_checked(scenario, node_count, safety_margin, segment_spacing))
+    return solve_key("clairvoyant-env-ending", starts, **common)
+
+
+def env_ending_optimum(scenario: Scenario, *, node_count: int = DEFAULT_NODE_COUNT, safety_margin: float = 0.0,
+                       segment_spacing: float = DEFAULT_SEGMENT_SPACING, cache: bool = True) -> RendezvousSolution:
+    """The optimum of ``scenario`` with its wind and parameters known and the environment's ending
+    (:data:`ENV_ENDING`); ``.cost`` is J*, the bound on any policy's J in this episode.
+
+    One start at ``node_count`` nodes on :func:`~baselines.clairvoyant.clairvoyant_optimum`'s mesh, warm from
+    that optimum (the paper's ending, solved or read). ``safety_margin`` (m) raises the floors as there.
+    ``cache``: keep the result and reuse a kept one (:mod:`baselines.optimum_cache`). Raises
+    :class:`~baselines.nlp_solve.SolverError` if IPOPT fails.
+    """
+    starts, guesses, common = _request(*_checked(scenario, node_count, safety_margin, segment_spacing))
+    return kept_optimum("clairvoyant-env-ending", starts, guesses=guesses, cache=cache, **common)
+
+
+def env_ending_plan(scenario: Scenario, *, safety_margin: float = DEFAULT_FLOWN_MARGIN,
+                    node_count: int = DEFAULT_NODE_COUNT, segment_spacing: float = DEFAULT_SEGMENT_SPACING,
+                    cache: bool = True) -> RendezvousSolution:
+    """The plan :class:`EnvEndingClairvoyantPolicy` flies: :func:`env_ending_optimum` ``safety_margin`` m
+    (default 1) above the floors. It is one solve warm from the paper's optimum, like J*'s, not a second solve
+    from J*: on a turbulent mesh that second solve took as long as the first."""
+    return env_ending_optimum(scenario, node_count=node_count, safety_margin=safety_margin,
+                              segment_spacing=segment_spacing, cache=cache)
+
+
+class EnvEndingClairvoyantPolicy(ClairvoyantPolicy):
+    """Each episode's clairvoyant optimum with the environment's own ending (:func:`env_ending_plan`), flown.
+
+    Everything else is :class:`~baselines.clairvoyant.ClairvoyantPolicy`'s: privileged (told the scenario),
+    the plan ``safety_margin`` m above the floors, flown open loop or with LQR (``tracking``), and a failed
+    solve recorded or raised (``on_failure``).
+    """
+
+    def plan(self, scenario: Scenario) -> RendezvousSolution:
+        """The plan this policy flies in ``scenario`` (:func:`env_ending_plan` at its margin, kept)."""
+        return env_ending_plan(scenario, node_count=self.node_count, safety_margin=self.safety_margin,
+                               segment_spacing=self.segment_spacing)
+
+    def __repr__(self) -> str:
+        return "EnvEnding" + super().__repr__()

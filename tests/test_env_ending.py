@@ -1,0 +1,109 @@
+"""The clairvoyant optimum with the environment's own ending (``baselines/env_ending.py``): the bound on J."""
+import dataclasses
+import math
+
+import gymnasium as gym
+import pytest
+
+import towcable_env  # noqa: F401
+from agents.robustness import cell_kwargs
+from baselines import clairvoyant
+from baselines.clairvoyant import TURBULENT_IPOPT_OPTIONS, clairvoyant_key, clairvoyant_optimum, clairvoyant_plan
+from baselines.env_ending import (ENV_ENDING, EnvEndingClairvoyantPolicy, env_ending_key, env_ending_optimum,
+                                  env_ending_plan)
+from baselines.known_wind import KnownWind
+from baselines.pseudospectral import solve_rendezvous
+from baselines.scenario_policies import ScenarioPolicy
+
+# The study's first calm seed without model error; its open loop lands 0.0044 below the paper replay's J.
+CALM_SEED = 3020
+TURBULENT_SEED = 3002  # moderate turbulence, one gust: the clairvoyant tests' episode
+
+
+def _fly(policy, seed, level="none"):
+    env = gym.make("CableRendezvous-v0", **cell_kwargs(level, "off"))
+    observation, info = env.reset(seed=seed)
+    scenario = env.unwrapped.scenario
+    while True:
+        action, _ = policy.predict(observation, scenarios=scenario)
+        observation, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            return scenario, info
+
+
+@pytest.fixture(scope="module")
+def calm():
+    env = gym.make("CableRendezvous-v0", **cell_kwargs("none", "off"))
+    env.reset(seed=CALM_SEED)
+    scenario = env.unwrapped.scenario
+    return scenario, env_ending_optimum(scenario)
+
+
+def test_the_env_ending_frees_the_rates_and_costs_less(calm):
+    scenario, best = calm
+    paper = clairvoyant_optimum(scenario)
+    assert ENV_ENDING["max_touchdown_speed"] == math.inf
+    # 2.8678 against 2.9847, 38.1 against 41.4 s reached: the paper's zero rates cost 0.117 of J.
+    assert paper.cost - 0.2 < best.cost < paper.cost - 0.05 and best.final_time < paper.final_time - 1.0
+    final = best.states[-1]
+    assert abs(final[9]) > 5.0  # the reel still pays out at touchdown (12.5 m/s reached)
+
+
+def test_the_env_ending_is_mesh_converged(calm):
+    scenario, best = calm
+    fine = env_ending_optimum(scenario, node_count=135, cache=False)
+    assert abs(fine.cost - best.cost) < 1e-4  # 90 -> 135 nodes
+
+
+def test_the_env_ending_bounds_a_landing_the_papers_does_not(calm):
+    scenario, best = calm
+    flown_scenario, info = _fly(ScenarioPolicy("open-loop"), CALM_SEED)
+    assert flown_scenario.gusts == scenario.gusts and info["is_success"]
+    _, replay = _fly(clairvoyant.ClairvoyantPolicy(), CALM_SEED)
+    assert replay["is_success"] and info["cost_J"] < replay["cost_J"] - 1e-3  # below the paper's replay
+    assert info["cost_J"] > best.cost + 0.05  # above the env's ending's J*
+
+
+def test_the_env_ending_replay_lands_and_costs_its_plan(calm):
+    scenario, best = calm
+    policy = EnvEndingClairvoyantPolicy()
+    _, info = _fly(policy, CALM_SEED)
+    plan = env_ending_plan(scenario)
+    assert info["is_success"] and info["miss_distance"] < 0.1  # 0.044 m reached
+    assert best.cost < plan.cost < best.cost + 2e-3  # 1 m above the floors: 4.8e-4 more reached
+    assert abs(info["cost_J"] - plan.cost) < 0.01  # the env charges the whole last 0.1 s step: 0.0058 reached
+    assert not policy.failures and repr(policy).startswith("EnvEndingClairvoyantPolicy(")
+
+
+def test_the_turbulent_env_ending_is_mesh_converged():
+    env = gym.make("CableRendezvous-v0", **cell_kwargs("moderate", "off"))
+    env.reset(seed=TURBULENT_SEED)
+    scenario = env.unwrapped.scenario
+    coarse = env_ending_optimum(scenario)
+    assert coarse.cost < clairvoyant_optimum(scenario).cost - 0.05
+    # Refined 1.5x warm from the coarse optimum (from the paper's optimum on the fine mesh IPOPT stopped at a
+    # local optimum 0.046 higher, t_f 40.05 against 37.30 s: the module's docstring says so).
+    fine = solve_rendezvous(guess=coarse, node_counts=(135,), wind=KnownWind.of(scenario, 2.0),
+                            initial_state=scenario.initial_state, target=scenario.target, params=scenario.params,
+                            safety_margin=0.0, progress=False, ipopt_options=dict(TURBULENT_IPOPT_OPTIONS),
+                            **ENV_ENDING)
+    assert fine.nodes.size > 1.3 * coarse.nodes.size
+    assert abs(fine.cost - coarse.cost) < 3e-4  # 4.8e-5 reached
+
+
+def test_the_env_ending_has_keys_of_its_own(calm):
+    scenario, _ = calm
+    key = env_ending_key(scenario)
+    assert key != clairvoyant_key(scenario) and key == env_ending_key(dataclasses.replace(scenario))
+    assert env_ending_key(scenario, safety_margin=1.0) != key
+    assert env_ending_plan(scenario).cost != clairvoyant_plan(scenario).cost
+
+
+def test_the_env_ending_rejects_bad_input(calm):
+    scenario, _ = calm
+    with pytest.raises(ValueError, match="Scenario"):
+        env_ending_optimum({"gusts": "paper"})
+    with pytest.raises(ValueError, match="node_count"):
+        env_ending_optimum(scenario, node_count=2)
+    with pytest.raises(ValueError, match="safety_margin"):
+        env_ending_plan(scenario, safety_margin=-1.0)
