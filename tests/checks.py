@@ -5,13 +5,16 @@ import numpy as np
 import towcable_env  # noqa: F401  (registers the envs)
 
 
-def fly_episode(policy, seed: int, env_id: str = "CableRendezvous-v0", **env_kwargs) -> dict:
+def fly_episode(policy, seed: int, env_id: str = "CableRendezvous-v0", *, tell_scenario: bool = False,
+                **env_kwargs) -> dict:
     """One episode of ``env_id`` (made with ``env_kwargs``, reset with ``seed``) flown by ``policy.predict`` on
-    single observations; its last ``info``."""
+    single observations (``tell_scenario``: with ``scenarios=`` the env's scenario, as the runner tells a
+    privileged policy); its last ``info``."""
     env = gym.make(env_id, **env_kwargs)
     observation, info = env.reset(seed=seed)
+    told = {"scenarios": env.unwrapped.scenario} if tell_scenario else {}
     while True:
-        action, _ = policy.predict(observation)
+        action, _ = policy.predict(observation, **told)
         observation, _, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             return info

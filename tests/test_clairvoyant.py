@@ -93,14 +93,7 @@ def _turbulent_scenario(level, seed=None):
 
 
 def _fly_scenario(policy, level, seed):
-    env = gym.make("CableRendezvous-v0", turbulence=level)
-    observation, info = env.reset(seed=seed)
-    scenario = env.unwrapped.scenario
-    while True:
-        action, _ = policy.predict(observation, scenarios=scenario)
-        observation, _, terminated, truncated, info = env.step(action)
-        if terminated or truncated:
-            return info
+    return fly_episode(policy, seed, turbulence=level, tell_scenario=True)
 
 
 @pytest.fixture(scope="module")
@@ -111,7 +104,8 @@ def turbulent():
 
 def test_turbulent_optimum_reintegrates_to_its_nodes(turbulent):
     scenario, best = turbulent
-    assert isinstance(best.wind, KnownWind) and best.wind.turbulence is scenario.turbulence
+    # Equal, not the same object: another test may have solved this realization first (the in-memory cache).
+    assert isinstance(best.wind, KnownWind) and best.wind == KnownWind.of(scenario)
     assert len(best.segment_starts) >= 40.0 / best.wind.segment_spacing
     # DOP853 in the scenario's exact wind (gusts and the realization) under the plan's control.
     check = best.verify(rtol=1e-8)

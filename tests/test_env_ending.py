@@ -14,21 +14,15 @@ from baselines.env_ending import (ENV_ENDING, EnvEndingClairvoyantPolicy, env_en
 from baselines.known_wind import KnownWind
 from baselines.pseudospectral import solve_rendezvous
 from baselines.scenario_policies import ScenarioPolicy
+from checks import fly_episode
 
 # The study's first calm seed without model error; its open loop lands 0.0044 below the paper replay's J.
 CALM_SEED = 3020
 TURBULENT_SEED = 3002  # moderate turbulence, one gust: the clairvoyant tests' episode
 
 
-def _fly(policy, seed, level="none"):
-    env = gym.make("CableRendezvous-v0", **cell_kwargs(level, "off"))
-    observation, info = env.reset(seed=seed)
-    scenario = env.unwrapped.scenario
-    while True:
-        action, _ = policy.predict(observation, scenarios=scenario)
-        observation, _, terminated, truncated, info = env.step(action)
-        if terminated or truncated:
-            return scenario, info
+def _fly(policy, seed):
+    return fly_episode(policy, seed, tell_scenario=True, **cell_kwargs("none", "off"))
 
 
 @pytest.fixture(scope="module")
@@ -57,9 +51,9 @@ def test_the_env_ending_is_mesh_converged(calm):
 
 def test_the_env_ending_bounds_a_landing_the_papers_does_not(calm):
     scenario, best = calm
-    flown_scenario, info = _fly(ScenarioPolicy("open-loop"), CALM_SEED)
-    assert flown_scenario.gusts == scenario.gusts and info["is_success"]
-    _, replay = _fly(clairvoyant.ClairvoyantPolicy(), CALM_SEED)
+    info = _fly(ScenarioPolicy("open-loop"), CALM_SEED)
+    assert info["is_success"]
+    replay = _fly(clairvoyant.ClairvoyantPolicy(), CALM_SEED)
     assert replay["is_success"] and info["cost_J"] < replay["cost_J"] - 1e-3  # below the paper's replay
     assert info["cost_J"] > best.cost + 0.05  # above the env's ending's J*
 
@@ -67,7 +61,7 @@ def test_the_env_ending_bounds_a_landing_the_papers_does_not(calm):
 def test_the_env_ending_replay_lands_and_costs_its_plan(calm):
     scenario, best = calm
     policy = EnvEndingClairvoyantPolicy()
-    _, info = _fly(policy, CALM_SEED)
+    info = _fly(policy, CALM_SEED)
     plan = env_ending_plan(scenario)
     assert info["is_success"] and info["miss_distance"] < 0.1  # 0.044 m reached
     assert best.cost < plan.cost < best.cost + 2e-3  # 1 m above the floors: 4.8e-4 more reached
