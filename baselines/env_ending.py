@@ -16,7 +16,14 @@ unbounded (``touchdown="soft"``, ``max_touchdown_speed=math.inf`` in
 :func:`~baselines.pseudospectral.solve_rendezvous`), with everything else as the
 clairvoyant optimum has it: the wind-split mesh, the true parameters, the realization.
 It starts warm from the paper's optimum (:func:`baselines.clairvoyant.clairvoyant_optimum`),
-solved or read. On calm seeds 3000-3003 and 3020 it is 0.104-0.117 cheaper than the
+solved or read. An optimum counts only if it re-integrates (:func:`reintegration_check`). The
+paper's optimum does not always: on 3 of the 200 calm episodes with model error (seeds 3071,
+3096 and 3178) it reels the upper link in to 13 m and whips it round past 4.8 rad, between
+nodes that do not resolve the whip. DOP853 under its controls is then 63 % off and ends 158 m
+from the target, and its replay fails. :mod:`baselines.clairvoyant` does not check this, and it
+is kept as it was while the study flies. Warm from such an optimum, the environment's ending
+did not re-integrate either (85 %). So the second start is warm from the default start's
+calm-air optimum, and there seed 3096's optimum re-integrates to 0.0009 % and lands. On calm seeds 3000-3003 and 3020 it is 0.104-0.117 cheaper than the
 paper's optimum. It lands about 3 s sooner, with the reel paying out at about 12 m/s.
 
 Refined 1.5x (135 nodes, a turbulent edge every 2 s) warm from it, J* moved by 5e-5 (moderate
@@ -46,15 +53,24 @@ import math
 from baselines.clairvoyant import (DEFAULT_FLOWN_MARGIN, DEFAULT_NODE_COUNT, DEFAULT_SEGMENT_SPACING,
                                    TURBULENT_IPOPT_OPTIONS, ClairvoyantPolicy, clairvoyant_key, clairvoyant_optimum)
 from baselines.known_wind import MIN_SEGMENT_SPACING, KnownWind
-from baselines.optimum_cache import kept_optimum, solve_key
+from baselines.nlp_solve import SolverError
+from baselines.optimum_cache import kept_optimum, nominal_key, nominal_optimum, solve_key
 from baselines.solution import RendezvousSolution
 from towcable_env.scenario import Scenario
 from towcable_env.validation import integer, real_number
 
-__all__ = ["env_ending_optimum", "env_ending_key", "env_ending_plan", "EnvEndingClairvoyantPolicy", "ENV_ENDING"]
+__all__ = ["env_ending_optimum", "env_ending_key", "env_ending_plan", "reintegration_check",
+           "EnvEndingClairvoyantPolicy", "ENV_ENDING", "KIND", "REINTEGRATION_ERROR_PERCENT", "REINTEGRATION_TIP_MISS"]
 
 #: The ending the environment checks: the tip on the target at t_f, the rates and the tip's speed free.
 ENV_ENDING = {"touchdown": "soft", "max_touchdown_speed": math.inf, "speed_margin": 0.0}
+#: The kept optima's kind (:mod:`baselines.optimum_cache`).
+KIND = "clairvoyant-env-ending"
+#: An optimum counts only if DOP853 under its controls stays within this of its nodes (percent of each state's
+#: range; the paper reports 1.04 %) and ends this close to the target (m; the capture radius is 5 m). A sound
+#: optimum re-integrates to 0.14 % and 6 mm (moderate turbulence); the unsound ones found were off by 63-85 %.
+REINTEGRATION_ERROR_PERCENT = 2.0
+REINTEGRATION_TIP_MISS = 0.5
 
 
 def _checked(scenario, node_count, safety_margin, segment_spacing) -> tuple:
@@ -68,24 +84,38 @@ def _checked(scenario, node_count, safety_margin, segment_spacing) -> tuple:
 
 
 def _request(scenario: Scenario, node_count: int, safety_margin: float, segment_spacing: float) -> tuple:
-    """The start and the common arguments: one start at ``node_count`` nodes, warm from the paper's optimum
-    (margin 0) on the same mesh."""
+    """The starts, in the order tried, and the common arguments: at ``node_count`` nodes on the clairvoyant
+    mesh, warm from the paper's optimum (margin 0), then from the default start's calm-air optimum with the
+    model's own parameters (:func:`~baselines.optimum_cache.nominal_optimum`, margin 0)."""
     wind = scenario.gusts if scenario.turbulence is None else KnownWind.of(scenario, segment_spacing)
     paper = clairvoyant_key(scenario, node_count=node_count, segment_spacing=segment_spacing)
+    shipped = nominal_key(safety_margin=0.0)
     options = {"ipopt_options": dict(TURBULENT_IPOPT_OPTIONS)} if scenario.turbulence is not None else {}
-    starts = [dict(guess=paper, node_counts=(node_count,), **options)]
+    starts = [dict(guess=paper, node_counts=(node_count,), **options),
+              dict(guess=shipped, node_counts=(node_count,), **options)]
     guesses = {paper: functools.partial(clairvoyant_optimum, scenario, node_count=node_count,
-                                        segment_spacing=segment_spacing)}
+                                        segment_spacing=segment_spacing),
+               shipped: functools.partial(nominal_optimum, safety_margin=0.0)}
     common = dict(initial_state=scenario.initial_state, target=scenario.target, params=scenario.params, wind=wind,
                   progress=False, safety_margin=safety_margin, **ENV_ENDING)
     return starts, guesses, common
 
 
+def reintegration_check(solution: RendezvousSolution) -> dict:
+    """``solution.verify`` at DOP853's relative tolerance 1e-8 (the paper's check), with ``"passed"``: its
+    largest state error within :data:`REINTEGRATION_ERROR_PERCENT` and its tip within
+    :data:`REINTEGRATION_TIP_MISS` of the target."""
+    check = solution.verify(rtol=1e-8)
+    passed = check["max_error_percent"] <= REINTEGRATION_ERROR_PERCENT and check["tip_miss"] <= REINTEGRATION_TIP_MISS
+    return {"max_error_percent": float(check["max_error_percent"]), "tip_miss": float(check["tip_miss"]),
+            "passed": bool(passed)}
+
+
 def env_ending_key(scenario: Scenario, *, node_count: int = DEFAULT_NODE_COUNT, safety_margin: float = 0.0,
                    segment_spacing: float = DEFAULT_SEGMENT_SPACING) -> str:
-    """The key :func:`env_ending_optimum` keeps this optimum under (nothing is solved)."""
+    """The key :func:`env_ending_optimum` keeps its first start's optimum under (nothing is solved)."""
     starts, _, common = _request(*_checked(scenario, node_count, safety_margin, segment_spacing))
-    return solve_key("clairvoyant-env-ending", starts, **common)
+    return solve_key(KIND, starts[:1], **common)
 
 
 def env_ending_optimum(scenario: Scenario, *, node_count: int = DEFAULT_NODE_COUNT, safety_margin: float = 0.0,
@@ -93,13 +123,30 @@ def env_ending_optimum(scenario: Scenario, *, node_count: int = DEFAULT_NODE_COU
     """The optimum of ``scenario`` with its wind and parameters known and the environment's ending
     (:data:`ENV_ENDING`); ``.cost`` is J*, the bound on any policy's J in this episode.
 
-    One start at ``node_count`` nodes on :func:`~baselines.clairvoyant.clairvoyant_optimum`'s mesh, warm from
-    that optimum (the paper's ending, solved or read). ``safety_margin`` (m) raises the floors as there.
-    ``cache``: keep the result and reuse a kept one (:mod:`baselines.optimum_cache`). Raises
-    :class:`~baselines.nlp_solve.SolverError` if IPOPT fails.
+    At ``node_count`` nodes on :func:`~baselines.clairvoyant.clairvoyant_optimum`'s mesh, warm from that
+    optimum (the paper's ending, solved or read); if IPOPT fails there, or its optimum does not re-integrate
+    (:func:`reintegration_check`), warm from the default start's calm-air optimum instead. The first optimum
+    that re-integrates is returned. ``safety_margin`` (m) raises the floors as there. ``cache``: keep each
+    start's result and reuse a kept one (:mod:`baselines.optimum_cache`). Raises
+    :class:`~baselines.nlp_solve.SolverError` if no start gives one (status ``"Not_Reintegrated"`` where IPOPT
+    succeeded but the optimum did not re-integrate).
     """
     starts, guesses, common = _request(*_checked(scenario, node_count, safety_margin, segment_spacing))
-    return kept_optimum("clairvoyant-env-ending", starts, guesses=guesses, cache=cache, **common)
+    outcomes = []
+    for start in starts:
+        try:
+            solution = kept_optimum(KIND, [start], guesses=guesses, cache=cache, **common)
+        except SolverError as error:
+            outcomes.append(f"{start['guess'][:12]}: {error.status}")
+            continue
+        check = reintegration_check(solution)
+        if check["passed"]:
+            return solution
+        outcomes.append(f"{start['guess'][:12]}: J {solution.cost:.4f} re-integrates to {check['max_error_percent']:.3g} "
+                        f"% and {check['tip_miss']:.3g} m")
+    raise SolverError(f"no start gave an optimum with the environment's ending that re-integrates within "
+                      f"{REINTEGRATION_ERROR_PERCENT:g} % and {REINTEGRATION_TIP_MISS:g} m ({'; '.join(outcomes)})",
+                      status="Not_Reintegrated", stage=node_count)
 
 
 def env_ending_plan(scenario: Scenario, *, safety_margin: float = DEFAULT_FLOWN_MARGIN,

@@ -10,8 +10,9 @@ from agents.robustness import cell_kwargs
 from baselines import clairvoyant
 from baselines.clairvoyant import TURBULENT_IPOPT_OPTIONS, clairvoyant_key, clairvoyant_optimum, clairvoyant_plan
 from baselines.env_ending import (ENV_ENDING, EnvEndingClairvoyantPolicy, env_ending_key, env_ending_optimum,
-                                  env_ending_plan)
+                                  env_ending_plan, reintegration_check)
 from baselines.known_wind import KnownWind
+from baselines.nlp_solve import SolverError
 from baselines.pseudospectral import solve_rendezvous
 from baselines.scenario_policies import ScenarioPolicy
 from checks import fly_episode
@@ -101,3 +102,24 @@ def test_the_env_ending_rejects_bad_input(calm):
         env_ending_optimum(scenario, node_count=2)
     with pytest.raises(ValueError, match="safety_margin"):
         env_ending_plan(scenario, safety_margin=-1.0)
+
+
+def test_an_optimum_that_does_not_reintegrate_is_not_returned(calm, monkeypatch):
+    scenario, best = calm
+    assert reintegration_check(best)["passed"]
+    from baselines import env_ending
+
+    checked = []
+
+    def first_fails(solution):
+        checked.append(solution.cost)
+        return {"max_error_percent": 60.0, "tip_miss": 150.0, "passed": len(checked) > 1}
+
+    monkeypatch.setattr(env_ending, "reintegration_check", first_fails)
+    fallback = env_ending_optimum(scenario)  # the default start's optimum warms the second start
+    assert checked[0] == best.cost and fallback.cost == checked[1] and abs(fallback.cost - best.cost) < 1e-3
+    monkeypatch.setattr(env_ending, "reintegration_check",
+                        lambda solution: {"max_error_percent": 60.0, "tip_miss": 150.0, "passed": False})
+    with pytest.raises(SolverError, match="re-integrates") as error:
+        env_ending_optimum(scenario)
+    assert error.value.status == "Not_Reintegrated"
