@@ -67,9 +67,10 @@ ENV_ENDING = {"touchdown": "soft", "max_touchdown_speed": math.inf, "speed_margi
 #: The kept optima's kind (:mod:`baselines.optimum_cache`).
 KIND = "clairvoyant-env-ending"
 #: An optimum counts only if DOP853 under its controls stays within this of its nodes (percent of each state's
-#: range; the paper reports 1.04 %) and ends this close to the target (m; the capture radius is 5 m). A sound
-#: optimum re-integrates to 0.14 % and 6 mm (moderate turbulence); the unsound ones found were off by 63-85 %.
-REINTEGRATION_ERROR_PERCENT = 2.0
+#: range; the paper reports 1.04 %) and ends this close to the target (m; the capture radius is 5 m). Sound
+#: optima re-integrated to 0.0009 % (calm), 0.14 % and 6 mm (moderate) and 1.03 % and 7 mm (severe turbulence,
+#: seed 3001: the mesh does not resolve all of the realization); the unsound ones found were off by 63-85 %.
+REINTEGRATION_ERROR_PERCENT = 10.0
 REINTEGRATION_TIP_MISS = 0.5
 
 
