@@ -62,7 +62,8 @@ from towcable_env.scenario import Scenario
 from towcable_env.validation import integer, real_number
 
 __all__ = ["env_ending_optimum", "env_ending_key", "env_ending_plan", "reintegration_check",
-           "EnvEndingClairvoyantPolicy", "ENV_ENDING", "KIND", "REINTEGRATION_ERROR_PERCENT", "REINTEGRATION_TIP_MISS"]
+           "EnvEndingClairvoyantPolicy", "ENV_ENDING", "KIND", "REINTEGRATION_ERROR_PERCENT", "REINTEGRATION_TIP_MISS",
+           "PAPER_SLACK"]
 
 #: The ending the environment checks: the tip on the target at t_f, the rates and the tip's speed free.
 ENV_ENDING = {"touchdown": "soft", "max_touchdown_speed": math.inf, "speed_margin": 0.0}
@@ -74,6 +75,9 @@ KIND = "clairvoyant-env-ending"
 #: seed 3001: the mesh does not resolve all of the realization); the unsound ones found were off by 63-85 %.
 REINTEGRATION_ERROR_PERCENT = 10.0
 REINTEGRATION_TIP_MISS = 0.5
+#: How far above the paper's J* (margin 0) an optimum of this ending may cost: the flown plan's 1 m margin costs
+#: about 5e-4.
+PAPER_SLACK = 0.01
 
 
 def _checked(scenario, node_count, safety_margin, segment_spacing) -> tuple:
@@ -146,7 +150,14 @@ def env_ending_optimum(scenario: Scenario, *, node_count: int = DEFAULT_NODE_COU
     :class:`~baselines.nlp_solve.SolverError` if no start gives one (status ``"Not_Reintegrated"`` where IPOPT
     succeeded but the optimum did not re-integrate).
     """
-    starts, guesses, common = _request(*_checked(scenario, node_count, safety_margin, segment_spacing))
+    scenario, node_count, safety_margin, segment_spacing = _checked(scenario, node_count, safety_margin,
+                                                                    segment_spacing)
+    starts, guesses, common = _request(scenario, node_count, safety_margin, segment_spacing)
+    # The paper's optimum meets this ending too (its rates are zero), so a sound optimum of this ending costs no
+    # more than it, up to the margin's few 1e-4: one that does is a poorer local optimum (seed 3084: J 3.486, t_f
+    # 46.4 s, against the paper's 2.987). The check holds only where the paper's optimum re-integrates.
+    paper = clairvoyant_optimum(scenario, node_count=node_count, segment_spacing=segment_spacing)
+    most = paper.cost + PAPER_SLACK if reintegration_check(paper)["passed"] else math.inf
     outcomes = []
     for start in starts:
         try:
@@ -155,13 +166,14 @@ def env_ending_optimum(scenario: Scenario, *, node_count: int = DEFAULT_NODE_COU
             outcomes.append(f"{start['guess'][:12]}: {error.status}")
             continue
         check = reintegration_check(solution)
-        if check["passed"]:
+        if check["passed"] and solution.cost <= most:
             return solution
-        outcomes.append(f"{start['guess'][:12]}: J {solution.cost:.4f} re-integrates to {check['max_error_percent']:.3g} "
-                        f"% and {check['tip_miss']:.3g} m")
+        outcomes.append(f"{start['guess'][:12]}: J {solution.cost:.4f} (the paper's {paper.cost:.4f}), re-integrates "
+                        f"to {check['max_error_percent']:.3g} % and {check['tip_miss']:.3g} m")
     raise SolverError(f"no start gave an optimum with the environment's ending that re-integrates within "
-                      f"{REINTEGRATION_ERROR_PERCENT:g} % and {REINTEGRATION_TIP_MISS:g} m ({'; '.join(outcomes)})",
-                      status="Not_Reintegrated", stage=node_count)
+                      f"{REINTEGRATION_ERROR_PERCENT:g} % and {REINTEGRATION_TIP_MISS:g} m and costs at most the "
+                      f"paper's J* + {PAPER_SLACK:g} ({'; '.join(outcomes)})", status="Not_Reintegrated",
+                      stage=node_count)
 
 
 def env_ending_plan(scenario: Scenario, *, safety_margin: float = DEFAULT_FLOWN_MARGIN,

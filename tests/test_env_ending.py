@@ -94,6 +94,16 @@ def test_the_env_ending_has_keys_of_its_own(calm):
     assert env_ending_plan(scenario).cost != clairvoyant_plan(scenario).cost
 
 
+def test_an_optimum_dearer_than_the_papers_is_not_returned(calm, monkeypatch):
+    scenario, best = calm
+    from baselines import env_ending
+
+    monkeypatch.setattr(env_ending, "PAPER_SLACK", -1.0)  # every optimum of this ending is then too dear
+    with pytest.raises(SolverError, match="costs at most the paper's") as error:
+        env_ending_optimum(scenario)
+    assert error.value.status == "Not_Reintegrated"
+
+
 def test_the_env_ending_rejects_bad_input(calm):
     scenario, _ = calm
     with pytest.raises(ValueError, match="Scenario"):
@@ -113,11 +123,12 @@ def test_an_optimum_that_does_not_reintegrate_is_not_returned(calm, monkeypatch)
 
     def first_fails(solution):
         checked.append(solution.cost)
-        return {"max_error_percent": 60.0, "tip_miss": 150.0, "passed": len(checked) > 1}
+        return {"max_error_percent": 60.0, "tip_miss": 150.0, "passed": len(checked) > 2}
 
     monkeypatch.setattr(env_ending, "reintegration_check", first_fails)
     fallback = env_ending_optimum(scenario)  # the default start's optimum warms the second start
-    assert checked[0] == best.cost and fallback.cost == checked[1] and abs(fallback.cost - best.cost) < 1e-3
+    # checked: the paper's optimum (which fails here: no cost check), then the first start's, then the second's
+    assert checked[1] == best.cost and fallback.cost == checked[2] and abs(fallback.cost - best.cost) < 1e-3
     monkeypatch.setattr(env_ending, "reintegration_check",
                         lambda solution: {"max_error_percent": 60.0, "tip_miss": 150.0, "passed": False})
     with pytest.raises(SolverError, match="re-integrates") as error:
