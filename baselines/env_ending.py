@@ -144,11 +144,12 @@ def env_ending_optimum(scenario: Scenario, *, node_count: int = DEFAULT_NODE_COU
     At ``node_count`` nodes on :func:`~baselines.clairvoyant.clairvoyant_optimum`'s mesh. With turbulence,
     first warm from this ending's optimum of the scenario's gusts alone; then (and without turbulence,
     first) warm from the paper's optimum (solved or read); where IPOPT fails, or its optimum does not
-    re-integrate (:func:`reintegration_check`), the next start: last, warm from the default start's
-    calm-air optimum. The first optimum that re-integrates is returned. ``safety_margin`` (m) raises the floors as there. ``cache``: keep each
-    start's result and reuse a kept one (:mod:`baselines.optimum_cache`). Raises
+    re-integrate (:func:`reintegration_check`), or costs more than the paper's J* + :data:`PAPER_SLACK` (where
+    the paper's optimum re-integrates), the next start: last, warm from the default start's calm-air optimum.
+    The first optimum that passes both is returned. ``safety_margin`` (m) raises the floors as there.
+    ``cache``: keep each start's result and reuse a kept one (:mod:`baselines.optimum_cache`). Raises
     :class:`~baselines.nlp_solve.SolverError` if no start gives one (status ``"Not_Reintegrated"`` where IPOPT
-    succeeded but the optimum did not re-integrate).
+    succeeded but no optimum passed).
     """
     scenario, node_count, safety_margin, segment_spacing = _checked(scenario, node_count, safety_margin,
                                                                     segment_spacing)
@@ -180,8 +181,8 @@ def env_ending_plan(scenario: Scenario, *, safety_margin: float = DEFAULT_FLOWN_
                     node_count: int = DEFAULT_NODE_COUNT, segment_spacing: float = DEFAULT_SEGMENT_SPACING,
                     cache: bool = True) -> RendezvousSolution:
     """The plan :class:`EnvEndingClairvoyantPolicy` flies: :func:`env_ending_optimum` ``safety_margin`` m
-    (default 1) above the floors. It is one solve warm from the paper's optimum, like J*'s, not a second solve
-    from J*: on a turbulent mesh that second solve took as long as the first."""
+    (default 1) above the floors, solved from the same starts as J*'s rather than from J*: on a turbulent mesh
+    that second solve took as long as the first."""
     return env_ending_optimum(scenario, node_count=node_count, safety_margin=safety_margin,
                               segment_spacing=segment_spacing, cache=cache)
 
