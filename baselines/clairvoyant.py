@@ -23,6 +23,11 @@ optimum is :func:`baselines.pseudospectral.solve_rendezvous`:
   moderate episodes). One core, one episode (nominal, gust-only and turbulent solves): a
   median of 5-21 s, a mean of 6-26 s, at most 128 s, per study cell (seeds 3000-3019).
 
+An optimum counts only if it re-integrates (:func:`sound_optimum`): DOP853 under its controls stays
+within 10 % of its nodes and ends within 0.5 m of the target. IPOPT converges on optima that do
+not: on 3 of the 200 calm episodes with model error the best start whips the upper link round
+between nodes, and its replay ended 158 m from the target. There the next start's optimum is taken.
+
 By default it is docs/model.md's problem exactly (``safety_margin=0``: the 100 m floors
 themselves, the paper's terminal rates), so that ``J*`` bounds the policies the
 environment counts as flying legally; its replay rides the pull-out bound and fails that
@@ -60,7 +65,8 @@ from towcable_env.validation import integer, real_number
 
 __all__ = ["clairvoyant_optimum", "clairvoyant_key", "clairvoyant_plan", "clairvoyant_costs", "ClairvoyantPolicy",
            "ClairvoyantController", "DEFAULT_NODE_COUNT", "DEFAULT_SEGMENT_SPACING", "DEFAULT_FLOWN_MARGIN", "TURBULENT_IPOPT_OPTIONS",
-           "TRACKINGS"]
+           "TRACKINGS", "clairvoyant_candidate", "checked_scenario", "checked_segment_spacing", "reintegration_check", "sound_optimum",
+           "REINTEGRATION_ERROR_PERCENT", "REINTEGRATION_TIP_MISS", "REINTEGRATION_RTOL", "NOT_REINTEGRATED"]
 
 #: Nodes of the wind-split mesh (each segment at least 20): J* moved by less than 1e-5
 #: from 90 to 135 nodes on the random-gust seeds 1000-1005.
@@ -70,13 +76,80 @@ CONTINUATION_NODE_COUNTS = (30, 60)
 #: IPOPT's options on a turbulent mesh (over the solver's defaults): MUMPS with the QAMD ordering, where
 #: the default AMD took 168 iterations and 67 s on a 462-node mesh, QAMD 57 iterations and 10 s.
 TURBULENT_IPOPT_OPTIONS = {"mumps_pivot_order": 6}
+#: An optimum counts only if DOP853 under its controls stays within this of its nodes (percent of each state's
+#: range; the paper reports 1.04 %) and ends this close to the target (m; the capture radius is 5 m). Sound
+#: optima re-integrated to 0.0009 % (calm), 0.14 % and 6 mm (moderate) and 1.03 % and 7 mm (severe turbulence,
+#: seed 3001: the mesh does not resolve all of the realization); the unsound ones found were off by 63-85 %.
+REINTEGRATION_ERROR_PERCENT = 10.0
+REINTEGRATION_TIP_MISS = 0.5
+#: DOP853's relative tolerance in the check (the paper's).
+REINTEGRATION_RTOL = 1e-8
+#: The status of the :class:`~baselines.nlp_solve.SolverError` raised where IPOPT converged but no optimum
+#: re-integrates.
+NOT_REINTEGRATED = "Not_Reintegrated"
 
 
-def _check_scenario(scenario) -> Scenario:
+def checked_scenario(scenario) -> Scenario:
+    """``scenario`` if it is a :class:`~towcable_env.scenario.Scenario`; otherwise a ``ValueError`` naming it."""
     if not isinstance(scenario, Scenario):
         raise ValueError(f"scenario must be a towcable_env.scenario.Scenario (env.unwrapped.scenario), got "
                          f"{type(scenario).__name__}")
     return scenario
+
+
+def checked_segment_spacing(value) -> float:
+    """``value`` (s, between the turbulent mesh's regular edges) as a float of at least
+    :data:`~baselines.known_wind.MIN_SEGMENT_SPACING`; otherwise a ``ValueError`` naming it."""
+    return real_number(value, "segment_spacing (s, between the turbulent mesh's regular edges)",
+                       minimum=MIN_SEGMENT_SPACING)
+
+
+def reintegration_check(solution: RendezvousSolution) -> dict:
+    """``solution.verify`` at DOP853's relative tolerance :data:`REINTEGRATION_RTOL` (the paper's check), with
+    ``"passed"``: its
+    largest state error within :data:`REINTEGRATION_ERROR_PERCENT` and its tip within
+    :data:`REINTEGRATION_TIP_MISS` of the target."""
+    check = solution.verify(rtol=REINTEGRATION_RTOL)
+    passed = check["max_error_percent"] <= REINTEGRATION_ERROR_PERCENT and check["tip_miss"] <= REINTEGRATION_TIP_MISS
+    return {"max_error_percent": float(check["max_error_percent"]), "tip_miss": float(check["tip_miss"]),
+            "passed": bool(passed)}
+
+
+def _reintegration_text(solution: RendezvousSolution, check: dict) -> str:
+    return (f"J {solution.cost:.4f} re-integrates to {check['max_error_percent']:.3g} % and "
+            f"{check['tip_miss']:.3g} m")
+
+
+def sound_optimum(kind: str, starts, *, guesses: dict, cache: bool = True, **common) -> RendezvousSolution:
+    """:func:`~baselines.optimum_cache.kept_optimum` ``(kind, starts, ...)``, the best of the starts, if it
+    re-integrates (:func:`reintegration_check`); otherwise the cheapest of the starts, each solved (or read)
+    alone, whose optimum does. A converged optimum need not re-integrate: on 3 of the 200 calm episodes with
+    model error (seeds 3071, 3096 and 3178) the best of the paper's starts reels the upper link in to 13 m and
+    whips it round past 4.8 rad between nodes that do not resolve the whip, and DOP853 under its controls is
+    63 % off and ends 158 m from the target. Raises :class:`~baselines.nlp_solve.SolverError` (status
+    :data:`NOT_REINTEGRATED`) where no start's optimum re-integrates, and IPOPT's own where every start fails."""
+    best = kept_optimum(kind, starts, guesses=guesses, cache=cache, **common)
+    check = reintegration_check(best)
+    if check["passed"]:
+        return best
+    outcomes, sound = [f"the best of the starts: {_reintegration_text(best, check)}"], []
+    for start in starts if len(starts) > 1 else ():
+        try:
+            solution = kept_optimum(kind, [start], guesses=guesses, cache=cache, **common)
+        except SolverError as error:
+            outcomes.append(f"warm from {str(start.get('guess'))[:12]} at {start['node_counts']}: {error.status}")
+            continue
+        check = reintegration_check(solution)
+        if check["passed"]:
+            sound.append(solution)
+        else:
+            outcomes.append(f"warm from {str(start.get('guess'))[:12]} at {start['node_counts']}: "
+                            f"{_reintegration_text(solution, check)}")
+    if sound:
+        return min(sound, key=lambda solution: solution.cost)
+    raise SolverError(f"no optimum of {kind!r} re-integrates within {REINTEGRATION_ERROR_PERCENT:g} % and "
+                      f"{REINTEGRATION_TIP_MISS:g} m ({'; '.join(outcomes)})", status=NOT_REINTEGRATED,
+                      stage=int(best.nodes.size))
 
 
 def _gust_request(scenario: Scenario, node_count: int, safety_margin: float) -> tuple[list, dict, dict]:
@@ -111,8 +184,10 @@ def _request(scenario: Scenario, node_count: int, safety_margin: float,
     gusts_only = dataclasses.replace(scenario, turbulence=None)
     starts, _, common = _gust_request(gusts_only, node_count, safety_margin)
     calm_key = solve_key("clairvoyant", starts, **common)
-    guesses = {calm_key: functools.partial(clairvoyant_optimum, gusts_only, node_count=node_count,
-                                           safety_margin=safety_margin)}
+    # The key names the best of the gusts' starts as IPOPT ends them, so that is the guess (not the start
+    # that re-integrates, where it does not): a key holds every input of what it keeps.
+    guesses = {calm_key: functools.partial(clairvoyant_candidate, gusts_only, node_count=node_count,
+                                           safety_margin=safety_margin, segment_spacing=segment_spacing)}
     starts = [dict(guess=calm_key, node_counts=(int(node_count),), ipopt_options=dict(TURBULENT_IPOPT_OPTIONS))]
     common = {**common, "wind": KnownWind.of(scenario, segment_spacing)}
     return starts, guesses, common
@@ -120,15 +195,23 @@ def _request(scenario: Scenario, node_count: int, safety_margin: float,
 
 def clairvoyant_key(scenario: Scenario, *, node_count: int = DEFAULT_NODE_COUNT, safety_margin: float = 0.0,
                     segment_spacing: float = DEFAULT_SEGMENT_SPACING) -> str:
-    """The key :func:`clairvoyant_optimum` keeps this optimum under (nothing is solved)."""
-    starts, _, common = _request(_check_scenario(scenario), integer(node_count, "node_count", minimum=3),
-                                 safety_margin, _spacing(segment_spacing))
+    """The key :func:`clairvoyant_candidate` keeps the best of the starts under (nothing is solved): a warm
+    start from it names it so."""
+    starts, _, common = _request(checked_scenario(scenario), integer(node_count, "node_count", minimum=3),
+                                 safety_margin, checked_segment_spacing(segment_spacing))
     return solve_key("clairvoyant", starts, **common)
 
 
-def _spacing(value) -> float:
-    return real_number(value, "segment_spacing (s, between the turbulent mesh's regular edges)",
-                       minimum=MIN_SEGMENT_SPACING)
+def clairvoyant_candidate(scenario: Scenario, *, node_count: int = DEFAULT_NODE_COUNT, safety_margin: float = 0.0,
+                          segment_spacing: float = DEFAULT_SEGMENT_SPACING, cache: bool = True) -> RendezvousSolution:
+    """The best of :func:`clairvoyant_optimum`'s starts as IPOPT ends them, before the re-integration check:
+    the optimum kept under :func:`clairvoyant_key`, and the guess of a start warm from it. Raises IPOPT's
+    :class:`~baselines.nlp_solve.SolverError` when every start fails."""
+    scenario = checked_scenario(scenario)
+    node_count = integer(node_count, "node_count", minimum=3)
+    real_number(safety_margin, "safety_margin (m)", minimum=0.0)
+    starts, guesses, common = _request(scenario, node_count, safety_margin, checked_segment_spacing(segment_spacing))
+    return kept_optimum("clairvoyant", starts, guesses=guesses, cache=cache, **common)
 
 
 def clairvoyant_optimum(scenario: Scenario, *, node_count: int = DEFAULT_NODE_COUNT, safety_margin: float = 0.0,
@@ -148,34 +231,38 @@ def clairvoyant_optimum(scenario: Scenario, *, node_count: int = DEFAULT_NODE_CO
     start warm from the optimum of the scenario's gusts alone, IPOPT with
     :data:`TURBULENT_IPOPT_OPTIONS`. ``solution.wind`` is that KnownWind. ``cache``: keep the
     result (in memory and on disk, :mod:`baselines.optimum_cache`) and reuse a kept one.
-    Raises :class:`~baselines.pseudospectral.SolverError` when every start fails.
+    The result re-integrates (:func:`sound_optimum`: otherwise the cheapest start whose optimum does).
+    Raises :class:`~baselines.nlp_solve.SolverError` when every start fails, or (status
+    :data:`NOT_REINTEGRATED`) when no start's optimum re-integrates.
     """
-    scenario = _check_scenario(scenario)
+    scenario = checked_scenario(scenario)
     node_count = integer(node_count, "node_count", minimum=3)
     real_number(safety_margin, "safety_margin (m)", minimum=0.0)
-    starts, guesses, common = _request(scenario, node_count, safety_margin, _spacing(segment_spacing))
-    return kept_optimum("clairvoyant", starts, guesses=guesses, cache=cache, **common)
+    starts, guesses, common = _request(scenario, node_count, safety_margin, checked_segment_spacing(segment_spacing))
+    return sound_optimum("clairvoyant", starts, guesses=guesses, cache=cache, **common)
 
 
 def clairvoyant_plan(scenario: Scenario, *, safety_margin: float = 1.0, node_count: int = DEFAULT_NODE_COUNT,
                      segment_spacing: float = DEFAULT_SEGMENT_SPACING, cache: bool = True) -> RendezvousSolution:
     """The plan :class:`ClairvoyantPolicy` flies: the clairvoyant optimum ``safety_margin`` m (default 1) above
-    the floors, warm from J*'s (:func:`clairvoyant_optimum` at margin 0, solved or read), on its mesh; if that
-    start fails, :func:`clairvoyant_optimum`'s own starts at this margin. Kept like the optimum."""
-    scenario = _check_scenario(scenario)
+    the floors, warm from J*'s (:func:`clairvoyant_candidate` at margin 0, solved or read), on its mesh; if that
+    start fails or its plan does not re-integrate, :func:`clairvoyant_optimum`'s own starts at this margin.
+    Kept like the optimum."""
+    scenario = checked_scenario(scenario)
     node_count = integer(node_count, "node_count", minimum=3)
     margin = real_number(safety_margin, "safety_margin (m)", minimum=0.0)
-    spacing = _spacing(segment_spacing)
+    spacing = checked_segment_spacing(segment_spacing)
     if margin == 0.0:
         return clairvoyant_optimum(scenario, node_count=node_count, segment_spacing=spacing, cache=cache)
     bound = clairvoyant_key(scenario, node_count=node_count, segment_spacing=spacing)
     _, _, common = _request(scenario, node_count, margin, spacing)
     options = {"ipopt_options": dict(TURBULENT_IPOPT_OPTIONS)} if scenario.turbulence is not None else {}
-    guesses = {bound: functools.partial(clairvoyant_optimum, scenario, node_count=node_count, segment_spacing=spacing)}
+    guesses = {bound: functools.partial(clairvoyant_candidate, scenario, node_count=node_count,
+                                        segment_spacing=spacing)}
     try:
-        return kept_optimum("clairvoyant-plan", [dict(guess=bound, node_counts=(node_count,), **options)],
-                            guesses=guesses, cache=cache, **common)
-    except SolverError:
+        return sound_optimum("clairvoyant-plan", [dict(guess=bound, node_counts=(node_count,), **options)],
+                             guesses=guesses, cache=cache, **common)
+    except SolverError:  # IPOPT's failure, J*'s, or a plan that does not re-integrate: this margin's own starts
         return clairvoyant_optimum(scenario, node_count=node_count, safety_margin=margin, segment_spacing=spacing,
                                    cache=cache)
 
@@ -196,7 +283,7 @@ def clairvoyant_costs(scenarios, *, processes: int | None = None, progress: bool
     Solved in ``processes`` worker processes (default: the CPU count; 1: here), each
     result kept on disk, so a second call reads them back; a progress bar counts them.
     """
-    scenarios = [_check_scenario(s) for s in scenarios]
+    scenarios = [checked_scenario(s) for s in scenarios]
     processes = (os.cpu_count() or 1) if processes is None else int(processes)
     results: list[dict | None] = [None] * len(scenarios)
     with tqdm(total=len(scenarios), desc="clairvoyant optima", unit="ep", disable=not progress) as bar:
@@ -273,7 +360,7 @@ class ClairvoyantPolicy(EpisodicPolicy):
         self.safety_margin = real_number(safety_margin, "safety_margin (m)", minimum=0.0)
         self.tracking = tracking
         self.node_count = integer(node_count, "node_count", minimum=3)
-        self.segment_spacing = _spacing(segment_spacing)
+        self.segment_spacing = checked_segment_spacing(segment_spacing)
         self.on_failure = on_failure
         self.failures: list[dict] = []
         super().__init__(control_period)
@@ -284,7 +371,7 @@ class ClairvoyantPolicy(EpisodicPolicy):
                                 segment_spacing=self.segment_spacing)
 
     def start(self, state, time, target, scenario=None) -> ClairvoyantController:
-        scenario = _check_scenario(scenario)
+        scenario = checked_scenario(scenario)
         if abs(time) > 1e-9 or np.any(np.abs(state - scenario.initial_state) > START_TOLERANCE * model.STATE_SCALE):
             raise ValueError(f"the clairvoyant replay flies an episode from its start: the first observation (t = "
                              f"{time:g} s) must be the scenario's initial state {scenario.initial_state.tolist()}, "

@@ -17,14 +17,14 @@ unbounded (``touchdown="soft"``, ``max_touchdown_speed=math.inf`` in
 clairvoyant optimum has it: the wind-split mesh, the true parameters, the realization.
 It starts warm from the paper's optimum (:func:`baselines.clairvoyant.clairvoyant_optimum`),
 solved or read; with turbulence, first from this ending's optimum of the same gusts without the
-turbulence (48 IPOPT iterations against 117 from the paper's, to the same J, in moderate air). An optimum counts only if it re-integrates (:func:`reintegration_check`). The
-paper's optimum does not always: on 3 of the 200 calm episodes with model error (seeds 3071,
-3096 and 3178) it reels the upper link in to 13 m and whips it round past 4.8 rad, between
-nodes that do not resolve the whip. DOP853 under its controls is then 63 % off and ends 158 m
-from the target, and its replay fails. :mod:`baselines.clairvoyant` does not check this, and it
-is kept as it was while the study flies. Warm from such an optimum, the environment's ending
-did not re-integrate either (85 %). So the second start is warm from the default start's
-calm-air optimum, and there seed 3096's optimum re-integrates to 0.0009 % and lands. On calm seeds 3000-3003 and 3020 it is 0.104-0.117 cheaper than the
+turbulence (48 IPOPT iterations against 117 from the paper's, to the same J, in moderate air).
+An optimum counts only if it re-integrates
+(:func:`~baselines.clairvoyant.reintegration_check`, the check the paper's optimum now passes
+too). Where the paper has no sound optimum the next start is warm from the default start's
+calm-air optimum; warm from the paper's unsound optimum of seed 3096 (calm, model error: it
+whips the upper link round between nodes), this ending did not re-integrate either (85 %),
+and from the default start's optimum it re-integrates to 0.0009 % and lands.
+On calm seeds 3000-3003 and 3020 it is 0.104-0.117 cheaper than the
 paper's optimum. It lands about 3 s sooner, with the reel paying out at about 12 m/s.
 
 Refined 1.5x (135 nodes, a turbulent edge every 2 s) warm from it, J* moved by 5e-5 (moderate
@@ -53,41 +53,35 @@ import functools
 import math
 
 from baselines.clairvoyant import (DEFAULT_FLOWN_MARGIN, DEFAULT_NODE_COUNT, DEFAULT_SEGMENT_SPACING,
-                                   TURBULENT_IPOPT_OPTIONS, ClairvoyantPolicy, clairvoyant_key, clairvoyant_optimum)
-from baselines.known_wind import MIN_SEGMENT_SPACING, KnownWind
+                                   REINTEGRATION_ERROR_PERCENT, REINTEGRATION_RTOL, REINTEGRATION_TIP_MISS,
+                                   TURBULENT_IPOPT_OPTIONS, ClairvoyantPolicy, checked_scenario,
+                                   checked_segment_spacing, clairvoyant_candidate, clairvoyant_key,
+                                   clairvoyant_optimum, reintegration_check)
+from baselines.known_wind import KnownWind
 from baselines.nlp_solve import SolverError
-from baselines.optimum_cache import kept_optimum, nominal_key, nominal_optimum, solve_key
+from baselines.optimum_cache import kept_optimum, nominal_key, nominal_optimum, solution_key, solve_key
 from baselines.solution import RendezvousSolution
 from towcable_env.scenario import Scenario
 from towcable_env.validation import integer, real_number
 
-__all__ = ["env_ending_optimum", "env_ending_key", "env_ending_plan", "reintegration_check",
-           "EnvEndingClairvoyantPolicy", "ENV_ENDING", "KIND", "REINTEGRATION_ERROR_PERCENT", "REINTEGRATION_TIP_MISS",
-           "PAPER_SLACK"]
+__all__ = ["env_ending_optimum", "env_ending_key", "env_ending_plan", "EnvEndingClairvoyantPolicy", "ENV_ENDING",
+           "KIND", "PAPER_SLACK", "NO_ACCEPTED_OPTIMUM"]
 
 #: The ending the environment checks: the tip on the target at t_f, the rates and the tip's speed free.
 ENV_ENDING = {"touchdown": "soft", "max_touchdown_speed": math.inf, "speed_margin": 0.0}
 #: The kept optima's kind (:mod:`baselines.optimum_cache`).
 KIND = "clairvoyant-env-ending"
-#: An optimum counts only if DOP853 under its controls stays within this of its nodes (percent of each state's
-#: range; the paper reports 1.04 %) and ends this close to the target (m; the capture radius is 5 m). Sound
-#: optima re-integrated to 0.0009 % (calm), 0.14 % and 6 mm (moderate) and 1.03 % and 7 mm (severe turbulence,
-#: seed 3001: the mesh does not resolve all of the realization); the unsound ones found were off by 63-85 %.
-REINTEGRATION_ERROR_PERCENT = 10.0
-REINTEGRATION_TIP_MISS = 0.5
 #: How far above the paper's J* (margin 0) an optimum of this ending may cost: the flown plan's 1 m margin costs
 #: about 5e-4.
 PAPER_SLACK = 0.01
+#: The status of the :class:`~baselines.nlp_solve.SolverError` raised where no start gave an optimum that both
+#: re-integrates and costs at most the paper's J* + :data:`PAPER_SLACK`.
+NO_ACCEPTED_OPTIMUM = "No_Accepted_Optimum"
 
 
 def _checked(scenario, node_count, safety_margin, segment_spacing) -> tuple:
-    if not isinstance(scenario, Scenario):
-        raise ValueError(f"scenario must be a towcable_env.scenario.Scenario (env.unwrapped.scenario), got "
-                         f"{type(scenario).__name__}")
-    return (scenario, integer(node_count, "node_count", minimum=3),
-            real_number(safety_margin, "safety_margin (m)", minimum=0.0),
-            real_number(segment_spacing, "segment_spacing (s, between the turbulent mesh's regular edges)",
-                        minimum=MIN_SEGMENT_SPACING))
+    return (checked_scenario(scenario), integer(node_count, "node_count", minimum=3),
+            real_number(safety_margin, "safety_margin (m)", minimum=0.0), checked_segment_spacing(segment_spacing))
 
 
 def _request(scenario: Scenario, node_count: int, safety_margin: float, segment_spacing: float) -> tuple:
@@ -100,7 +94,7 @@ def _request(scenario: Scenario, node_count: int, safety_margin: float, segment_
     paper = clairvoyant_key(scenario, node_count=node_count, segment_spacing=segment_spacing)
     shipped = nominal_key(safety_margin=0.0)
     options = {"ipopt_options": dict(TURBULENT_IPOPT_OPTIONS)} if scenario.turbulence is not None else {}
-    guesses = {paper: functools.partial(clairvoyant_optimum, scenario, node_count=node_count,
+    guesses = {paper: functools.partial(clairvoyant_candidate, scenario, node_count=node_count,
                                         segment_spacing=segment_spacing),
                shipped: functools.partial(nominal_optimum, safety_margin=0.0)}
     starts = [dict(guess=paper, node_counts=(node_count,), **options),
@@ -110,7 +104,7 @@ def _request(scenario: Scenario, node_count: int, safety_margin: float, segment_
         # with this ending, 48 to the same J (moderate, seed 3002), and the paper's turbulent solve is not needed.
         gusts_only = dataclasses.replace(scenario, turbulence=None)
         calm = env_ending_key(gusts_only, node_count=node_count, safety_margin=safety_margin,
-                              segment_spacing=segment_spacing)
+                              segment_spacing=segment_spacing)  # names the optimum returned, not a start's
         guesses[calm] = functools.partial(env_ending_optimum, gusts_only, node_count=node_count,
                                           safety_margin=safety_margin, segment_spacing=segment_spacing)
         starts.insert(0, dict(guess=calm, node_counts=(node_count,), **options))
@@ -119,21 +113,18 @@ def _request(scenario: Scenario, node_count: int, safety_margin: float, segment_
     return starts, guesses, common
 
 
-def reintegration_check(solution: RendezvousSolution) -> dict:
-    """``solution.verify`` at DOP853's relative tolerance 1e-8 (the paper's check), with ``"passed"``: its
-    largest state error within :data:`REINTEGRATION_ERROR_PERCENT` and its tip within
-    :data:`REINTEGRATION_TIP_MISS` of the target."""
-    check = solution.verify(rtol=1e-8)
-    passed = check["max_error_percent"] <= REINTEGRATION_ERROR_PERCENT and check["tip_miss"] <= REINTEGRATION_TIP_MISS
-    return {"max_error_percent": float(check["max_error_percent"]), "tip_miss": float(check["tip_miss"]),
-            "passed": bool(passed)}
-
-
 def env_ending_key(scenario: Scenario, *, node_count: int = DEFAULT_NODE_COUNT, safety_margin: float = 0.0,
                    segment_spacing: float = DEFAULT_SEGMENT_SPACING) -> str:
-    """The key :func:`env_ending_optimum` keeps its first start's optimum under (nothing is solved)."""
-    starts, _, common = _request(*_checked(scenario, node_count, safety_margin, segment_spacing))
-    return solve_key(KIND, starts[:1], **common)
+    """The name of :func:`env_ending_optimum`'s result (nothing is solved): what decides which start's optimum
+    it returns, each start's key, the paper's optimum's and the checks' settings. A start warm from it names it
+    so; it is not kept under it (each start's optimum is kept under its own key)."""
+    scenario, node_count, safety_margin, segment_spacing = _checked(scenario, node_count, safety_margin,
+                                                                    segment_spacing)
+    starts, _, common = _request(scenario, node_count, safety_margin, segment_spacing)
+    paper = clairvoyant_key(scenario, node_count=node_count, segment_spacing=segment_spacing)
+    return solution_key(KIND + "-accepted", starts=[solve_key(KIND, [start], **common) for start in starts],
+                        paper=paper, paper_slack=PAPER_SLACK, rtol=REINTEGRATION_RTOL,
+                        max_error_percent=REINTEGRATION_ERROR_PERCENT, tip_miss=REINTEGRATION_TIP_MISS)
 
 
 def env_ending_optimum(scenario: Scenario, *, node_count: int = DEFAULT_NODE_COUNT, safety_margin: float = 0.0,
@@ -144,21 +135,24 @@ def env_ending_optimum(scenario: Scenario, *, node_count: int = DEFAULT_NODE_COU
     At ``node_count`` nodes on :func:`~baselines.clairvoyant.clairvoyant_optimum`'s mesh. With turbulence,
     first warm from this ending's optimum of the scenario's gusts alone; then (and without turbulence,
     first) warm from the paper's optimum (solved or read); where IPOPT fails, or its optimum does not
-    re-integrate (:func:`reintegration_check`), or costs more than the paper's J* + :data:`PAPER_SLACK` (where
-    the paper's optimum re-integrates), the next start: last, warm from the default start's calm-air optimum.
-    The first optimum that passes both is returned. ``safety_margin`` (m) raises the floors as there.
-    ``cache``: keep each start's result and reuse a kept one (:mod:`baselines.optimum_cache`). Raises
-    :class:`~baselines.nlp_solve.SolverError` if no start gives one (status ``"Not_Reintegrated"`` where IPOPT
-    succeeded but no optimum passed).
+    re-integrate (:func:`~baselines.clairvoyant.reintegration_check`), or costs more than the paper's J* +
+    :data:`PAPER_SLACK` (where the paper has a sound optimum), the next start: last, warm from the default
+    start's calm-air optimum. The first optimum that passes both is returned. ``safety_margin`` (m) raises the
+    floors as there. ``cache``: keep each start's result and reuse a kept one (:mod:`baselines.optimum_cache`).
+    Raises :class:`~baselines.nlp_solve.SolverError` (status :data:`NO_ACCEPTED_OPTIMUM`) if no start gives
+    one.
     """
     scenario, node_count, safety_margin, segment_spacing = _checked(scenario, node_count, safety_margin,
                                                                     segment_spacing)
     starts, guesses, common = _request(scenario, node_count, safety_margin, segment_spacing)
     # The paper's optimum meets this ending too (its rates are zero), so a sound optimum of this ending costs no
     # more than it, up to the margin's few 1e-4: one that does is a poorer local optimum (seed 3084: J 3.486, t_f
-    # 46.4 s, against the paper's 2.987). The check holds only where the paper's optimum re-integrates.
-    paper = clairvoyant_optimum(scenario, node_count=node_count, segment_spacing=segment_spacing)
-    most = paper.cost + PAPER_SLACK if reintegration_check(paper)["passed"] else math.inf
+    # 46.4 s, against the paper's 2.987). The check holds only where the paper has a sound optimum.
+    try:
+        paper = clairvoyant_optimum(scenario, node_count=node_count, segment_spacing=segment_spacing)
+        most, paper_text = paper.cost + PAPER_SLACK, f"the paper's {paper.cost:.4f}"
+    except SolverError as error:
+        most, paper_text = math.inf, f"the paper's optimum: {error.status}"
     outcomes = []
     for start in starts:
         try:
@@ -169,11 +163,11 @@ def env_ending_optimum(scenario: Scenario, *, node_count: int = DEFAULT_NODE_COU
         check = reintegration_check(solution)
         if check["passed"] and solution.cost <= most:
             return solution
-        outcomes.append(f"{start['guess'][:12]}: J {solution.cost:.4f} (the paper's {paper.cost:.4f}), re-integrates "
+        outcomes.append(f"{start['guess'][:12]}: J {solution.cost:.4f} ({paper_text}), re-integrates "
                         f"to {check['max_error_percent']:.3g} % and {check['tip_miss']:.3g} m")
     raise SolverError(f"no start gave an optimum with the environment's ending that re-integrates within "
                       f"{REINTEGRATION_ERROR_PERCENT:g} % and {REINTEGRATION_TIP_MISS:g} m and costs at most the "
-                      f"paper's J* + {PAPER_SLACK:g} ({'; '.join(outcomes)})", status="Not_Reintegrated",
+                      f"paper's J* + {PAPER_SLACK:g} ({'; '.join(outcomes)})", status=NO_ACCEPTED_OPTIMUM,
                       stage=node_count)
 
 

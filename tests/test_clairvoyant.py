@@ -63,6 +63,47 @@ def test_clairvoyant_costs_reads_the_kept_optimum_back(scenario):
     assert entry["cost"] == clairvoyant_optimum(scenario).cost and entry["status"] == "Solve_Succeeded"
 
 
+def test_an_optimum_that_does_not_reintegrate_gives_way_to_a_start_that_does(scenario, monkeypatch):
+    best = clairvoyant_optimum(scenario)
+    assert clairvoyant.reintegration_check(best)["passed"]
+    checked = []
+
+    def best_fails(solution):  # the best of the starts fails; each start solved alone passes
+        checked.append(solution.cost)
+        return {"max_error_percent": 63.0, "tip_miss": 158.0, "passed": len(checked) > 1}
+
+    monkeypatch.setattr(clairvoyant, "reintegration_check", best_fails)
+    sound = clairvoyant_optimum(scenario, cache=False)  # kept, this call would not check again (0.5 s a solve)
+    # The best, then each start alone: warm from the episode's calm-air optimum at 90 nodes and by 30 -> 60 -> 90.
+    assert len(checked) == 3
+    assert sound.cost == min(checked[1:]) and abs(sound.cost - best.cost) < 1e-6  # the same optimum, found alone
+
+
+def test_the_papers_optimum_that_whipped_the_upper_link_now_reintegrates():
+    from agents.robustness import cell_kwargs
+
+    env = gym.make("CableRendezvous-v0", **cell_kwargs("none", "on"))
+    env.reset(seed=3096)  # calm, model error: the best start's optimum is 63 % off and ends 158 m from the target
+    scenario = env.unwrapped.scenario
+    candidate = clairvoyant.clairvoyant_candidate(scenario)
+    assert not clairvoyant.reintegration_check(candidate)["passed"]
+    best = clairvoyant_optimum(scenario)
+    check = clairvoyant.reintegration_check(best)
+    assert check["max_error_percent"] < 0.01 and check["tip_miss"] < 1e-3  # 0.0012 % and 9e-5 m reached
+    # Another start's optimum, alone: dearer, since the whip the nodes did not resolve was cheap (3.0660 against
+    # 3.0157 reached, t_f 42.1 against 39.1 s).
+    assert candidate.cost < best.cost < candidate.cost + 0.1 and best.final_time > candidate.final_time
+
+
+def test_no_optimum_that_reintegrates_is_an_error(turbulent, monkeypatch):
+    scenario, best = turbulent
+    monkeypatch.setattr(clairvoyant, "reintegration_check",
+                        lambda solution: {"max_error_percent": 63.0, "tip_miss": 158.0, "passed": False})
+    with pytest.raises(SolverError, match="re-integrates within 10 % and 0.5 m .*63 % and 158 m") as error:
+        clairvoyant_optimum(scenario, cache=False)  # one start (warm from the gusts' optimum): nothing else to try
+    assert error.value.status == clairvoyant.NOT_REINTEGRATED
+
+
 def test_clairvoyant_rejects_what_is_not_a_scenario():
     with pytest.raises(ValueError, match="Scenario"):
         clairvoyant_optimum({"gusts": "paper"})

@@ -8,9 +8,10 @@ import pytest
 import towcable_env  # noqa: F401
 from agents.robustness import cell_kwargs
 from baselines import clairvoyant
-from baselines.clairvoyant import TURBULENT_IPOPT_OPTIONS, clairvoyant_key, clairvoyant_optimum, clairvoyant_plan
-from baselines.env_ending import (ENV_ENDING, EnvEndingClairvoyantPolicy, env_ending_key, env_ending_optimum,
-                                  env_ending_plan, reintegration_check)
+from baselines.clairvoyant import (TURBULENT_IPOPT_OPTIONS, clairvoyant_key, clairvoyant_optimum, clairvoyant_plan,
+                                   reintegration_check)
+from baselines.env_ending import (ENV_ENDING, NO_ACCEPTED_OPTIMUM, EnvEndingClairvoyantPolicy, env_ending_key,
+                                  env_ending_optimum, env_ending_plan)
 from baselines.known_wind import KnownWind
 from baselines.nlp_solve import SolverError
 from baselines.pseudospectral import solve_rendezvous
@@ -101,7 +102,7 @@ def test_an_optimum_dearer_than_the_papers_is_not_returned(calm, monkeypatch):
     monkeypatch.setattr(env_ending, "PAPER_SLACK", -1.0)  # every optimum of this ending is then too dear
     with pytest.raises(SolverError, match="costs at most the paper's") as error:
         env_ending_optimum(scenario)
-    assert error.value.status == "Not_Reintegrated"
+    assert error.value.status == NO_ACCEPTED_OPTIMUM
 
 
 def test_the_env_ending_rejects_bad_input(calm):
@@ -123,14 +124,25 @@ def test_an_optimum_that_does_not_reintegrate_is_not_returned(calm, monkeypatch)
 
     def first_fails(solution):
         checked.append(solution.cost)
-        return {"max_error_percent": 60.0, "tip_miss": 150.0, "passed": len(checked) > 2}
+        return {"max_error_percent": 60.0, "tip_miss": 150.0, "passed": len(checked) > 1}
 
-    monkeypatch.setattr(env_ending, "reintegration_check", first_fails)
+    monkeypatch.setattr(env_ending, "reintegration_check", first_fails)  # the paper's optimum is checked there
     fallback = env_ending_optimum(scenario)  # the default start's optimum warms the second start
-    # checked: the paper's optimum (which fails here: no cost check), then the first start's, then the second's
-    assert checked[1] == best.cost and fallback.cost == checked[2] and abs(fallback.cost - best.cost) < 1e-3
+    assert checked[0] == best.cost and fallback.cost == checked[1] and abs(fallback.cost - best.cost) < 1e-3
     monkeypatch.setattr(env_ending, "reintegration_check",
                         lambda solution: {"max_error_percent": 60.0, "tip_miss": 150.0, "passed": False})
     with pytest.raises(SolverError, match="re-integrates") as error:
         env_ending_optimum(scenario)
-    assert error.value.status == "Not_Reintegrated"
+    assert error.value.status == NO_ACCEPTED_OPTIMUM
+
+
+def test_without_a_sound_paper_optimum_there_is_no_cost_check(calm, monkeypatch):
+    scenario, best = calm
+    from baselines import env_ending
+
+    def unsound(*args, **kwargs):
+        raise SolverError("no optimum of 'clairvoyant' re-integrates", status="Not_Reintegrated")
+
+    monkeypatch.setattr(env_ending, "clairvoyant_optimum", unsound)
+    monkeypatch.setattr(env_ending, "PAPER_SLACK", -1.0)  # would reject every optimum, had the paper one
+    assert env_ending_optimum(scenario).cost == best.cost  # kept: the paper's start is not solved again
