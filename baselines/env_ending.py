@@ -25,7 +25,11 @@ calm-air optimum; warm from the paper's unsound optimum of seed 3096 (calm, mode
 whips the upper link round between nodes), this ending did not re-integrate either (85 %),
 and from the default start's optimum it re-integrates to 0.0009 % and lands.
 On calm seeds 3000-3003 and 3020 it is 0.104-0.117 cheaper than the
-paper's optimum. It lands about 3 s sooner, with the reel paying out at about 12 m/s.
+paper's optimum. It lands about 3 s sooner, still reeling the upper link in at about 12 m/s,
+and ends with it on its 10 m shortest (the operational bound). A flown plan that ends on that
+bound can cross it just before touchdown, where the environment ends the episode
+(``cable_too_short``): the 1 m margin of the flown plan keeps it from the floors, not from
+this bound.
 
 Refined 1.5x (135 nodes, a turbulent edge every 2 s) warm from it, J* moved by 5e-5 (moderate
 turbulence, seed 3002). The ending has local optima. On that fine mesh, started from the

@@ -42,7 +42,8 @@ def test_the_env_ending_frees_the_rates_and_costs_less(calm):
     # 2.8678 against 2.9847, 38.1 against 41.4 s reached: the paper's zero rates cost 0.117 of J.
     assert paper.cost - 0.2 < best.cost < paper.cost - 0.05 and best.final_time < paper.final_time - 1.0
     final = best.states[-1]
-    assert abs(final[9]) > 5.0  # the reel still pays out at touchdown (12.5 m/s reached)
+    # The reel still reels in at touchdown (-12.1 m/s reached), the upper link on its 10 m shortest.
+    assert final[9] < -5.0 and abs(final[4] - 10.0) < 1e-3
 
 
 def test_the_env_ending_is_mesh_converged(calm):
