@@ -751,9 +751,11 @@ def _paired(group, base, label, reference, cell) -> dict:
 def gap_closed(success: float, reference: float, ceiling: float) -> float:
     """The fraction of the gap from the reference's success rate to the ceiling's that ``success`` closes,
     ``(success - reference) / (ceiling - reference)``: 0 at the reference, 1 at the ceiling, negative below the
-    reference; NaN where the ceiling is no higher nor lower than the reference (no gap to close)."""
+    reference; NaN where the ceiling lands no more than the reference (no gap to close: in calm air without
+    model error NMPC landed 200 of 200 and the env-ending replay 198, and a ratio over that -1 point would
+    read 65 for the open loop)."""
     gap = ceiling - reference
-    return (success - reference) / gap if gap != 0 else math.nan
+    return (success - reference) / gap if gap > 0 else math.nan
 
 
 def summarize(rows, reference: str | None = None, ceiling: str | None = None) -> list[dict]:

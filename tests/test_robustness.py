@@ -284,15 +284,17 @@ def test_the_gap_closed_from_the_reference_to_the_ceiling():
     successes = {"ref": [1, 1, 0, 0, 0], "ceil": [1, 1, 1, 1, 1], "a": [1, 1, 1, 0, 0], "b": [1, 0, 0, 0, 0]}
     calm = [_row(label, "none", "off", seed, bool(flag)) for label, flags in successes.items()
             for seed, flag in enumerate(flags)]
-    # In severe air the ceiling does no better than the reference: no gap to close.
+    # In severe air the ceiling does no better than the reference, in moderate air worse: no gap to close.
     severe = [_row(label, "severe", "off", seed, seed < (1 if label == "a" else 2)) for label in successes
               for seed in range(5)]
-    summary = summarize(calm + severe, reference="ref", ceiling="ceil")
+    moderate = [_row(label, "moderate", "off", seed, seed < (1 if label == "ceil" else 3)) for label in successes
+                for seed in range(5)]
+    summary = summarize(calm + severe + moderate, reference="ref", ceiling="ceil")
     gap = {(s["policy"], s["turbulence"]): s["gap_closed"] for s in summary}
     assert gap[("a", "none")] == pytest.approx((0.6 - 0.4) / (1.0 - 0.4))
     assert gap[("b", "none")] == pytest.approx((0.2 - 0.4) / (1.0 - 0.4))  # below the reference: negative
     assert gap[("ref", "none")] == 0.0 and gap[("ceil", "none")] == 1.0
-    assert all(math.isnan(gap[(label, "severe")]) for label in successes)
+    assert all(math.isnan(gap[(label, level)]) for label in successes for level in ("severe", "moderate"))
     assert {s["ceiling"] for s in summary} == {"ceil"} and tuple(summary[0]) == robustness.SUMMARY_COLUMNS
     table = robustness.gap_markdown_table(summary)
     assert "| a | +0.33 | no gap |" in table and "| b | -0.33 | no gap |" in table
