@@ -106,8 +106,7 @@ def checked_segment_spacing(value) -> float:
 
 def reintegration_check(solution: RendezvousSolution) -> dict:
     """``solution.verify`` at DOP853's relative tolerance :data:`REINTEGRATION_RTOL` (the paper's check), with
-    ``"passed"``: its
-    largest state error within :data:`REINTEGRATION_ERROR_PERCENT` and its tip within
+    ``"passed"``: its largest state error within :data:`REINTEGRATION_ERROR_PERCENT` and its tip within
     :data:`REINTEGRATION_TIP_MISS` of the target."""
     check = solution.verify(rtol=REINTEGRATION_RTOL)
     passed = check["max_error_percent"] <= REINTEGRATION_ERROR_PERCENT and check["tip_miss"] <= REINTEGRATION_TIP_MISS
