@@ -336,7 +336,8 @@ def run_summary(record: dict, run_dir) -> "rich.console.Group":  # noqa: F821
     for column in ("model", "test seeds", "success", "95 % interval", "median miss (m)"):
         table.add_column(column, justify="left" if column == "model" else "right")
     for name, figures in evaluations:
-        row(table, f"{name}.zip", f"{TEST_SEED}..{TEST_SEED + figures['episodes'] - 1}",
+        first = test_seeds(record["env_id"]).start
+        row(table, f"{name}.zip", f"{first}..{first + figures['episodes'] - 1}",
             f"{figures['success_rate']:.1%}", f"[{figures['success_ci_low']:.1%}, {figures['success_ci_high']:.1%}]",
             f"{figures['miss_median_m']:.2f}")
     return Group(run, table)

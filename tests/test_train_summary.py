@@ -49,3 +49,19 @@ def test_a_run_without_final_evaluation_says_so(tmp_path):
     with console.capture() as capture:
         console.print(train_module.run_summary(record, tmp_path))
     assert "no final evaluation" in capture.get() and str(tmp_path) in capture.get()
+
+
+def test_a_task_run_names_its_own_test_seeds(tmp_path):
+    """An any-start run is evaluated on its task's test seeds (2000..), and the table says so, not 1000..."""
+    from rich.console import Console
+
+    from agents.tasks import TASKS
+    from towcable_env import ANY_START_ENV_ID
+
+    record = {**RECORD, "env_id": ANY_START_ENV_ID}
+    console = Console(file=None, width=200, record=True)
+    with console.capture() as capture:
+        console.print(train_module.run_summary(record, tmp_path))
+    first, episodes = TASKS[ANY_START_ENV_ID].test_seeds.start, RECORD["final_eval_model"]["episodes"]
+    line = next(line for line in capture.get().splitlines() if " model.zip " in line)
+    assert f"{first}..{first + episodes - 1}" in line and f"{TEST_SEED}.." not in line, line

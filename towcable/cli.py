@@ -436,7 +436,8 @@ def build_parser() -> argparse.ArgumentParser:
     train_parser.add_argument("--eval-freq", type=int, default=None, help="env steps between evaluations")
     train_parser.add_argument("--n-eval-episodes", type=int, default=None)
     train_parser.add_argument("--final-eval-episodes", type=int, default=200,
-                              help="episodes of the final evaluation, seeds 1000.. (default: %(default)s)")
+                              help="episodes of the final evaluation, on the task's test seeds (agents.tasks: "
+                                   "2000.. for the any-start task), else seeds 1000.. (default: %(default)s)")
     train_parser.add_argument("--max-minutes", type=float, default=None, help="stop training this many minutes after the run starts (demonstrations included)")
     train_parser.add_argument("--no-progress-bar", action="store_true")
     train_parser.set_defaults(run=train)
