@@ -28,8 +28,10 @@ ORACLE_TERMINALS = {"oracle-nmpc": "hard", "oracle-nmpc-penalty": "penalty"}
 #: terminal conditions or the penalty ending (with which the adaptive NMPC landed more in severe air:
 #: docs/studies/uncertainty.md).
 EXPERTS = ("lqr", "nmpc", *ORACLE_TERMINALS)
+#: The tracker's margin above the floors where a file names none (m): the tuned tracker's.
+TRACKER_SAFETY_MARGIN = 30.0
 
-__all__ = ["EXPERTS", "ORACLE_TERMINALS", "DemonstrationConfig", "collect", "deterministic_actions", "fit_policy", "policy_parameters", "pretrain"]
+__all__ = ["EXPERTS", "ORACLE_TERMINALS", "TRACKER_SAFETY_MARGIN", "DemonstrationConfig", "collect", "deterministic_actions", "fit_policy", "policy_parameters", "pretrain"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,8 +41,10 @@ class DemonstrationConfig:
     ``expert``: ``"nmpc"`` (:class:`baselines.mpc.NMPCPolicy`, of ``touchdown``), ``"oracle-nmpc"``
     (:class:`baselines.adaptive_mpc.OracleNMPCPolicy`, privileged: told each episode's parameters and present
     wind; ``"oracle-nmpc-penalty"`` the same with the penalty ending) or ``"lqr"`` (the LQR tracker,
-    :func:`agents.residual.lqr_policy`) with
-    ``safety_margin`` (m) and ``terminal_tip_weight``, about the optimum of ``touchdown``:
+    :func:`agents.residual.lqr_policy`). ``safety_margin`` (m) raises the expert's altitude and pull-out
+    floors: its plans keep that far above them, so that a clone's small errors do not cross them (None: the
+    expert's default, 30 m for the tracker, the tuned one, and the NMPCs' own 1 m). The tracker's
+    ``terminal_tip_weight``, about the optimum of ``touchdown``:
     ``"fly-through"`` (the paper's, CableRendezvous-v0's) or ``"soft"`` (the delivery's,
     the tip at most 5 m/s over the ground: CableDelivery-v0's; shipped for the default
     ``safety_margin: 1.0`` as ``agents/trained/solution_soft5.npz``, any other margin is
@@ -58,7 +62,7 @@ class DemonstrationConfig:
     """
 
     expert: str = "lqr"
-    safety_margin: float = 30.0
+    safety_margin: float | None = None
     terminal_tip_weight: float = 1e6
     episodes: int = 200
     dagger_rounds: int = 4
@@ -93,30 +97,35 @@ class DemonstrationConfig:
         for name in ("safety_margin", "terminal_tip_weight", "action_noise", "learning_rate", "final_learning_rate",
                      "log_std", "terminal_tip_velocity_weight"):
             value = getattr(self, name)
+            if name == "safety_margin" and value is None:
+                continue
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not np.isfinite(value):
                 raise ValueError(f"demonstrations.{name} must be a finite number, got {value!r}")
-        if (self.action_noise < 0 or self.learning_rate <= 0 or self.final_learning_rate <= 0
-                or self.safety_margin < 0 or self.terminal_tip_weight < 0 or self.terminal_tip_velocity_weight < 0):
-            raise ValueError("demonstrations: action_noise, safety_margin, terminal_tip_weight and "
-                             "terminal_tip_velocity_weight must be >= 0, learning_rate and final_learning_rate > 0; "
-                             f"got {self}")
+        for name, minimum, strict in (("action_noise", 0.0, False), ("safety_margin", 0.0, False),
+                                      ("terminal_tip_weight", 0.0, False), ("terminal_tip_velocity_weight", 0.0, False),
+                                      ("learning_rate", 0.0, True), ("final_learning_rate", 0.0, True)):
+            value = getattr(self, name)
+            if value is not None and (value <= minimum if strict else value < minimum):
+                raise ValueError(f"demonstrations.{name} must be {'>' if strict else '>='} {minimum:g}, got {value!r}")
 
     def make_expert(self, control_period: float = 0.1):
         """The expert, acting every ``control_period`` (s, the env's: a receding-horizon expert holds its plan's
         mean control over each period)."""
+        margin = {} if self.safety_margin is None else {"safety_margin": float(self.safety_margin)}
         if self.expert == "nmpc":
             from baselines.mpc import NMPCPolicy
 
-            return NMPCPolicy(touchdown=self.touchdown, control_period=control_period)
+            return NMPCPolicy(touchdown=self.touchdown, control_period=control_period, **margin)
         if self.expert in ORACLE_TERMINALS:
             from baselines.adaptive_mpc import OracleNMPCPolicy
 
-            return OracleNMPCPolicy(control_period=control_period, terminal=ORACLE_TERMINALS[self.expert])
+            return OracleNMPCPolicy(control_period=control_period, terminal=ORACLE_TERMINALS[self.expert], **margin)
         from agents.residual import lqr_policy
 
+        tracker_margin = TRACKER_SAFETY_MARGIN if self.safety_margin is None else float(self.safety_margin)
         if self.touchdown == "fly-through" and not self.terminal_tip_velocity_weight:
-            return lqr_policy(self.safety_margin, self.terminal_tip_weight)  # as before the soft delivery
-        return lqr_policy(self.safety_margin, self.terminal_tip_weight, touchdown=self.touchdown,
+            return lqr_policy(tracker_margin, self.terminal_tip_weight)  # as before the soft delivery
+        return lqr_policy(tracker_margin, self.terminal_tip_weight, touchdown=self.touchdown,
                           terminal_tip_velocity_weight=self.terminal_tip_velocity_weight)
 
 

@@ -212,6 +212,18 @@ def test_the_oracle_experts_end_as_named(expert, terminal):
     assert built.terminal == terminal and built.control_period == 0.5
 
 
+@pytest.mark.parametrize("expert", ["nmpc", "oracle-nmpc", "oracle-nmpc-penalty"])
+def test_an_nmpc_expert_keeps_the_margin_it_is_given(expert):
+    """safety_margin raises an NMPC teacher's floors (its plans keep that far above them); unset, its own 1 m."""
+    from agents.demonstrations import DemonstrationConfig
+    from baselines.solver_defaults import DEFAULT_SAFETY_MARGIN
+
+    assert DemonstrationConfig(expert=expert, safety_margin=15.0).make_expert().safety_margin == 15.0
+    assert DemonstrationConfig(expert=expert).make_expert().safety_margin == DEFAULT_SAFETY_MARGIN
+    with pytest.raises(ValueError, match="safety_margin.*got -1"):
+        DemonstrationConfig(expert=expert, safety_margin=-1.0)
+
+
 def test_an_unknown_expert_is_named_with_the_allowed():
     from agents.demonstrations import DemonstrationConfig
 
