@@ -5,10 +5,14 @@
 
 Each run's ``run.json`` (its record: seed, budget, wall time, final figures on the test seeds)
 and ``evaluations.csv`` (the learning curve on the evaluation seeds) are copied to
-``agents/trained/runs/<run>/``, so that runs made at different times stay side by side.
-``--ship ALGO`` copies, among the given runs of that algorithm, the ``best_model.zip`` whose
-evaluation return (seeds 5000.., never the test seeds) was highest to
-``agents/trained/<algo>.zip``, with ``shipped_from`` and a ``label`` in its metadata
+``agents/trained/runs/<run>/``, so that runs made at different times stay side by side; a
+recorded run of another configuration under the same name (``towcable train`` names every run
+``<algo>_seed<S>``: rename an any-start run's directory, e.g. ``ppo_anystart_seed0``) is
+refused, never overwritten. ``--ship ALGO`` copies, among the given runs of that algorithm, the
+``best_model.zip`` whose evaluation return (seeds 5000.., never the test seeds) was highest to
+``agents/trained/<algo><suffix>.zip`` (:data:`SHIPPED_SUFFIX`: none for the rendezvous,
+``_anystart``, ``_robust``, ``_delivery``; the runs must share one env id), with ``shipped_from``
+and a ``label`` in its metadata
 (:mod:`agents.loading`). ``agents/trained/learning_curves.png`` is redrawn from every
 recorded run, and ``agents/trained/runs/summary.md`` tabulates them.
 """
@@ -22,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from towcable_env import ANY_START_ENV_ID, DELIVERY_ENV_ID, ENV_ID, ROBUST_ENV_ID
 from towcable_env.files import copy_atomically, write_atomically, write_text_atomically
 from agents.loading import read_metadata, update_metadata
 from agents.curves import plot_learning_curves
@@ -29,6 +34,10 @@ from agents.curves import plot_learning_curves
 TRAINED_DIR = Path(__file__).resolve().parent / "trained"
 RUNS_DIR = TRAINED_DIR / "runs"
 RUN_FILES = ("run.json", "evaluations.csv")
+#: The shipped file of an env id's agents: ``agents/trained/<algo><suffix>.zip``.
+SHIPPED_SUFFIX = {ENV_ID: "", ANY_START_ENV_ID: "_anystart", ROBUST_ENV_ID: "_robust", DELIVERY_ENV_ID: "_delivery"}
+#: What makes two run records the same configuration's run (a record under a taken name must match these).
+RUN_IDENTITY = ("algo", "seed", "env_id", "hyperparams_file")
 
 
 def record_run(run_dir) -> Path:
@@ -38,6 +47,13 @@ def record_run(run_dir) -> Path:
     if missing:
         raise FileNotFoundError(f"{run_dir} has no {', '.join(missing)} (not a finished towcable train run)")
     target = RUNS_DIR / run_dir.name
+    if (target / "run.json").exists():
+        kept, new = (json.loads(path.read_text()) for path in (target / "run.json", run_dir / "run.json"))
+        differ = {key: (kept.get(key), new.get(key)) for key in RUN_IDENTITY if kept.get(key) != new.get(key)}
+        if differ:
+            named = ", ".join(f"{key}: kept {a!r}, new {b!r}" for key, (a, b) in differ.items())
+            raise FileExistsError(f"{target} already records another run ({named}); rename {run_dir} after its "
+                                  "configuration (e.g. ppo_anystart_seed0)")
     target.mkdir(parents=True, exist_ok=True)
     for name in RUN_FILES:
         copy_atomically(run_dir / name, target / name)
@@ -54,6 +70,11 @@ def ship(run_dirs, algo: str) -> Path:
             candidates.append((float(metadata["best_mean_reward"]), source, metadata))
     if not candidates:
         raise FileNotFoundError(f"no {algo} best_model.zip saved by towcable train among {list(map(str, run_dirs))}")
+    env_ids = sorted({str(c[2].get("env_id", ENV_ID)) for c in candidates})
+    if len(env_ids) != 1:
+        raise ValueError(f"the {algo} runs to ship from were trained on different env ids {env_ids}: ship each apart")
+    if env_ids[0] not in SHIPPED_SUFFIX:
+        raise ValueError(f"no shipped file for agents of {env_ids[0]!r}; the env ids shipped: {list(SHIPPED_SUFFIX)}")
     _, source, metadata = max(candidates, key=lambda c: c[0])
     run_record = source.parent / "run.json"
     final = json.loads(run_record.read_text()) if run_record.exists() else {}
@@ -62,7 +83,7 @@ def ship(run_dirs, algo: str) -> Path:
                if key in final}
     changes.update({"shipped_from": str(source), "label": f"{algo.upper()}{kind}",
                     "selected_among": [str(c[1]) for c in candidates]})
-    target = TRAINED_DIR / f"{algo}.zip"
+    target = TRAINED_DIR / f"{algo}{SHIPPED_SUFFIX[env_ids[0]]}.zip"
 
     def write(temporary: Path):
         shutil.copyfile(source, temporary)

@@ -240,3 +240,35 @@ def test_ship_records_runs_and_tabulates_pretrained_against_selected(tmp_path, m
     with pytest.raises(FileNotFoundError, match="evaluations.csv"):
         (tmp_path / "runs" / "ppo_seed0" / "evaluations.csv").unlink()
         ship.record_run(tmp_path / "runs" / "ppo_seed0")
+
+
+def test_ship_never_overwrites_another_configuration(tmp_path, monkeypatch):
+    """towcable train names every run <algo>_seed<S>: an any-start run recorded under a rendezvous run's name is
+    refused, and an any-start agent is shipped as <algo>_anystart.zip, never over the rendezvous <algo>.zip."""
+    import json
+
+    import agents.ship as ship
+    from agents.loading import read_metadata
+    from towcable_env import ANY_START_ENV_ID
+
+    monkeypatch.setattr(ship, "RUNS_DIR", tmp_path / "kept")
+    monkeypatch.setattr(ship, "TRAINED_DIR", tmp_path / "trained")
+    (tmp_path / "trained").mkdir()
+    runs = {}
+    for name, env_id, hyperparams in (("rendezvous", "CableRendezvous-v0", "agents/hyperparams/ppo.yml"),
+                                      ("anystart", ANY_START_ENV_ID, "agents/hyperparams/ppo_anystart.yml")):
+        run = tmp_path / name / "ppo_seed0"
+        train("ppo", seed=0, n_timesteps=64, log_dir=tmp_path / name, progress_bar=False, eval_freq=64,
+              n_eval_episodes=1, final_eval_episodes=0, tensorboard=False, verbose=0, overrides=SMALL["ppo"],
+              hyperparams_path=hyperparams, project_overrides={"demonstrations": None, "actor_warmup_steps": 0})
+        assert json.loads((run / "run.json").read_text())["env_id"] == env_id
+        runs[name] = run
+    ship.record_run(runs["rendezvous"])
+    ship.record_run(runs["rendezvous"])  # the same run again: its record is refreshed
+    with pytest.raises(FileExistsError, match=r"env_id: kept 'CableRendezvous-v0', new 'CableRendezvousAnyStart-v0'"):
+        ship.record_run(runs["anystart"])
+    assert ship.ship([runs["anystart"]], "ppo") == tmp_path / "trained" / "ppo_anystart.zip"
+    assert read_metadata(tmp_path / "trained" / "ppo_anystart.zip")["env_id"] == ANY_START_ENV_ID
+    assert not (tmp_path / "trained" / "ppo.zip").exists()
+    with pytest.raises(ValueError, match="different env ids"):
+        ship.ship([runs["rendezvous"], runs["anystart"]], "ppo")
