@@ -94,19 +94,19 @@ class DemonstrationConfig:
         if isinstance(self.dagger_rounds, bool) or not isinstance(self.dagger_rounds, (int, np.integer)) \
                 or self.dagger_rounds < 0:
             raise ValueError(f"demonstrations.dagger_rounds must be an integer >= 0, got {self.dagger_rounds!r}")
-        for name in ("safety_margin", "terminal_tip_weight", "action_noise", "learning_rate", "final_learning_rate",
-                     "log_std", "terminal_tip_velocity_weight"):
+        # Each number: (its least value, whether that value itself is refused); None: no bound (log_std).
+        bounds = {"safety_margin": (0.0, False), "terminal_tip_weight": (0.0, False), "action_noise": (0.0, False),
+                  "learning_rate": (0.0, True), "final_learning_rate": (0.0, True), "log_std": None,
+                  "terminal_tip_velocity_weight": (0.0, False)}
+        for name, bound in bounds.items():
             value = getattr(self, name)
-            if name == "safety_margin" and value is None:
+            if name == "safety_margin" and value is None:  # the expert's own margin
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not np.isfinite(value):
                 raise ValueError(f"demonstrations.{name} must be a finite number, got {value!r}")
-        for name, minimum, strict in (("action_noise", 0.0, False), ("safety_margin", 0.0, False),
-                                      ("terminal_tip_weight", 0.0, False), ("terminal_tip_velocity_weight", 0.0, False),
-                                      ("learning_rate", 0.0, True), ("final_learning_rate", 0.0, True)):
-            value = getattr(self, name)
-            if value is not None and (value <= minimum if strict else value < minimum):
-                raise ValueError(f"demonstrations.{name} must be {'>' if strict else '>='} {minimum:g}, got {value!r}")
+            if bound is not None and (value <= bound[0] if bound[1] else value < bound[0]):
+                raise ValueError(f"demonstrations.{name} must be {'>' if bound[1] else '>='} {bound[0]:g}, "
+                                 f"got {value!r}")
 
     def make_expert(self, control_period: float = 0.1):
         """The expert, acting every ``control_period`` (s, the env's: a receding-horizon expert holds its plan's

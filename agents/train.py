@@ -335,8 +335,8 @@ def run_summary(record: dict, run_dir) -> "rich.console.Group":  # noqa: F821
     table = Table(title=f"final evaluation in {record['env_id']}")
     for column in ("model", "test seeds", "success", "95 % interval", "median miss (m)"):
         table.add_column(column, justify="left" if column == "model" else "right")
+    first = test_seeds(record["env_id"]).start
     for name, figures in evaluations:
-        first = test_seeds(record["env_id"]).start
         row(table, f"{name}.zip", f"{first}..{first + figures['episodes'] - 1}",
             f"{figures['success_rate']:.1%}", f"[{figures['success_ci_low']:.1%}, {figures['success_ci_high']:.1%}]",
             f"{figures['miss_median_m']:.2f}")
