@@ -206,26 +206,29 @@ def collect(expert, episodes: int, seed: int, env_kwargs: dict | None = None, le
 def deterministic_actions(model, observations):
     """The policy's deterministic action in [-1, 1] as a differentiable tensor, and its log-std tensor.
 
-    SAC: the squashed mean, ``tanh(mu)``, and the actor's log-std output; PPO: the
+    SAC and TQC (the same actor): the squashed mean, ``tanh(mu)``, and the actor's log-std output; PPO: the
     Gaussian's mean (SB3 clips it to the action bounds when it acts) and its
     state-independent log-std parameter.
     """
+    from sb3_contrib import TQC
     from stable_baselines3 import PPO, SAC
 
-    if isinstance(model, SAC):
+    if isinstance(model, (SAC, TQC)):
         mean, log_std, _ = model.actor.get_action_dist_params(observations)
         return model.actor.action_dist.actions_from_params(mean, log_std, deterministic=True), log_std
     if isinstance(model, PPO):
         distribution = model.policy.get_distribution(observations)
         return distribution.distribution.mean, model.policy.log_std
-    raise ValueError(f"demonstrations support PPO and SAC models, got {type(model).__name__}")
+    raise ValueError(f"demonstrations support PPO, SAC and TQC models, got {type(model).__name__}")
 
 
 def policy_parameters(model) -> list:
-    """The parameters of ``model``'s policy (actor) alone: SAC's actor, PPO's policy network, action head and log-std."""
+    """The parameters of ``model``'s policy (actor) alone: SAC's or TQC's actor, PPO's policy network, action head
+    and log-std."""
+    from sb3_contrib import TQC
     from stable_baselines3 import PPO, SAC
 
-    if isinstance(model, SAC):
+    if isinstance(model, (SAC, TQC)):
         return list(model.actor.parameters())
     if isinstance(model, PPO):
         policy = model.policy
@@ -233,7 +236,7 @@ def policy_parameters(model) -> list:
             # A learned feature extractor shared with the value function would be frozen or fitted with it.
             raise ValueError("demonstrations and actor_warmup_steps need PPO's default feature extractor (Flatten)")
         return [*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters(), policy.log_std]
-    raise ValueError(f"demonstrations support PPO and SAC models, got {type(model).__name__}")
+    raise ValueError(f"demonstrations support PPO, SAC and TQC models, got {type(model).__name__}")
 
 
 def fit_policy(model, observations: np.ndarray, labels: np.ndarray, epochs: int, batch_size: int,

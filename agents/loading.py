@@ -3,7 +3,7 @@
 A model file is stable-baselines3's archive (``model.save``) with two members of ours:
 
 * ``towcable.json`` (:data:`METADATA_MEMBER`): what acting needs besides the weights,
-  ``algo`` ("ppo" or "sac"), ``residual`` (bool) and, for a residual on the LQR tracker
+  ``algo`` (:data:`ALGORITHMS`), ``residual`` (bool) and, for a residual on the LQR tracker
   (:mod:`agents.residual`), ``residual_scale``, ``lqr_safety_margin`` and
   ``lqr_terminal_tip_weight``; ``observation_normalization``: the name of the statistics
   member or null; ``env_id``, the environment it was trained on (one of
@@ -41,17 +41,20 @@ import numpy as np
 from towcable_env import ENV_ID  # what a model without an env_id was trained on
 from towcable_env.files import write_atomically
 
-__all__ = ["METADATA_MEMBER", "NORMALIZATION_MEMBER", "ALGORITHMS", "RECURRENT_ALGORITHMS", "algorithm_class", "save_agent",
-           "read_metadata", "model_env", "model_sha256", "update_metadata", "embed_sidecars", "load_agent",
-           "vecnormalize_arrays", "save_vecnormalize", "load_vecnormalize", "obs_normalizer",
-           "obs_normalizer_from_file"]
+__all__ = ["METADATA_MEMBER", "NORMALIZATION_MEMBER", "ALGORITHMS", "OFF_POLICY_ALGORITHMS", "RECURRENT_ALGORITHMS",
+           "algorithm_class", "save_agent", "read_metadata", "model_env", "model_sha256", "update_metadata",
+           "embed_sidecars", "load_agent", "vecnormalize_arrays", "save_vecnormalize", "load_vecnormalize",
+           "obs_normalizer", "obs_normalizer_from_file"]
 
 METADATA_MEMBER = "towcable.json"
 NORMALIZATION_MEMBER = "towcable_vecnormalize.npz"
 FORMAT = "towcable-agent"
 FORMAT_VERSION = 1
-#: The algorithms by rl-baselines3-zoo's names: SB3's PPO and SAC, and sb3-contrib's RecurrentPPO (an LSTM policy).
-ALGORITHMS = ("ppo", "sac", "ppo_lstm")
+#: The algorithms by rl-baselines3-zoo's names: SB3's PPO and SAC, sb3-contrib's TQC (SAC with a distributional
+#: critic whose top quantiles are dropped: Kuznetsov et al. 2020) and RecurrentPPO (an LSTM policy).
+ALGORITHMS = ("ppo", "sac", "tqc", "ppo_lstm")
+#: The off-policy algorithms (a replay buffer, an actor and critics): SAC and TQC.
+OFF_POLICY_ALGORITHMS = ("sac", "tqc")
 #: The algorithms whose policy keeps a recurrent state (SB3's ``predict(observation, state, episode_start)``).
 RECURRENT_ALGORITHMS = ("ppo_lstm",)
 
@@ -60,10 +63,10 @@ def algorithm_class(algo: str):
     """The SB3 class of ``algo`` (:data:`ALGORITHMS`)."""
     if algo not in ALGORITHMS:
         raise ValueError(f"algo must be one of {list(ALGORITHMS)}, got {algo!r}")
-    if algo == "ppo_lstm":
-        from sb3_contrib import RecurrentPPO
+    if algo in ("ppo_lstm", "tqc"):
+        from sb3_contrib import TQC, RecurrentPPO
 
-        return RecurrentPPO
+        return {"ppo_lstm": RecurrentPPO, "tqc": TQC}[algo]
     from stable_baselines3 import PPO, SAC
 
     return {"ppo": PPO, "sac": SAC}[algo]

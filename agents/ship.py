@@ -134,7 +134,7 @@ def summary_table(runs_dir=RUNS_DIR) -> str:
 def main(argv) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.ship", description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", help="run directories of towcable train")
-    parser.add_argument("--ship", choices=("ppo", "sac"), help="also ship the best of these runs of this algorithm")
+    parser.add_argument("--ship", choices=("ppo", "sac", "tqc"), help="also ship the best of these runs of this algorithm")
     args = parser.parse_args(argv)
     for run_dir in args.runs:
         print(f"recorded {record_run(run_dir)}")

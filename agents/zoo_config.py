@@ -59,7 +59,8 @@ from pydantic import (AfterValidator, BaseModel, BeforeValidator, ConfigDict, Fi
                       create_model, field_validator)
 
 from agents.env_ids import ENV_IDS, env_spec_kwargs
-from agents.loading import ALGORITHMS, RECURRENT_ALGORITHMS, algorithm_class
+from agents.loading import (ALGORITHMS, OFF_POLICY_ALGORITHMS, RECURRENT_ALGORITHMS,  # noqa: F401
+                            algorithm_class)
 from towcable_env import DELIVERY_ENV_ID, ENV_ID
 from towcable_env.scenario import EnvConfig
 
@@ -550,13 +551,13 @@ def validate(data, algo: str, where="hyperparameters") -> TrainConfig:
         checked = None
         problems += _problems(error, block, schema, "", lambda key: _unknown_key_message(algo, key, env_id))
     project, demonstrations = _check_project(data.get(PROJECT_SECTION), problems)
-    if project.demonstration_fraction and (algo != "sac" or demonstrations is None):
-        problems.append(f"{PROJECT_SECTION}.demonstration_fraction: needs algo sac (an off-policy learner's replay) and "
-                        f"demonstrations (its prior data), got algo {algo} and demonstrations "
+    if project.demonstration_fraction and (algo not in OFF_POLICY_ALGORITHMS or demonstrations is None):
+        problems.append(f"{PROJECT_SECTION}.demonstration_fraction: needs algo sac or tqc (an off-policy learner's "
+                        f"replay) and demonstrations (its prior data), got algo {algo} and demonstrations "
                         f"{'set' if demonstrations is not None else 'null'}")
     if algo in RECURRENT_ALGORITHMS and (demonstrations is not None or project.actor_warmup_steps):
-        problems.append(f"{PROJECT_SECTION}: demonstrations and actor_warmup_steps need a feed-forward policy (ppo or "
-                        f"sac; an LSTM is not fitted on single observations), got algo {algo}")
+        problems.append(f"{PROJECT_SECTION}: demonstrations and actor_warmup_steps need a feed-forward policy (ppo, "
+                        f"sac or tqc; an LSTM is not fitted on single observations), got algo {algo}")
     if demonstrations is not None and checked is not None and checked.normalize is not None:
         problems.append(f"{PROJECT_SECTION}.demonstrations: needs normalize: false (the policy is fitted on raw "
                         "observations, which VecNormalize's running statistics would then shift)")

@@ -16,11 +16,12 @@ REPO = Path(__file__).resolve().parents[1]
 SHIPPED = {"ppo.yml": "ppo", "sac.yml": "sac", "ppo_residual.yml": "ppo", "sac_residual.yml": "sac",
            "ppo_paper_expert.yml": "ppo", "ppo_delivery.yml": "ppo", "sac_delivery.yml": "sac",
            "ppo_turbulent.yml": "ppo", "sac_turbulent.yml": "sac", "ppo_anystart.yml": "ppo",
-           "ppo_robust.yml": "ppo", "sac_anystart.yml": "sac", "sac_robust.yml": "sac"}
+           "ppo_robust.yml": "ppo", "sac_anystart.yml": "sac", "sac_robust.yml": "sac", "tqc_anystart.yml": "tqc"}
 #: Each file's env id, its top-level key (the zoo's layout); the others train on ENV_ID.
 ENV_OF = {"ppo_delivery.yml": "CableDelivery-v0", "sac_delivery.yml": "CableDelivery-v0",
           "ppo_turbulent.yml": "CableRendezvousTurbulent-v0", "sac_turbulent.yml": "CableRendezvousTurbulent-v0",
           "ppo_anystart.yml": "CableRendezvousAnyStart-v0", "sac_anystart.yml": "CableRendezvousAnyStart-v0",
+          "tqc_anystart.yml": "CableRendezvousAnyStart-v0",
           "ppo_robust.yml": "CableRendezvousRobust-v0", "sac_robust.yml": "CableRendezvousRobust-v0"}
 
 
@@ -219,7 +220,7 @@ def test_cli_reports_a_bad_file_in_one_line(tmp_path, capsys):
 
 # -- rl-baselines3-zoo reads the files unchanged -----------------------------------------------------------------
 #: Only to be fast: the zoo's own --hyperparams overrides, never edits of the files.
-ZOO_FAST = {"ppo": ["n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1"], "sac": ["n_envs:2"]}
+ZOO_FAST = {"ppo": ["n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1"], "sac": ["n_envs:2"], "tqc": ["n_envs:2"]}
 
 
 @pytest.mark.parametrize("name", sorted(SHIPPED))

@@ -69,8 +69,10 @@ def test_bad_demonstrations_raise():
         buffer().add_demonstrations(observations[:, :1], actions, rewards, following, dones, episodes)
 
 
-def test_sac_fine_tunes_with_the_demonstrations_in_its_replay(tmp_path):
-    """A tiny SAC run: pretrained by behaviour cloning, its replay holds the demonstrations' transitions."""
+@pytest.mark.parametrize("algo", ["sac", "tqc"])
+def test_off_policy_fine_tunes_with_the_demonstrations_in_its_replay(tmp_path, algo):
+    """A tiny SAC or TQC run: pretrained by behaviour cloning, its replay holds the demonstrations' transitions, and
+    the saved model loads as the algorithm it was trained with."""
     import yaml
 
     from agents.train import load_hyperparams, train
@@ -93,11 +95,16 @@ def test_sac_fine_tunes_with_the_demonstrations_in_its_replay(tmp_path):
 
     rlpd.DemonstrationReplayBuffer.add_demonstrations = spy
     try:
-        train("sac", seed=0, n_timesteps=64, hyperparams_path=path, log_dir=tmp_path, progress_bar=False,
+        train(algo, seed=0, n_timesteps=64, hyperparams_path=path, log_dir=tmp_path, progress_bar=False,
               final_eval_episodes=0, tensorboard=False, verbose=0)
     finally:
         rlpd.DemonstrationReplayBuffer.add_demonstrations = original
     assert seen == {"transitions": 200, "n_steps": block["n_steps"]}  # two 5-s expert episodes, the file's n-step
+    from agents.loading import algorithm_class, load_agent, read_metadata
+
+    model_path = tmp_path / f"{algo}_seed0" / "model.zip"
+    assert read_metadata(model_path)["algo"] == algo
+    assert type(load_agent(model_path).model) is algorithm_class(algo)
     path.write_text(yaml.safe_dump({"CableRendezvous-v0": block, "towcable": {**project, "demonstrations": None}}))
     with pytest.raises(ConfigError, match="demonstration_fraction: needs algo sac"):
         load_config(path, "sac")

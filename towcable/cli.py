@@ -421,9 +421,9 @@ def build_parser() -> argparse.ArgumentParser:
                               help="first seed of the random-gust episodes (default: %(default)s)")
     track_parser.set_defaults(run=track)
 
-    train_parser = commands.add_parser("train", help="train PPO or SAC (plain; --residual: on the LQR tracker)")
-    train_parser.add_argument("--algo", choices=("ppo", "sac", "ppo_lstm"), required=True,
-                              help="PPO, SAC, or sb3-contrib's RecurrentPPO (ppo_lstm, rl-baselines3-zoo's name)")
+    train_parser = commands.add_parser("train", help="train PPO, SAC or TQC (plain; --residual: on the LQR tracker)")
+    train_parser.add_argument("--algo", choices=("ppo", "sac", "tqc", "ppo_lstm"), required=True,
+                              help="PPO, SAC, or sb3-contrib's TQC or RecurrentPPO (ppo_lstm, rl-baselines3-zoo's name)")
     train_parser.add_argument("--seed", type=int, default=0)
     train_parser.add_argument("--n-timesteps", type=int, default=None, help="overrides the YAML's n_timesteps")
     train_source = train_parser.add_mutually_exclusive_group()
