@@ -5,7 +5,9 @@
 
 Each run's ``run.json`` (its record: seed, budget, wall time, final figures on the test seeds)
 and ``evaluations.csv`` (the learning curve on the evaluation seeds) are copied to
-``agents/trained/runs/<run>/``, so that runs made at different times stay side by side; a
+``agents/trained/runs/<run>/``, so that runs made at different times stay side by side (a record from
+before ``final_eval_paired``, the RL phase against its pretrained start seed by seed, gets it from its
+models flown again: :func:`pair_final_evaluations`); a
 recorded run of another configuration under the same name (``towcable train`` names every run
 ``<algo>_seed<S>``: rename an any-start run's directory, e.g. ``ppo_anystart_seed0``) is
 refused, never overwritten. ``--ship ALGO`` copies, among the given runs of that algorithm, the
@@ -54,10 +56,35 @@ def record_run(run_dir) -> Path:
             named = ", ".join(f"{key}: kept {a!r}, new {b!r}" for key, (a, b) in differ.items())
             raise FileExistsError(f"{target} already records another run ({named}); rename {run_dir} after its "
                                   "configuration (e.g. ppo_anystart_seed0)")
+    pair_final_evaluations(run_dir)
     target.mkdir(parents=True, exist_ok=True)
     for name in RUN_FILES:
         copy_atomically(run_dir / name, target / name)
     return target
+
+
+def pair_final_evaluations(run_dir) -> dict:
+    """A pretrained run's record with ``final_eval_paired`` (:func:`agents.train.final_evaluation`: the RL phase's
+    models against the pretrained one, seed by seed). A record from before it gets it from its models flown
+    again on the same test seeds, ``run.json`` rewritten; ``ValueError`` if they no longer land as recorded.
+    A record without a pretrained model's figures, or whose run directory no longer holds its models, is
+    returned as it is (the summary shows no pairs for it)."""
+    from agents.train import FINAL_MODELS, final_evaluation
+
+    run_dir = Path(run_dir)
+    record = json.loads((run_dir / "run.json").read_text())
+    pretrained = record.get("final_eval_pretrained_model")
+    kept = all((run_dir / f"{name}.zip").exists() for name in FINAL_MODELS if f"final_eval_{name}" in record)
+    if pretrained is None or "final_eval_paired" in record or not kept:
+        return record
+    flown = final_evaluation(run_dir, int(pretrained["episodes"]), record["env_id"], record.get("env_kwargs"))
+    changed = [f"{key}: {record[key]['successes']} recorded, {figures['successes']} now" for key, figures in
+               flown.items() if key in record and figures["successes"] != record[key]["successes"]]
+    if changed:
+        raise ValueError(f"{run_dir}'s models no longer land as its run.json records ({'; '.join(changed)})")
+    record["final_eval_paired"] = flown["final_eval_paired"]
+    write_text_atomically(run_dir / "run.json", json.dumps(record, indent=2, default=str))
+    return record
 
 
 def ship(run_dirs, algo: str) -> Path:
@@ -97,8 +124,9 @@ def summary_table(runs_dir=RUNS_DIR) -> str:
     """Markdown: each recorded run's budget, its pretrained and its selected model's figures on the test seeds,
     then, per configuration (the run's name without ``_seed<S>``), the mean and standard deviation over the seeds."""
     lines = ["| run | env steps of RL | wall (min) | pretrained: success | selected: success (95 % CI) | "
-             "selected at step | miss median / p95 (m) | touchdown (s) | cost J |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "selected against pretrained: gained / lost (McNemar p) | selected at step | miss median / p95 (m) | "
+             "touchdown (s) | cost J |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     by_algo: dict[str, dict[str, list[float]]] = {}
     for run in sorted(Path(runs_dir).glob("*/run.json")):
         record = json.loads(run.read_text())
@@ -113,10 +141,14 @@ def summary_table(runs_dir=RUNS_DIR) -> str:
             rates["pretrained"].append(pretrained["success_rate"])
         evaluations = np.genfromtxt(run.parent / "evaluations.csv", delimiter=",", names=True, ndmin=1)
         at = int(evaluations["timesteps"][int(np.argmax(evaluations["mean_reward"]))])
+        paired = record.get("final_eval_paired", {}).get("best_model" if "final_eval_best_model" in record
+                                                          else "model")
+        against = (f"+{paired['policy_only']} / -{paired['reference_only']} ({paired['mcnemar_p']:.2g})" if paired
+                   else "-")
         lines.append(f"| {run.parent.name} | {record['timesteps_done']:,} | {record['wall_time_s'] / 60:.1f} | "
                      + (f"{100 * pretrained['success_rate']:.1f} % | " if pretrained else "- | ")
                      + f"{100 * selected['success_rate']:.1f} % [{100 * selected['success_ci_low']:.0f}, "
-                     f"{100 * selected['success_ci_high']:.0f}] | {at:,} | {selected['miss_median_m']:.2f} / "
+                     f"{100 * selected['success_ci_high']:.0f}] | {against} | {at:,} | {selected['miss_median_m']:.2f} / "
                      f"{selected['miss_p95_m']:.2f} | {selected['rendezvous_time_mean_s']:.2f} | "
                      f"{selected['cost_J_mean']:.3f} |")
 
@@ -127,7 +159,7 @@ def summary_table(runs_dir=RUNS_DIR) -> str:
 
     for algo, rates in sorted(by_algo.items()):
         lines.append(f"| **{algo}, mean ± std over {len(rates['selected'])} seeds** | | | "
-                     f"**{spread(rates['pretrained'])}** | **{spread(rates['selected'])}** | | | | |")
+                     f"**{spread(rates['pretrained'])}** | **{spread(rates['selected'])}** | | | | | |")
     return "\n".join(lines)
 
 

@@ -44,8 +44,8 @@ from agents.zoo_config import (ENV_ID, HYPERPARAMS_DIR, RESIDUAL_WRAPPER, Config
                                algorithm_kwargs, check_policy_kwargs, default_path, env_id_of, load_config,
                                read_yaml)
 
-__all__ = ["EVAL_SEED", "TEST_SEED", "test_seeds", "load_hyperparams", "build_env", "agent_env_id", "evaluate_agent",
-           "plot_learning_curves", "train", "main",
+__all__ = ["EVAL_SEED", "TEST_SEED", "FINAL_MODELS", "test_seeds", "load_hyperparams", "build_env", "agent_env_id",
+           "evaluate_agent", "final_evaluation", "plot_learning_curves", "train", "main",
            "load_agent"]  # load_agent: re-exported for agents.train.load_agent's old users
 
 #: The final evaluation's test seeds start here (compare's 1000..1199), apart from the evaluation
@@ -105,11 +105,16 @@ def evaluate_agent(policy, episodes: int = 100, seed: int = TEST_SEED, env_kwarg
     Where any episode touched down, also the tip's ground speed at touchdown (m/s, over the
     touchdowns): ``touchdown_speed_mean``, ``touchdown_speed_median``, ``touchdown_speed_p95``.
     """
+    return _evaluation(policy, episodes, seed, env_kwargs, env_id)[0]
+
+
+def _evaluation(policy, episodes: int, seed: int, env_kwargs: dict | None, env_id: str | None, label="policy"):
+    """:func:`evaluate_agent`'s figures and the episodes they summarize (an ``EpisodeResults``)."""
     from agents.episodes import run_episodes
 
     env_id = agent_env_id(policy) if env_id is None else env_id
     result = run_episodes(policy, seeds=list(range(seed, seed + episodes)), options=None, env_kwargs=env_kwargs,
-                          env_id=env_id)
+                          env_id=env_id, label=label)
     figures = {"env_id": result.env_id, **{k: v for k, v in result.summary().items() if k != "policy"}}
     speeds = result.touchdown_speed[np.isfinite(result.touchdown_speed)] if result.touchdown_speed is not None \
         else np.array([])
@@ -117,7 +122,36 @@ def evaluate_agent(policy, episodes: int = 100, seed: int = TEST_SEED, env_kwarg
         figures.update({"touchdown_speed_mean": float(speeds.mean()),
                         "touchdown_speed_median": float(np.median(speeds)),
                         "touchdown_speed_p95": float(np.percentile(speeds, 95))})
-    return figures
+    return figures, result
+
+
+#: The models a run saves, in the order its final evaluation flies them (the pretrained one is the pairs' reference).
+FINAL_MODELS = ("pretrained_model", "model", "best_model")
+
+
+def final_evaluation(run_dir, episodes: int, env_id: str, env_kwargs: dict | None = None) -> dict:
+    """A run's saved models (:data:`FINAL_MODELS`, those in ``run_dir``) flown on the first ``episodes`` test seeds
+    of ``env_id`` (:func:`test_seeds`), each with its env keyword arguments and ``env_kwargs`` over them.
+
+    Returns the run record's keys: ``final_eval_<model>``, :func:`evaluate_agent`'s figures, and, where the
+    run was pretrained, ``final_eval_paired``: ``{model: row}``, the RL phase's models each against the
+    pretrained one on the same seeds (:func:`agents.compare.paired_row`: exact McNemar, paired intervals of
+    J and miss): what RL added to its own starting policy.
+    """
+    from agents.compare import paired_row
+
+    run_dir, first = Path(run_dir), test_seeds(env_id).start
+    figures, results = {}, {}
+    for name in FINAL_MODELS:
+        path = run_dir / f"{name}.zip"
+        if path.exists():
+            figures[name], results[name] = _evaluation(load_agent(path), episodes, first, env_kwargs, env_id,
+                                                       label=name)
+    record = {f"final_eval_{name}": value for name, value in figures.items()}
+    if "pretrained_model" in results:
+        record["final_eval_paired"] = {name: paired_row(result, results["pretrained_model"])
+                                       for name, result in results.items() if name != "pretrained_model"}
+    return record
 
 
 # -- the run ---------------------------------------------------------------------------------------------------
@@ -278,15 +312,14 @@ def _run(config: TrainConfig, cls, algo_kwargs: dict, seed: int, run_dir: Path, 
         record.update({"wall_time_s": wall, "timesteps_done": int(model.num_timesteps),
                        "steps_per_s": model.num_timesteps / wall})
         save(run_dir / "model.zip", {})
-        test_seed = test_seeds(config.env_id).start
-        for name in ("pretrained_model.zip", "model.zip", "best_model.zip"):
-            path = run_dir / name
-            if path.exists() and final_eval_episodes > 0:
-                figures = evaluate_agent(load_agent(path), episodes=final_eval_episodes, seed=test_seed,
-                                         env_kwargs=config.env_kwargs, env_id=config.env_id)
-                update_metadata(path, {"final_eval": {
-                    "seeds": f"{test_seed}..{test_seed + final_eval_episodes - 1}", **figures}})
-                record[f"final_eval_{path.stem}"] = figures
+        if final_eval_episodes > 0:
+            test_seed = test_seeds(config.env_id).start
+            record.update(final_evaluation(run_dir, final_eval_episodes, config.env_id, config.env_kwargs))
+            for name in FINAL_MODELS:
+                if f"final_eval_{name}" in record:
+                    update_metadata(run_dir / f"{name}.zip", {"final_eval": {
+                        "seeds": f"{test_seed}..{test_seed + final_eval_episodes - 1}",
+                        **record[f"final_eval_{name}"]}})
         write_text_atomically(run_dir / "run.json", json.dumps(record, indent=2, default=str))
         plot_learning_curves([run_dir], run_dir / "learning_curve.png")
     finally:

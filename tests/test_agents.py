@@ -235,11 +235,44 @@ def test_ship_records_runs_and_tabulates_pretrained_against_selected(tmp_path, m
     for seed in (0, 1):
         assert (ship.record_run(tmp_path / "runs" / f"ppo_seed{seed}") / "run.json").exists()
     table = ship.summary_table(tmp_path / "kept").splitlines()
-    assert table[2].startswith("| ppo_seed0 | 1,000 | 2.0 | 80.0 % | 90.0 % [85, 94] | 500 |")
+    assert table[2].startswith("| ppo_seed0 | 1,000 | 2.0 | 80.0 % | 90.0 % [85, 94] | - | 500 |")  # no models: no pairs
     assert "**75.0 ± 7.1 %**" in table[-1] and "**90.0 ± 0.0 %**" in table[-1]
     with pytest.raises(FileNotFoundError, match="evaluations.csv"):
         (tmp_path / "runs" / "ppo_seed0" / "evaluations.csv").unlink()
         ship.record_run(tmp_path / "runs" / "ppo_seed0")
+
+
+def test_a_pretrained_run_pairs_its_rl_models_against_their_start(tmp_path, monkeypatch):
+    """The final evaluation pairs model and best_model with the pretrained model on the same test seeds; a record
+    from before that gets the pairs when recorded, and a record its models no longer match is refused."""
+    import json
+
+    import agents.ship as ship
+
+    record = train("ppo", seed=3, n_timesteps=128, log_dir=tmp_path, progress_bar=False, eval_freq=64,
+                   n_eval_episodes=1, final_eval_episodes=3, tensorboard=False, verbose=0,
+                   overrides={**SMALL["ppo"], "env_kwargs": {"time_limit": 10.0}},
+                   project_overrides={"demonstrations": TINY_DEMONSTRATIONS, "actor_warmup_steps": 0})
+    paired = record["final_eval_paired"]
+    assert sorted(paired) == ["best_model", "model"]
+    for name, row in paired.items():
+        assert (row["policy"], row["reference"], row["pairs"]) == (name, "pretrained_model", 3)
+        assert row["success_rate"] == record[f"final_eval_{name}"]["success_rate"]
+        assert row["reference_success_rate"] == record["final_eval_pretrained_model"]["success_rate"]
+        assert 0.0 <= row["mcnemar_p"] <= 1.0
+    run = tmp_path / "ppo_seed3"
+    older = {key: value for key, value in record.items() if key != "final_eval_paired"}
+    (run / "run.json").write_text(json.dumps(older, default=str))
+    monkeypatch.setattr(ship, "RUNS_DIR", tmp_path / "kept")
+    kept = json.loads((ship.record_run(run) / "run.json").read_text())
+    assert kept["final_eval_paired"] == json.loads(json.dumps(paired, default=str))
+    table = ship.summary_table(tmp_path / "kept").splitlines()
+    best = paired["best_model"]
+    assert f"| +{best['policy_only']} / -{best['reference_only']} ({best['mcnemar_p']:.2g}) |" in table[2]
+    older["final_eval_model"] = {**older["final_eval_model"], "successes": older["final_eval_model"]["successes"] + 1}
+    (run / "run.json").write_text(json.dumps(older, default=str))
+    with pytest.raises(ValueError, match="no longer land as its run.json records"):
+        ship.record_run(run)
 
 
 def test_ship_never_overwrites_another_configuration(tmp_path, monkeypatch):
