@@ -27,6 +27,7 @@ ROBUSTNESS = "robustness_kept.csv"
 ADAPTIVE = "adaptive NMPC (terminal penalty)"
 FIDELITY = "fidelity.csv"
 REGRET = "regret_random_gusts_comparison.csv"
+ANY_START = "tasks/CableRendezvousAnyStart-v0/comparison.csv"
 REGRET_SCENARIO = "random gusts (seeds 1000..1099)"
 SOFT_5 = {"touchdown": "soft", "limit_m_s": "5"}
 
@@ -69,8 +70,13 @@ HEADLINE = {
     ]),
     "random gusts, 200 test seeds: the tuned LQR tracker's success": (
         [_compared(TUNED, "episodes")], [_compared(TUNED)]),
-    "random gusts, 200 test seeds: the shipped PPO agent": ([_compared("PPO", "episodes")], [_compared("PPO")]),
-    "random gusts, 200 test seeds: the shipped SAC agent": ([_compared("SAC", "episodes")], [_compared("SAC")]),
+    "random gusts, 200 test seeds: the shipped PPO and SAC agents": (
+        [_compared("PPO", "episodes")], [_compared("PPO"), _compared("SAC")]),
+    "any start and target, 200 test seeds: NMPC, the shipped any-start PPO, the tuned tracker": (
+        [(ANY_START, {"policy": NMPC}, "episodes", "text")],
+        [(ANY_START, {"policy": NMPC}, "success_rate", "percent0"),
+         (ANY_START, {"policy": "ppo_anystart"}, "success_rate", "percent0"),
+         (ANY_START, {"policy": TUNED}, "success_rate", "percent0")]),
     "random gusts, 100 seeds: NMPC's success, and its mean regret J - J* against each episode's clairvoyant "
     "optimum": (
         [(REGRET, {"policy": NMPC, "scenario": REGRET_SCENARIO}, "episodes", "text")],
@@ -146,7 +152,8 @@ def looked_up(name: str, where: dict[str, str], column: str, style: str) -> str:
 
 
 def linked_files(cell: str) -> list[str]:
-    return [Path(target).name for target in re.findall(r"\]\(([^)]+)\)", cell)]
+    """The files a cell links, each as a lookup names it: its path under docs/results."""
+    return [Path(target).relative_to("docs/results").as_posix() for target in re.findall(r"\]\(([^)]+)\)", cell)]
 
 
 def test_the_headline_rows_are_the_ones_checked_here():
