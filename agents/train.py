@@ -236,6 +236,10 @@ def train(algo: str, seed: int = 0, n_timesteps: int | None = None, hyperparams_
     import torch
 
     cls = algorithm_class(algo)
+    if config.imitation_bootstrap:
+        from agents.ibrl import IBRLSAC
+
+        cls = IBRLSAC
     check_policy_kwargs(cls, config)
     algo_kwargs = algorithm_kwargs(config)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -301,6 +305,8 @@ def _run(config: TrainConfig, cls, algo_kwargs: dict, seed: int, run_dir: Path, 
                 from agents.rlpd import prior_data
 
                 model.replay_buffer.add_demonstrations(*prior_data(flown))
+            if config.imitation_bootstrap:  # IBRL: the pretrained actor, frozen, proposes from now on
+                model.policy.freeze_imitation()
             record["demonstrations"] = {**dataclasses.asdict(config.demonstrations), "rounds": rounds,
                                         "first_seed": DEMONSTRATION_SEED * (1 + seed),
                                         "wall_time_s": time.perf_counter() - started}

@@ -408,6 +408,10 @@ class ProjectSection(BaseModel):
         0.0, ge=0.0, le=1.0, description="RLPD's symmetric sampling (agents.rlpd): this fraction of every SAC batch "
                                          "drawn from the transitions flown in the demonstrations, a number from 0 "
                                          "to 1 (0: none; needs sac and demonstrations)")
+    imitation_bootstrap: bool = Field(
+        False, description="IBRL (agents.ibrl): the pretrained policy kept frozen beside SAC's actor, the action "
+                           "and the critic's bootstrap taken from whichever of the two the critic values more, "
+                           "true or false (needs sac and demonstrations)")
 
 
 #: The ``towcable:`` keys: meaning and default.
@@ -438,6 +442,7 @@ class TrainConfig:
     env_id: str = ENV_ID  # the file's top-level key: the environment trained and evaluated on
     history_length: int | None = None  # frames of the observation history the policy sees (None: the observation)
     demonstration_fraction: float = 0.0  # RLPD's share of each SAC batch from the demonstrations (agents.rlpd)
+    imitation_bootstrap: bool = False  # IBRL: the frozen pretrained policy proposes beside SAC's actor (agents.ibrl)
 
     def replace(self, **changes) -> "TrainConfig":
         return dataclasses.replace(self, **changes)
@@ -555,6 +560,10 @@ def validate(data, algo: str, where="hyperparameters") -> TrainConfig:
         problems.append(f"{PROJECT_SECTION}.demonstration_fraction: needs algo sac or tqc (an off-policy learner's "
                         f"replay) and demonstrations (its prior data), got algo {algo} and demonstrations "
                         f"{'set' if demonstrations is not None else 'null'}")
+    if project.imitation_bootstrap and (algo != "sac" or demonstrations is None):
+        problems.append(f"{PROJECT_SECTION}.imitation_bootstrap: needs algo sac (IBRL's critic chooses between SAC's "
+                        f"actor and the pretrained policy) and demonstrations (what pretrains it), got algo {algo} "
+                        f"and demonstrations {'set' if demonstrations is not None else 'null'}")
     if algo in RECURRENT_ALGORITHMS and (demonstrations is not None or project.actor_warmup_steps):
         problems.append(f"{PROJECT_SECTION}: demonstrations and actor_warmup_steps need a feed-forward policy (ppo, "
                         f"sac or tqc; an LSTM is not fitted on single observations), got algo {algo}")
@@ -571,6 +580,7 @@ def validate(data, algo: str, where="hyperparameters") -> TrainConfig:
                        eval_freq=project.eval_freq, n_eval_episodes=project.n_eval_episodes,
                        checkpoint_freq=project.checkpoint_freq, actor_warmup_steps=project.actor_warmup_steps,
                        demonstration_fraction=project.demonstration_fraction,
+                       imitation_bootstrap=project.imitation_bootstrap,
                        demonstrations=demonstrations, zoo_block=block,
                        project=dict(data.get(PROJECT_SECTION) or {}), env_id=env_id)
 
