@@ -48,9 +48,10 @@ as the study's own kept jobs committed under ``docs/results/robustness_cells/``)
 the ``.json`` of the same name): the label, the cell, the seeds, the env id and keyword
 arguments flown, the policy's settings (an agent: its model file's SHA-256; a baseline: its
 class and ``repr``), towcable's version, the SHA-256 of the sources that determine an
-episode (:func:`source_sha256`: ``towcable_env/``, the episode runner, the agents' loading,
-the policy's own module and every project module those import, closed over the imports, and
-the shipped optima: a change to another baseline's module keeps a policy's rows) and the versions of Python and of the numerical
+episode (:func:`source_sha256`: ``towcable_env/``, the episode runner, the policy's own module,
+for an agent also its loading (:data:`AGENT_SOURCE_MODULES`), and every project module those
+import, closed over the imports, and the shipped optima: a change to another baseline's module,
+or to how agents are loaded, keeps a baseline's rows) and the versions of Python and of the numerical
 packages. A run reuses a kept file only under the same key, so a retrained model, a changed
 env argument or changed code flies its jobs again (and the file it replaces is removed); an
 interrupted study resumes where it stopped, and ``--kept-only`` (:func:`kept_rows`) summarizes what it has kept
@@ -102,7 +103,7 @@ from towcable_env.files import save_figure_atomically, write_rows_atomically, wr
 
 __all__ = ["kept_rows", "LEVELS", "PHYSICS", "DEFAULT_EPISODES", "DEFAULT_SEED", "EPISODE_COLUMNS", "PAIRED_COLUMNS",
            "CEILING_COLUMNS", "BOUND_TOLERANCE", "SUMMARY_COLUMNS", "OPTIONAL_ROWS", "CEILING_ROWS", "RAY_MISSING", "policy_row", "check_rows", "cell_name",
-           "cell_kwargs", "policy_labels", "policy_settings", "source_files", "source_sha256", "code_bytes", "job_key", "key_digest",
+           "cell_kwargs", "policy_labels", "policy_settings", "policy_source_modules", "source_files", "source_sha256", "code_bytes", "job_key", "key_digest",
            "study_reference", "study_ceiling", "run_job", "robustness_study", "gap_closed", "summarize",
            "markdown_table", "gap_markdown_table", "bound_markdown_table", "paired_markdown_table", "plot_success", "main"]
 
@@ -133,11 +134,15 @@ SUMMARY_COLUMNS = ("policy", "turbulence", "physics", "episodes", "successes", "
 
 _ROOT = Path(__file__).resolve().parent.parent
 #: What determines an episode besides the key's other entries: every module of these packages, these files of
-#: agents/ (the runner, the env ids, the agents' loading and residual base) and the shipped optima it tracks.
+#: agents/ (the runner and the env ids) and the shipped optima it tracks.
 SOURCE_PACKAGES = ("towcable_env",)
 #: The project's packages, whose modules an episode's sources are followed into (:func:`source_files`).
 PROJECT_PACKAGES = ("towcable_env", "baselines", "agents", "towcable")
-SOURCE_FILES = ("agents/episodes.py", "agents/env_ids.py", "agents/loading.py", "agents/residual.py")
+SOURCE_FILES = ("agents/episodes.py", "agents/env_ids.py")
+#: What an agent's episodes depend on besides the runner: how its file is loaded and acts on raw observations. In
+#: an agent's key only: a baseline's episodes never run this code, so a new learner (say, another algorithm class
+#: to load) leaves the baselines' kept rows as they are.
+AGENT_SOURCE_MODULES = ("agents.loading", "agents.residual")
 SOURCE_GLOBS = ("agents/trained/solution*.npz",)
 #: The packages whose versions go into the key (the numerics of the dynamics, the solver, the agents).
 KEY_PACKAGES = ("numpy", "scipy", "numba", "casadi", "gymnasium", "torch", "stable-baselines3")
@@ -342,11 +347,17 @@ def _module_file(name: str) -> Path | None:
 
 def _imports(path: Path) -> set[str]:
     """Every project module ``path`` imports anywhere (at its top or inside a function: the lazy imports too),
-    and every package above each."""
+    and every package above each; but not what a package's ``__getattr__`` (PEP 562) imports for a name the
+    package exports lazily (``agents.load_agent``): that runs only when the name is asked of the package, which
+    importing one of its modules does not do, so it is a source of the rows of the policies that ask for it
+    (:data:`AGENT_SOURCE_MODULES`), not of every policy whose module is in the package."""
     parts = path.relative_to(_ROOT).with_suffix("").parts
     package = parts[:-1]  # a module's package; an __init__'s own
+    tree = ast.parse(path.read_bytes())
+    if path.name == "__init__.py":
+        tree.body = [node for node in tree.body if not (isinstance(node, ast.FunctionDef) and node.name == "__getattr__")]
     names = set()
-    for node in ast.walk(ast.parse(path.read_bytes())):
+    for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             names |= {alias.name for alias in node.names}
         elif isinstance(node, ast.ImportFrom):
@@ -429,10 +440,18 @@ def job_key(label: str, policy, level: str, physics: str, seeds, row: str | None
     key = {"format": CELLS_FORMAT, "label": label, "turbulence": level, "physics": physics,
            "seeds": [int(s) for s in seeds], "env_id": env_id, "env_kwargs": env_kwargs,
            "policy": policy_settings(policy), "versions": _versions(),
-            "sources_sha256": source_sha256((type(policy).__module__,))}
+           "sources_sha256": source_sha256(policy_source_modules(policy))}
     if row is not None:  # absent for the default policies, whose kept files keep their keys
         key["row"] = row
     return key
+
+
+def policy_source_modules(policy) -> tuple[str, ...]:
+    """The modules whose sources (closed over their imports, :func:`source_files`) determine ``policy``'s episodes
+    besides the env and the runner: its own class's, and for an agent (a policy with a model file's SHA-256)
+    :data:`AGENT_SOURCE_MODULES` too."""
+    own = (type(policy).__module__,)
+    return own + AGENT_SOURCE_MODULES if getattr(policy, "model_sha256", None) is not None else own
 
 
 def _key_json(key: dict) -> str:

@@ -25,6 +25,7 @@ COMPARE = "compare_seeds_1000_1199.md"
 # The study re-flown at its defaults with a budget of IPOPT iterations (docs/studies/uncertainty.md).
 ROBUSTNESS = "robustness_kept.csv"
 ADAPTIVE = "adaptive NMPC (terminal penalty)"
+ROBUST_PPO = "ppo_robust"  # agents/trained/ppo_robust.zip, a --model row of the study
 FIDELITY = "fidelity.csv"
 REGRET = "regret_random_gusts_comparison.csv"
 ANY_START = "tasks/CableRendezvousAnyStart-v0/comparison.csv"
@@ -82,12 +83,14 @@ HEADLINE = {
         [(REGRET, {"policy": NMPC, "scenario": REGRET_SCENARIO}, "episodes", "text")],
         [(REGRET, {"policy": NMPC, "scenario": REGRET_SCENARIO}, "success_rate", "percent0"),
          (REGRET, {"policy": NMPC, "scenario": REGRET_SCENARIO}, "regret_mean", ".4f")]),
-    "moderate Dryden turbulence, 200 seeds: success of NMPC, the shipped SAC, the tuned tracker": (
+    "moderate Dryden turbulence, 200 seeds: success of NMPC, the robust-task PPO, the shipped SAC, the tuned "
+    "tracker": (
         [_study(NMPC, "moderate", "off", "episodes", "text")],
-        [_moderate(NMPC), _moderate("SAC"), _moderate(TUNED)]),
-    "severe turbulence and randomized physics, 200 seeds: NMPC, the shipped SAC, the adaptive NMPC (terminal "
-    "penalty)": (
-        [_severe(NMPC, "episodes", "text")], [_severe(NMPC), _severe("SAC"), _severe(ADAPTIVE)]),
+        [_moderate(NMPC), _moderate(ROBUST_PPO), _moderate("SAC"), _moderate(TUNED)]),
+    "severe turbulence and randomized physics, 200 seeds: NMPC, the robust-task PPO, the shipped SAC, the adaptive "
+    "NMPC (terminal penalty)": (
+        [_severe(NMPC, "episodes", "text")],
+        [_severe(NMPC), _severe(ROBUST_PPO), _severe("SAC"), _severe(ADAPTIVE)]),
     "calm air, randomized physics (a wrong model), 200 seeds: NMPC, the adaptive NMPC (terminal penalty)": (
         [_study(NMPC, "none", "on", "episodes", "text")], [_study(NMPC, "none", "on"), _study(ADAPTIVE, "none", "on")]),
     "a soft delivery, the tip at most 5 m/s over the ground: the optimum's cost J and rendezvous time": (

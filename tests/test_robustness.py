@@ -418,6 +418,20 @@ def test_sources_of_a_policy_are_its_import_closure():
                 robustness.source_files(("baselines.adaptive_mpc",)))
 
 
+def test_an_agents_loading_is_in_its_own_key_not_a_baselines():
+    """A new learner to load (agents/loading.py) changes the keys of the agents' rows, never a baseline's."""
+    from agents.loading import load_agent
+    from baselines.mpc import NMPCPolicy
+
+    names = lambda policy: {p.relative_to(robustness._ROOT).as_posix()  # noqa: E731
+                            for p in robustness.source_files(robustness.policy_source_modules(policy))}
+    agent, baseline = load_agent(TRAINED / "ppo.zip"), NMPCPolicy()
+    assert {"agents/loading.py", "agents/residual.py", "agents/episodes.py"} <= names(agent)
+    assert "agents/loading.py" not in names(baseline) and "agents/episodes.py" in names(baseline)
+    assert robustness.job_key("NMPC", baseline, "none", "off", [3000])["sources_sha256"] == robustness.source_sha256(
+        ("baselines.mpc",))
+
+
 def test_code_bytes_ignore_docstrings_and_comments(tmp_path):
     """A kept row survives a docstring or a comment edited, not a changed line of code."""
     path = tmp_path / "module.py"
