@@ -367,18 +367,22 @@ def run_summary(record: dict, run_dir) -> "rich.console.Group":  # noqa: F821
         if (run_dir / name).exists():
             row(run, f"saved {name.removesuffix('.zip').replace('_', ' ')}", str(run_dir / name))
     row(run, "run record", str(run_dir / "run.json"))
-    evaluations = [(key.removeprefix("final_eval_"), figures) for key, figures in record.items()
-                   if key.startswith("final_eval_") and isinstance(figures, dict)]
+    evaluations = [(name, record[f"final_eval_{name}"]) for name in FINAL_MODELS if f"final_eval_{name}" in record]
     if not evaluations:
         return Group(run, "no final evaluation (--final-eval-episodes 0)")
+    pairs = record.get("final_eval_paired") or {}  # each RL model against the pretrained one, same seeds
     table = Table(title=f"final evaluation in {record['env_id']}")
-    for column in ("model", "test seeds", "success", "95 % interval", "median miss (m)"):
+    columns = ["model", "test seeds", "success", "95 % interval", "median miss (m)"]
+    for column in columns + (["against pretrained: gained / lost (McNemar p)"] if pairs else []):
         table.add_column(column, justify="left" if column == "model" else "right")
     first = test_seeds(record["env_id"]).start
     for name, figures in evaluations:
+        paired = pairs.get(name)
+        against = ([f"+{paired['policy_only']} / -{paired['reference_only']} ({paired['mcnemar_p']:.2g})"
+                    if paired else ""] if pairs else [])
         row(table, f"{name}.zip", f"{first}..{first + figures['episodes'] - 1}",
             f"{figures['success_rate']:.1%}", f"[{figures['success_ci_low']:.1%}, {figures['success_ci_high']:.1%}]",
-            f"{figures['miss_median_m']:.2f}")
+            f"{figures['miss_median_m']:.2f}", *against)
     return Group(run, table)
 
 

@@ -65,3 +65,20 @@ def test_a_task_run_names_its_own_test_seeds(tmp_path):
     first, episodes = TASKS[ANY_START_ENV_ID].test_seeds.start, RECORD["final_eval_model"]["episodes"]
     line = next(line for line in capture.get().splitlines() if " model.zip " in line)
     assert f"{first}..{first + episodes - 1}" in line and f"{TEST_SEED}.." not in line, line
+
+
+def test_a_pretrained_run_shows_what_rl_gained_over_its_start(tmp_path):
+    """A run pretrained by DAgger records its RL models paired against the pretrained one (final_eval_paired); the
+    table shows each model's gained / lost episodes and McNemar p beside its figures."""
+    from rich.console import Console
+
+    record = json.loads((Path(__file__).resolve().parents[1] / "agents" / "trained" / "runs" / "ppo_robust_seed2" /
+                         "run.json").read_text())
+    console = Console(file=None, width=250, record=True)
+    with console.capture() as capture:
+        console.print(train_module.run_summary(record, tmp_path))
+    text = capture.get()
+    best = record["final_eval_paired"]["best_model"]
+    line = next(line for line in text.splitlines() if " best_model.zip " in line)
+    assert f"+{best['policy_only']} / -{best['reference_only']} ({best['mcnemar_p']:.2g})" in line, line
+    assert "against pretrained" in text
