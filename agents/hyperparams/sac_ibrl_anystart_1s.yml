@@ -2,7 +2,8 @@
 # instead of 0.1 s, the discount set for the same horizon in seconds (0.999 per 0.1 s = 0.990 per second), the
 # n-step returns, the history and the critics' warm-up likewise in seconds. At 0.1 s one action moves the return so
 # little that a critic's action-gradient is mostly its error (Tallec, Blier and Ollivier 2019, "Making Deep
-# Q-learning Methods Robust to Time Discretization"); ten times the effect per action is what the critic can see.
+# Q-learning Methods Robust to Time Discretization"); at 1 s each action weighs ten times more. (It did not stop the
+# collapse: run sac_ibrl_anystart_1s_seed0, docs/agents.md.)
 # Otherwise sac_ibrl_anystart.yml: DAgger from NMPC (acting every second, as it re-plans), then SAC with IBRL's
 # proposals (agents.ibrl) and RLPD's symmetric sampling (agents.rlpd).
 #   towcable train --algo sac --hyperparams agents/hyperparams/sac_ibrl_anystart_1s.yml --max-minutes 60
