@@ -238,11 +238,13 @@ class CableRendezvousEnv(gym.Env):
     The task suite, from easy to hard (`agents.tasks`: each task's test seeds and the
     baselines' figures on them, `towcable task ID`):
 
-    | id | what is drawn per episode |
-    |---|---|
-    | `CableRendezvous-v0` | the random gusts (the paper's start and target) |
-    | `CableRendezvousAnyStart-v0` | also the target and the start (`randomize_target`, `randomize_initial_state`) |
-    | `CableRendezvousRobust-v0` | also the physics (`randomize_physics`) and the air: calm, light or moderate turbulence |
+    | id | what is drawn per episode | test seeds | difficulty: the teacher lands, the open loop lands |
+    |---|---|---|---|
+    | `CableRendezvous-v0` | the random gusts (the paper's start and target) | 1000-1199 | NMPC 100 %, 26.5 % |
+    | `CableRendezvousAnyStart-v0` | also the target and the start (`randomize_target`, `randomize_initial_state`) | 2000-2199 | NMPC 98.5 %, 32 % |
+    | `CableRendezvousRobust-v0` | also the physics (`randomize_physics`) and the air: calm, light or moderate turbulence | 4000-4199 | the adaptive NMPC 100 % (nominal NMPC 50.5 %), 2 % |
+
+    (`docs/results/tasks/<id>/comparison.csv`, flown by `towcable task <id>`.)
 
     ## Version History
 
