@@ -2,6 +2,7 @@
 and against wall time, one line per run, a row of panels per env id, a colour per configuration."""
 from __future__ import annotations
 
+import itertools
 import json
 import re
 from pathlib import Path
@@ -50,7 +51,7 @@ def plot_learning_curves(run_dirs, output) -> Path:
                                 squeeze=False)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for (env_id, families), (ax_steps, ax_wall) in zip(sorted(groups.items()), axes):
-        for colour, (family, members) in zip(colours * 4, sorted(families.items())):
+        for colour, (family, members) in zip(itertools.cycle(colours), sorted(families.items())):
             for index, run_dir in enumerate(sorted(members)):
                 data = read_evaluations(run_dir)
                 label = f"{family} ({len(members)} seed{'s' if len(members) > 1 else ''})" if index == 0 else None

@@ -372,17 +372,19 @@ def run_summary(record: dict, run_dir) -> "rich.console.Group":  # noqa: F821
         return Group(run, "no final evaluation (--final-eval-episodes 0)")
     pairs = record.get("final_eval_paired") or {}  # each RL model against the pretrained one, same seeds
     table = Table(title=f"final evaluation in {record['env_id']}")
-    columns = ["model", "test seeds", "success", "95 % interval", "median miss (m)"]
-    for column in columns + (["against pretrained: gained / lost (McNemar p)"] if pairs else []):
+    for column in ("model", "test seeds", "success", "95 % interval", "median miss (m)"):
         table.add_column(column, justify="left" if column == "model" else "right")
+    if pairs:
+        table.add_column("against pretrained: gained / lost (McNemar p)", justify="right")
     first = test_seeds(record["env_id"]).start
     for name, figures in evaluations:
-        paired = pairs.get(name)
-        against = ([f"+{paired['policy_only']} / -{paired['reference_only']} ({paired['mcnemar_p']:.2g})"
-                    if paired else ""] if pairs else [])
-        row(table, f"{name}.zip", f"{first}..{first + figures['episodes'] - 1}",
-            f"{figures['success_rate']:.1%}", f"[{figures['success_ci_low']:.1%}, {figures['success_ci_high']:.1%}]",
-            f"{figures['miss_median_m']:.2f}", *against)
+        cells = [f"{name}.zip", f"{first}..{first + figures['episodes'] - 1}", f"{figures['success_rate']:.1%}",
+                 f"[{figures['success_ci_low']:.1%}, {figures['success_ci_high']:.1%}]", f"{figures['miss_median_m']:.2f}"]
+        if pairs:
+            paired = pairs.get(name)  # none for the pretrained model itself
+            cells.append(f"+{paired['policy_only']} / -{paired['reference_only']} ({paired['mcnemar_p']:.2g})"
+                         if paired else "")
+        row(table, *cells)
     return Group(run, table)
 
 

@@ -7,8 +7,9 @@ import torch as th
 from agents.ibrl import IBRLSAC
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def model():
+    """A fresh tiny model per test: some freeze its imitation actor, which the first test must not see."""
     import gymnasium as gym
 
     return IBRLSAC("MlpPolicy", gym.make("Pendulum-v1"), learning_starts=0, batch_size=16, buffer_size=200,
