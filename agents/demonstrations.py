@@ -131,7 +131,8 @@ class DemonstrationConfig:
 
 def collect(expert, episodes: int, seed: int, env_kwargs: dict | None = None, learner=None,
             action_noise: float = 0.0, batch: int = 256, env_id: str = "CableRendezvous-v0",
-            history_length: int | None = None, transitions: list | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
+            history_length: int | None = None, transitions: list | None = None,
+            label: bool = True) -> tuple[np.ndarray, np.ndarray, dict]:
     """Fly ``episodes`` episodes of ``env_id`` (seeds ``seed + i``) and label every observation with
     ``expert``'s action.
 
@@ -144,8 +145,12 @@ def collect(expert, episodes: int, seed: int, env_kwargs: dict | None = None, le
     (:class:`towcable_env.wrappers.HistoryBuffer`, as in training). Returns (observations (k, d),
     expert actions (k, 3), statistics of the flown episodes). ``transitions`` (a list) gets the flown
     transitions appended, ``(observations, actions flown, rewards, next observations, terminated, episode
-    seeds)`` arrays of the k steps, the prior data of :mod:`agents.rlpd`.
+    seeds)`` arrays of the k steps, the prior data of :mod:`agents.rlpd`. ``label=False`` (with a ``learner``)
+    flies without asking the expert: the observations and labels come back empty, the statistics and
+    ``transitions`` as they would be (DAgger's last flight, whose labels no fit reads).
     """
+    if not label and learner is None:
+        raise ValueError("label=False needs a learner to fly: without one the expert flies, and is asked")
     from agents.env_ids import make_vector_env
     from towcable_env.wrappers import HistoryBuffer
 
@@ -169,17 +174,18 @@ def collect(expert, episodes: int, seed: int, env_kwargs: dict | None = None, le
         actions = np.zeros((n, 3))
         while active.any():
             rows = np.flatnonzero(active)
-            truth = {"scenarios": [env.scenarios[i] for i in rows]} if privileged else {}
-            label, state = expert.predict(obs[rows], state=expert_state[rows], episode_start=starts[rows],
-                                          deterministic=True, **truth)
-            if state is not None:
-                expert_state[rows] = np.asarray(state).reshape(rows.size)
-            starts[rows] = False
             seen = history.vectors(rows) if history is not None else obs[rows].copy()
-            observations.append(seen)
-            labels.append(np.asarray(label, dtype=np.float32))
+            if label:
+                truth = {"scenarios": [env.scenarios[i] for i in rows]} if privileged else {}
+                expert_action, state = expert.predict(obs[rows], state=expert_state[rows],
+                                                      episode_start=starts[rows], deterministic=True, **truth)
+                if state is not None:
+                    expert_state[rows] = np.asarray(state).reshape(rows.size)
+                observations.append(seen)
+                labels.append(np.asarray(expert_action, dtype=np.float32))
+            starts[rows] = False
             if learner is None:
-                flown = label + action_noise * rng.standard_normal(label.shape)
+                flown = expert_action + action_noise * rng.standard_normal(expert_action.shape)
             else:
                 flown, _ = learner.predict(seen, deterministic=True)
             actions[:] = 0.0
@@ -200,6 +206,8 @@ def collect(expert, episodes: int, seed: int, env_kwargs: dict | None = None, le
         transitions.append(tuple(np.concatenate(part) for part in zip(*flown_steps)))
     stats = {"episodes": episodes, "success_rate": float(np.mean(successes)),
              "miss_median_m": float(np.median(misses)), "samples": int(sum(len(o) for o in observations))}
+    if not label:
+        return np.zeros((0, seen.shape[1]), dtype=seen.dtype), np.zeros((0, 3), dtype=np.float32), stats
     return np.concatenate(observations), np.concatenate(labels), stats
 
 
@@ -303,8 +311,10 @@ def pretrain(model, config: DemonstrationConfig, seed: int, env_kwargs: dict | N
                           progress=progress)
         # The learner flies new episodes (fresh seeds every round); the expert labels what it sees.
         round_seed = seed + (round_index + 1) * config.episodes if config.new_episodes_every_round else seed
+        # The last round's flight only measures the clone (and gives RLPD its transitions): no fit reads its labels.
         observations, labels, flown = collect(expert, config.episodes, round_seed, env_kwargs, learner=model,
-                                              env_id=env_id, history_length=history_length, transitions=transitions)
+                                              env_id=env_id, history_length=history_length, transitions=transitions,
+                                              label=round_index < config.dagger_rounds)
         data.append((observations, labels))
         record = {"round": round_index, "samples": int(len(all_obs)), "loss": loss,
                   "learner_success_rate": flown["success_rate"], "learner_miss_median_m": flown["miss_median_m"],

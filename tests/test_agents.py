@@ -198,6 +198,46 @@ def test_demonstrations_pretrain_then_rl_with_the_actor_frozen(algo, tmp_path):
     assert read_metadata(run / "pretrained_model.zip")["residual"] is False
 
 
+class _Counted:
+    """An expert that counts the calls made to it."""
+
+    def __init__(self, expert):
+        self.expert, self.calls = expert, 0
+
+    def predict(self, *args, **kwargs):
+        self.calls += 1
+        return self.expert.predict(*args, **kwargs)
+
+
+class _Glider:
+    """A learner that flies every step with zero accelerations (and zero reel)."""
+
+    def predict(self, observations, deterministic=True):
+        return np.zeros((len(observations), 3)), None
+
+
+def test_an_unlabelled_flight_never_asks_the_expert_and_flies_the_same():
+    """DAgger's last flight (label=False): no expert call, empty data, the same statistics and transitions."""
+    from agents.demonstrations import DemonstrationConfig, collect
+
+    expert = _Counted(DemonstrationConfig(expert="lqr").make_expert())
+    flights = {}
+    for label in (True, False):
+        transitions = []
+        flights[label] = collect(expert, 2, 300_000, learner=_Glider(), history_length=2,
+                                 transitions=transitions, label=label), transitions[0]
+        if label:
+            labelled_calls, expert.calls = expert.calls, 0
+    (observations, labels, stats), transitions = flights[False]
+    assert expert.calls == 0 < labelled_calls
+    assert observations.shape == (0, flights[True][0][0].shape[1]) and labels.shape == (0, 3)
+    assert {**stats, "samples": None} == {**flights[True][0][2], "samples": None} and stats["samples"] == 0
+    for unlabelled, labelled in zip(transitions, flights[True][1]):
+        np.testing.assert_array_equal(unlabelled, labelled)
+    with pytest.raises(ValueError, match="label=False needs a learner"):
+        collect(expert, 1, 300_000, label=False)
+
+
 def test_demonstrations_are_validated_with_the_file(tmp_path):
     import yaml
 
