@@ -9,7 +9,7 @@ where the critic prefers it, so a drifting actor cannot drag the behaviour (and 
 the imitation policy's while the critic is right about the imitation policy's actions.
 
 Here the RL algorithm is SAC (the paper uses TD3; DPPO's IBRL for Gaussian policies likewise keeps
-a SAC-style actor): :class:`IBRLPolicy` is SB3's ``SACPolicy`` with a frozen ``imitation_actor``
+a SAC-style actor): :class:`IBRLPolicy` is SB3's ``SACPolicy`` (as :class:`agents.rlpd.RLPDPolicy`) with a frozen ``imitation_actor``
 (saved and loaded with the policy's weights) and the proposal in ``_predict``, so rollouts,
 evaluations and the loaded policy all act by it; :class:`IBRLSAC` is SB3's ``SAC`` with the
 bootstrap proposal in its update. The proposals are compared on the critics' minimum, without the
@@ -27,13 +27,15 @@ import torch as th
 import torch.nn.functional as F
 from stable_baselines3 import SAC
 from stable_baselines3.common.utils import polyak_update
-from stable_baselines3.sac.policies import SACPolicy
+
+from agents.rlpd import RLPDPolicy
 
 __all__ = ["IBRLPolicy", "IBRLSAC"]
 
 
-class IBRLPolicy(SACPolicy):
-    """SAC's policy with a frozen imitation actor beside its actor: once :meth:`freeze_imitation` has copied the
+class IBRLPolicy(RLPDPolicy):
+    """SAC's policy (:class:`agents.rlpd.RLPDPolicy`: RLPD's LayerNorm critics with ``critic_layer_norm``) with a
+    frozen imitation actor beside its actor: once :meth:`freeze_imitation` has copied the
     actor into it, every action is the imitation actor's deterministic one or the actor's, whichever the
     critics' minimum values more (IBRL's actor proposal)."""
 

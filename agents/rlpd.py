@@ -3,22 +3,75 @@
 Ball, Smith, Kostrikov and Levine, "Efficient Online Reinforcement Learning with Offline Data"
 (RLPD, ICML 2023): an off-policy learner fine-tuned online forgets what its prior data taught it
 when that data drowns in its own early, poor transitions. RLPD samples every batch half from the
-prior data and half from the online buffer ("symmetric sampling"), and that alone keeps the
+prior data and half from the online buffer ("symmetric sampling"), and that keeps the
 critic anchored on the good behaviour; with a high update-to-data ratio (SB3's
-``gradient_steps``) it learns fast. Here the prior data are the transitions flown while the
+``gradient_steps``) it learns fast. The paper's second ingredient is a LayerNorm after every hidden
+layer of the critics: it bounds how far a critic extrapolates to actions its data never took, which
+is how an actor that follows the critic's gradient leaves the data and the values blow up (RLPD's
+section 3.2). Here the prior data are the transitions flown while the
 policy was pretrained (:mod:`agents.demonstrations`: the expert's, then the learner's under
 DAgger), rewards as the env paid them.
 
 :class:`DemonstrationReplayBuffer` is SB3's n-step replay buffer with that sampling; ``towcable
 train`` uses it for SAC when a file's ``towcable:`` section sets ``demonstration_fraction``.
+:class:`RLPDPolicy` is SB3's ``SACPolicy`` with ``critic_layer_norm`` (the critics of
+:class:`LayerNormCritic`); ``towcable train`` builds it when the section sets
+``critic_layer_norm: true``, and a saved model loads as SB3's ``SAC``.
 """
 from __future__ import annotations
 
 import numpy as np
+from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import NStepReplayBuffer
+from stable_baselines3.common.policies import ContinuousCritic
+from stable_baselines3.common.preprocessing import get_action_dim
+from stable_baselines3.common.torch_layers import create_mlp
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from stable_baselines3.sac.policies import SACPolicy
+from torch import nn
 
-__all__ = ["DemonstrationReplayBuffer", "prior_data"]
+__all__ = ["DemonstrationReplayBuffer", "prior_data", "LayerNormCritic", "RLPDPolicy", "RLPDSAC"]
+
+
+class LayerNormCritic(ContinuousCritic):
+    """SB3's continuous critic (``n_critics`` Q-networks) with a LayerNorm after every hidden linear layer, before
+    its activation, as RLPD's critics (SB3's ``create_mlp(post_linear_modules=...)``)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        features_dim, action_dim = kwargs["features_dim"], get_action_dim(self.action_space)
+        for index in range(self.n_critics):
+            q_net = nn.Sequential(*create_mlp(features_dim + action_dim, 1, kwargs["net_arch"],
+                                              kwargs.get("activation_fn", nn.ReLU), post_linear_modules=[nn.LayerNorm]))
+            self.add_module(f"qf{index}", q_net)  # replaces the plain network of that name
+            self.q_networks[index] = q_net
+
+
+class RLPDPolicy(SACPolicy):
+    """SB3's ``SACPolicy``; with ``critic_layer_norm`` its critics (and their targets) are :class:`LayerNormCritic`.
+    The actor is SAC's either way."""
+
+    def __init__(self, *args, critic_layer_norm: bool = False, **kwargs):
+        if not isinstance(critic_layer_norm, bool):
+            raise ValueError(f"critic_layer_norm must be true or false, got {critic_layer_norm!r}")
+        self.critic_layer_norm = critic_layer_norm
+        super().__init__(*args, **kwargs)
+
+    def make_critic(self, features_extractor=None) -> ContinuousCritic:
+        if not self.critic_layer_norm:
+            return super().make_critic(features_extractor)
+        critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
+        return LayerNormCritic(**critic_kwargs).to(self.device)
+
+    def _get_constructor_parameters(self) -> dict:
+        return {**super()._get_constructor_parameters(), "critic_layer_norm": self.critic_layer_norm}
+
+
+class RLPDSAC(SAC):
+    """SB3's SAC whose ``MlpPolicy`` is :class:`RLPDPolicy` (so that ``policy_kwargs`` may set
+    ``critic_layer_norm``); everything else is SAC's."""
+
+    policy_aliases = {"MlpPolicy": RLPDPolicy}
 
 
 def prior_data(transitions) -> tuple:

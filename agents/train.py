@@ -240,6 +240,12 @@ def train(algo: str, seed: int = 0, n_timesteps: int | None = None, hyperparams_
         from agents.ibrl import IBRLSAC
 
         cls = IBRLSAC
+    elif config.critic_layer_norm:
+        from agents.rlpd import RLPDSAC
+
+        cls = RLPDSAC
+    if config.critic_layer_norm:  # IBRL's policy is an RLPDPolicy too
+        config = config.replace(policy_kwargs={**(config.policy_kwargs or {}), "critic_layer_norm": True})
     check_policy_kwargs(cls, config)
     algo_kwargs = algorithm_kwargs(config)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")

@@ -412,6 +412,9 @@ class ProjectSection(BaseModel):
         False, description="IBRL (agents.ibrl): the pretrained policy kept frozen beside SAC's actor, the action "
                            "and the critic's bootstrap taken from whichever of the two the critic values more, "
                            "true or false (needs sac and demonstrations)")
+    critic_layer_norm: bool = Field(
+        False, description="RLPD's LayerNorm critics (agents.rlpd): a LayerNorm after every hidden layer of SAC's "
+                           "critics, true or false (needs sac)")
 
 
 #: The ``towcable:`` keys: meaning and default.
@@ -443,6 +446,7 @@ class TrainConfig:
     history_length: int | None = None  # frames of the observation history the policy sees (None: the observation)
     demonstration_fraction: float = 0.0  # RLPD's share of each SAC batch from the demonstrations (agents.rlpd)
     imitation_bootstrap: bool = False  # IBRL: the frozen pretrained policy proposes beside SAC's actor (agents.ibrl)
+    critic_layer_norm: bool = False  # RLPD's LayerNorm after every hidden layer of SAC's critics (agents.rlpd)
 
     def replace(self, **changes) -> "TrainConfig":
         return dataclasses.replace(self, **changes)
@@ -564,6 +568,9 @@ def validate(data, algo: str, where="hyperparameters") -> TrainConfig:
         problems.append(f"{PROJECT_SECTION}.imitation_bootstrap: needs algo sac (IBRL's critic chooses between SAC's "
                         f"actor and the pretrained policy) and demonstrations (what pretrains it), got algo {algo} "
                         f"and demonstrations {'set' if demonstrations is not None else 'null'}")
+    if project.critic_layer_norm and algo != "sac":
+        problems.append(f"{PROJECT_SECTION}.critic_layer_norm: needs algo sac (agents.rlpd builds SAC's critics; "
+                        f"TQC's quantile critics are not covered), got algo {algo}")
     if algo in RECURRENT_ALGORITHMS and (demonstrations is not None or project.actor_warmup_steps):
         problems.append(f"{PROJECT_SECTION}: demonstrations and actor_warmup_steps need a feed-forward policy (ppo, "
                         f"sac or tqc; an LSTM is not fitted on single observations), got algo {algo}")
@@ -581,6 +588,7 @@ def validate(data, algo: str, where="hyperparameters") -> TrainConfig:
                        checkpoint_freq=project.checkpoint_freq, actor_warmup_steps=project.actor_warmup_steps,
                        demonstration_fraction=project.demonstration_fraction,
                        imitation_bootstrap=project.imitation_bootstrap,
+                       critic_layer_norm=project.critic_layer_norm,
                        demonstrations=demonstrations, zoo_block=block,
                        project=dict(data.get(PROJECT_SECTION) or {}), env_id=env_id)
 
@@ -624,8 +632,13 @@ def check_policy_kwargs(algorithm_class, config: TrainConfig) -> None:
     if not config.policy_kwargs:
         return
     policy_class = algorithm_class.policy_aliases[config.policy]
-    allowed = set(inspect.signature(policy_class.__init__).parameters) - {
-        "self", "observation_space", "action_space", "lr_schedule", "args", "kwargs"}
+    allowed = set()
+    for cls in policy_class.__mro__:  # a subclass's **kwargs pass on to its base's arguments
+        parameters = inspect.signature(cls.__init__).parameters
+        allowed |= set(parameters)
+        if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values()) or cls is object:
+            break
+    allowed -= {"self", "observation_space", "action_space", "lr_schedule", "args", "kwargs"}
     unknown = sorted(set(config.policy_kwargs) - allowed)
     if unknown:
         raise ConfigError(f"{config.path}: policy_kwargs: unknown {policy_class.__name__} argument(s) {unknown}; "

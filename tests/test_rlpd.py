@@ -59,6 +59,12 @@ def test_prior_data_keeps_episodes_of_two_rounds_apart():
     assert len(merged[0]) == 12 and len(np.unique(merged[5])) == 4  # the same seeds, two rounds: four episodes
 
 
+def layer_norms(module) -> int:
+    from torch import nn
+
+    return sum(isinstance(m, nn.LayerNorm) for m in module.modules())
+
+
 def test_bad_demonstrations_raise():
     with pytest.raises(ValueError, match="demonstration_fraction must be a number from 0 to 1"):
         buffer(fraction=1.5)
@@ -79,9 +85,11 @@ def test_off_policy_fine_tunes_with_the_demonstrations_in_its_replay(tmp_path, a
     from agents.zoo_config import ConfigError, load_config
 
     block = {**load_hyperparams("agents/hyperparams/sac.yml"), "n_envs": 2, "learning_starts": 0, "batch_size": 32,
-             "buffer_size": 1000, "train_freq": 4, "gradient_steps": 1, "env_kwargs": {"time_limit": 5.0}}
+             "buffer_size": 1000, "train_freq": 4, "gradient_steps": 1, "env_kwargs": {"time_limit": 5.0},
+             "policy_kwargs": "dict(net_arch=[32, 32])"}
     project = {"eval_freq": 0, "checkpoint_freq": 0, "actor_warmup_steps": 0, "demonstration_fraction": 0.5,
-               "demonstrations": {"episodes": 2, "dagger_rounds": 0, "epochs": 1, "batch_size": 256}}
+               "demonstrations": {"episodes": 2, "dagger_rounds": 0, "epochs": 1, "batch_size": 256},
+               **({"critic_layer_norm": True} if algo == "sac" else {})}
     path = tmp_path / "rlpd.yml"
     path.write_text(yaml.safe_dump({"CableRendezvous-v0": block, "towcable": project}))
     seen = {}
@@ -104,7 +112,59 @@ def test_off_policy_fine_tunes_with_the_demonstrations_in_its_replay(tmp_path, a
 
     model_path = tmp_path / f"{algo}_seed0" / "model.zip"
     assert read_metadata(model_path)["algo"] == algo
-    assert type(load_agent(model_path).model) is algorithm_class(algo)
+    loaded = load_agent(model_path).model
+    assert type(loaded) is algorithm_class(algo)
+    # RLPD's LayerNorm critics (SAC's file sets them): one after each of the two hidden layers of both critics
+    assert layer_norms(loaded.critic) == (4 if algo == "sac" else 0) and layer_norms(loaded.actor) == 0
     path.write_text(yaml.safe_dump({"CableRendezvous-v0": block, "towcable": {**project, "demonstrations": None}}))
     with pytest.raises(ConfigError, match="demonstration_fraction: needs algo sac"):
         load_config(path, "sac")
+
+
+@pytest.fixture
+def pendulum():
+    import gymnasium as gym
+
+    return gym.make("Pendulum-v1")
+
+
+def test_layer_norm_critics_are_rlpds_and_load_as_sac(pendulum, tmp_path):
+    """critic_layer_norm: a LayerNorm after every hidden layer of both critics and their targets, none in the actor;
+    the critics' optimizer holds exactly their parameters; the saved model loads as SB3's SAC with the same Q."""
+    import torch as th
+    from stable_baselines3 import SAC
+
+    from agents.rlpd import RLPDSAC
+
+    model = RLPDSAC("MlpPolicy", pendulum, policy_kwargs={"net_arch": [16, 16, 16], "critic_layer_norm": True},
+                    seed=0, device="cpu")
+    assert layer_norms(model.critic) == layer_norms(model.critic_target) == 6 and layer_norms(model.actor) == 0
+    optimized = {id(p) for group in model.critic.optimizer.param_groups for p in group["params"]}
+    assert optimized == {id(p) for p in model.critic.parameters()}
+    plain = RLPDSAC("MlpPolicy", pendulum, policy_kwargs={"net_arch": [16, 16, 16]}, seed=0, device="cpu")
+    assert layer_norms(plain.critic) == 0
+    assert plain.critic.state_dict().keys() == SAC("MlpPolicy", pendulum, policy_kwargs={"net_arch": [16, 16, 16]},
+                                                   device="cpu").critic.state_dict().keys()
+    model.save(tmp_path / "rlpd.zip")
+    loaded = SAC.load(tmp_path / "rlpd.zip", device="cpu")
+    observation, action = th.zeros((3, 3)), th.full((3, 1), 0.5)
+    assert layer_norms(loaded.critic) == 6
+    for before, after in zip(model.critic(observation, action), loaded.critic(observation, action)):
+        assert th.equal(before, after)
+
+
+def test_layer_norm_critics_need_sac_and_a_flag(pendulum, tmp_path):
+    import yaml
+
+    from agents.rlpd import RLPDSAC
+    from agents.train import load_hyperparams
+    from agents.zoo_config import ConfigError, load_config
+
+    with pytest.raises(ValueError, match="critic_layer_norm must be true or false, got 'yes'"):
+        RLPDSAC("MlpPolicy", pendulum, policy_kwargs={"critic_layer_norm": "yes"}, device="cpu")
+    path = tmp_path / "tqc.yml"
+    path.write_text(yaml.safe_dump({"CableRendezvous-v0": load_hyperparams("agents/hyperparams/sac.yml"),
+                                    "towcable": {"critic_layer_norm": True}}))
+    with pytest.raises(ConfigError, match="critic_layer_norm: needs algo sac .* got algo tqc"):
+        load_config(path, "tqc")
+    assert load_config(path, "sac").critic_layer_norm is True

@@ -1,5 +1,5 @@
 # The any-start task (agents.tasks): SAC on the observation history, pretrained by DAgger from NMPC, then
-# fine-tuned with RLPD's symmetric sampling (agents.rlpd: half of every batch from the demonstrations' transitions).
+# fine-tuned as RLPD (agents.rlpd): half of every batch from the demonstrations' transitions, LayerNorm critics.
 #   towcable train --algo sac --hyperparams agents/hyperparams/sac_anystart.yml --max-minutes 60
 CableRendezvousAnyStart-v0:
   n_envs: 8
@@ -31,6 +31,7 @@ towcable:
   checkpoint_freq: 0
   actor_warmup_steps: 50000    # the critics learn the pretrained policy's returns first
   demonstration_fraction: 0.5  # RLPD's symmetric sampling
+  critic_layer_norm: true      # RLPD's LayerNorm critics (agents.rlpd)
   demonstrations:
     expert: nmpc
     episodes: 80

@@ -1,7 +1,7 @@
 # The robust task (agents.tasks): SAC on the observation history, pretrained by DAgger from the oracle NMPC (penalty ending),
 # then fine-tuned with IBRL (agents.ibrl, Hu et al. 2023): the pretrained policy, frozen, proposes an action beside
 # SAC's actor at every step and in every critic target, and the critic's choice is taken; RLPD's symmetric
-# sampling as in sac_robust.yml. The same file as sac_robust.yml but for imitation_bootstrap.
+# sampling and LayerNorm critics as in sac_robust.yml. The same file as sac_robust.yml but for imitation_bootstrap.
 #   towcable train --algo sac --hyperparams agents/hyperparams/sac_ibrl_robust.yml --max-minutes 60
 CableRendezvousRobust-v0:
   n_envs: 8
@@ -33,6 +33,7 @@ towcable:
   checkpoint_freq: 0
   actor_warmup_steps: 50000    # the critics learn the pretrained policy's returns first
   demonstration_fraction: 0.5  # RLPD's symmetric sampling
+  critic_layer_norm: true      # RLPD's LayerNorm critics (agents.rlpd)
   imitation_bootstrap: true    # IBRL's actor and bootstrap proposals (agents.ibrl)
   demonstrations:
     expert: oracle-nmpc-penalty  # the ending with which the adaptive NMPC landed more in severe air

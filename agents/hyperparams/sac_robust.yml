@@ -1,6 +1,6 @@
 # The robust task (agents.tasks): SAC on the observation history, pretrained by DAgger from the oracle NMPC
-# (penalty ending), then fine-tuned with RLPD's symmetric sampling (agents.rlpd: half of every batch from the
-# demonstrations' transitions).
+# (penalty ending), then fine-tuned as RLPD (agents.rlpd): half of every batch from the demonstrations'
+# transitions, LayerNorm critics.
 #   towcable train --algo sac --hyperparams agents/hyperparams/sac_robust.yml --max-minutes 60
 CableRendezvousRobust-v0:
   n_envs: 8
@@ -32,6 +32,7 @@ towcable:
   checkpoint_freq: 0
   actor_warmup_steps: 50000    # the critics learn the pretrained policy's returns first
   demonstration_fraction: 0.5  # RLPD's symmetric sampling
+  critic_layer_norm: true      # RLPD's LayerNorm critics (agents.rlpd)
   demonstrations:
     expert: oracle-nmpc-penalty  # the ending with which the adaptive NMPC landed more in severe air
     episodes: 80
