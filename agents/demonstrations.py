@@ -146,7 +146,7 @@ def collect(expert, episodes: int, seed: int, env_kwargs: dict | None = None, le
     expert actions (k, 3), statistics of the flown episodes). ``transitions`` (a list) gets the flown
     transitions appended, ``(observations, actions flown, rewards, next observations, terminated, episode
     seeds)`` arrays of the k steps, the prior data of :mod:`agents.rlpd`. ``label=False`` (with a ``learner``)
-    flies without asking the expert: the observations and labels come back empty, the statistics and
+    flies without asking the expert (which may then be None): the observations and labels come back empty, the statistics and
     ``transitions`` as they would be (DAgger's last flight, whose labels no fit reads).
     """
     if not label and learner is None:

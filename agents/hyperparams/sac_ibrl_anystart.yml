@@ -1,7 +1,8 @@
 # The any-start task (agents.tasks): SAC on the observation history, pretrained by DAgger from NMPC,
 # then fine-tuned with IBRL (agents.ibrl, Hu et al. 2023): the pretrained policy, frozen, proposes an action beside
 # SAC's actor at every step and in every critic target, and the critic's choice is taken; RLPD's symmetric
-# sampling as in sac_anystart.yml. The same file as sac_anystart.yml but for imitation_bootstrap.
+# sampling as in sac_anystart.yml. The same file as sac_anystart.yml but for imitation_bootstrap, and without the
+# LayerNorm critics that sac_anystart.yml got after this file was flown (run sac_ibrl_anystart_seed0).
 #   towcable train --algo sac --hyperparams agents/hyperparams/sac_ibrl_anystart.yml --max-minutes 60
 CableRendezvousAnyStart-v0:
   n_envs: 8
