@@ -37,12 +37,15 @@ class LayerNormCritic(ContinuousCritic):
     """SB3's continuous critic (``n_critics`` Q-networks) with a LayerNorm after every hidden linear layer, before
     its activation, as RLPD's critics (SB3's ``create_mlp(post_linear_modules=...)``)."""
 
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        features_dim, action_dim = kwargs["features_dim"], get_action_dim(self.action_space)
-        for index in range(self.n_critics):
-            q_net = nn.Sequential(*create_mlp(features_dim + action_dim, 1, kwargs["net_arch"],
-                                              kwargs.get("activation_fn", nn.ReLU), post_linear_modules=[nn.LayerNorm]))
+    def __init__(self, observation_space, action_space, net_arch: list[int], features_extractor, features_dim: int,
+                 activation_fn: type[nn.Module] = nn.ReLU, normalize_images: bool = True, n_critics: int = 2,
+                 share_features_extractor: bool = True):
+        super().__init__(observation_space, action_space, net_arch, features_extractor, features_dim,
+                         activation_fn=activation_fn, normalize_images=normalize_images, n_critics=n_critics,
+                         share_features_extractor=share_features_extractor)
+        inputs = features_dim + get_action_dim(self.action_space)
+        for index in range(n_critics):
+            q_net = nn.Sequential(*create_mlp(inputs, 1, net_arch, activation_fn, post_linear_modules=[nn.LayerNorm]))
             self.add_module(f"qf{index}", q_net)  # replaces the plain network of that name
             self.q_networks[index] = q_net
 
