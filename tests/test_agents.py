@@ -221,18 +221,19 @@ def test_an_unlabelled_flight_never_asks_the_expert_and_flies_the_same():
     from agents.demonstrations import DemonstrationConfig, collect
 
     expert = _Counted(DemonstrationConfig(expert="lqr").make_expert())
-    flights = {}
-    for label in (True, False):
-        transitions = []
-        flights[label] = collect(expert, 2, 300_000, learner=_Glider(), history_length=2,
-                                 transitions=transitions, label=label), transitions[0]
-        if label:
-            labelled_calls, expert.calls = expert.calls, 0
-    (observations, labels, stats), transitions = flights[False]
-    assert expert.calls == 0 < labelled_calls
-    assert observations.shape == (0, flights[True][0][0].shape[1]) and labels.shape == (0, 3)
-    assert {**stats, "samples": None} == {**flights[True][0][2], "samples": None} and stats["samples"] == 0
-    for unlabelled, labelled in zip(transitions, flights[True][1]):
+
+    def fly(label):
+        transitions, expert.calls = [], 0
+        observations, labels, stats = collect(expert, 2, 300_000, learner=_Glider(), history_length=2,
+                                              transitions=transitions, label=label)
+        return observations, labels, stats, transitions[0], expert.calls
+
+    labelled_observations, _, labelled_stats, labelled_transitions, labelled_calls = fly(True)
+    observations, labels, stats, transitions, calls = fly(False)
+    assert calls == 0 < labelled_calls
+    assert observations.shape == (0, labelled_observations.shape[1]) and labels.shape == (0, 3)
+    assert {**stats, "samples": None} == {**labelled_stats, "samples": None} and stats["samples"] == 0
+    for unlabelled, labelled in zip(transitions, labelled_transitions):
         np.testing.assert_array_equal(unlabelled, labelled)
     with pytest.raises(ValueError, match="label=False needs a learner"):
         collect(expert, 1, 300_000, label=False)
