@@ -22,13 +22,9 @@ called the policy is plain SAC's (the demonstrations fit its actor).
 """
 from __future__ import annotations
 
-import numpy as np
 import torch as th
-import torch.nn.functional as F
-from stable_baselines3 import SAC
-from stable_baselines3.common.utils import polyak_update
 
-from agents.rlpd import RLPDPolicy
+from agents.rlpd import RLPDPolicy, RLPDSAC
 
 __all__ = ["IBRLPolicy", "IBRLSAC"]
 
@@ -70,11 +66,11 @@ class IBRLPolicy(RLPDPolicy):
         return self.better_proposal(observation, action)[0]
 
 
-class IBRLSAC(SAC):
-    """SB3's SAC whose critic targets bootstrap from IBRL's better proposal at the next state (the target critics
-    choose between the imitation actor's action and the actor's sample); the actor's and the entropy
-    coefficient's losses are SAC's. Acting is :class:`IBRLPolicy`'s. Logs ``train/actor_proposal_share``,
-    the share of bootstrapped next actions that were the RL actor's."""
+class IBRLSAC(RLPDSAC):
+    """SB3's SAC (:class:`agents.rlpd.RLPDSAC`'s update) whose critic targets bootstrap from IBRL's better proposal
+    at the next state (the target critics choose between the imitation actor's action and the actor's sample);
+    the actor's and the entropy coefficient's losses are SAC's. Acting is :class:`IBRLPolicy`'s. Logs
+    ``train/actor_proposal_share``, the share of bootstrapped next actions that were the RL actor's."""
 
     policy_aliases = {"MlpPolicy": IBRLPolicy}
 
@@ -83,62 +79,13 @@ class IBRLSAC(SAC):
         if not isinstance(self.policy, IBRLPolicy):
             raise ValueError(f"IBRLSAC needs an IBRLPolicy ('MlpPolicy'), got {type(self.policy).__name__}")
 
-    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+    def bootstrap_values(self, next_observations: th.Tensor, ent_coef: th.Tensor) -> th.Tensor:
+        """SAC's soft value before the imitation actor is frozen; then the target critics' value of the better
+        proposal, with the entropy term only where it is the RL actor's sample."""
         if not bool(self.policy.imitation_frozen):
-            return super().train(gradient_steps, batch_size)
-        # SB3's SAC.train (stable-baselines3 2.x) with the bootstrap proposal in the target.
-        self.policy.set_training_mode(True)
-        optimizers = [self.actor.optimizer, self.critic.optimizer]
-        if self.ent_coef_optimizer is not None:
-            optimizers += [self.ent_coef_optimizer]
-        self._update_learning_rate(optimizers)
-        ent_coefs, actor_losses, critic_losses, actor_shares = [], [], [], []
-        for gradient_step in range(gradient_steps):
-            replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
-            discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
-            if self.use_sde:
-                self.actor.reset_noise()
-            actions_pi, log_prob = self.actor.action_log_prob(replay_data.observations)
-            log_prob = log_prob.reshape(-1, 1)
-            if self.ent_coef_optimizer is not None and self.log_ent_coef is not None:
-                ent_coef = th.exp(self.log_ent_coef.detach())
-                ent_coef_loss = -(self.log_ent_coef * (log_prob + self.target_entropy).detach()).mean()
-                self.ent_coef_optimizer.zero_grad()
-                ent_coef_loss.backward()
-                self.ent_coef_optimizer.step()
-            else:
-                ent_coef = self.ent_coef_tensor
-            ent_coefs.append(ent_coef.item())
-
-            with th.no_grad():
-                next_actions, next_log_prob = self.actor.action_log_prob(replay_data.next_observations)
-                _, actor_wins, next_q_values = self.policy.better_proposal(
-                    replay_data.next_observations, next_actions, critic=self.critic_target)
-                next_q_values = next_q_values - actor_wins * ent_coef * next_log_prob.reshape(-1, 1)
-                target_q_values = replay_data.rewards + (1 - replay_data.dones) * discounts * next_q_values
-                actor_shares.append(actor_wins.float().mean().item())
-
-            current_q_values = self.critic(replay_data.observations, replay_data.actions)
-            critic_loss = 0.5 * sum(F.mse_loss(current_q, target_q_values) for current_q in current_q_values)
-            critic_losses.append(critic_loss.item())
-            self.critic.optimizer.zero_grad()
-            critic_loss.backward()
-            self.critic.optimizer.step()
-
-            q_values_pi = th.cat(self.critic(replay_data.observations, actions_pi), dim=1)
-            min_qf_pi, _ = th.min(q_values_pi, dim=1, keepdim=True)
-            actor_loss = (ent_coef * log_prob - min_qf_pi).mean()
-            actor_losses.append(actor_loss.item())
-            self.actor.optimizer.zero_grad()
-            actor_loss.backward()
-            self.actor.optimizer.step()
-
-            if gradient_step % self.target_update_interval == 0:
-                polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
-                polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
-        self._n_updates += gradient_steps
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/ent_coef", np.mean(ent_coefs))
-        self.logger.record("train/actor_loss", np.mean(actor_losses))
-        self.logger.record("train/critic_loss", np.mean(critic_losses))
-        self.logger.record("train/actor_proposal_share", np.mean(actor_shares))
+            return super().bootstrap_values(next_observations, ent_coef)
+        next_actions, next_log_prob = self.actor.action_log_prob(next_observations)
+        _, actor_wins, next_q_values = self.policy.better_proposal(next_observations, next_actions,
+                                                                    critic=self.critic_target)
+        self.update_metrics.setdefault("actor_proposal_share", []).append(actor_wins.float().mean().item())
+        return next_q_values - actor_wins * ent_coef * next_log_prob.reshape(-1, 1)

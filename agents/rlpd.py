@@ -21,12 +21,15 @@ train`` uses it for SAC when a file's ``towcable:`` section sets ``demonstration
 from __future__ import annotations
 
 import numpy as np
+import torch as th
+import torch.nn.functional as F
 from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import NStepReplayBuffer
 from stable_baselines3.common.policies import ContinuousCritic
 from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.torch_layers import create_mlp
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.sac.policies import SACPolicy
 from torch import nn
 
@@ -72,9 +75,88 @@ class RLPDPolicy(SACPolicy):
 
 class RLPDSAC(SAC):
     """SB3's SAC whose ``MlpPolicy`` is :class:`RLPDPolicy` (so that ``policy_kwargs`` may set
-    ``critic_layer_norm``); everything else is SAC's."""
+    ``critic_layer_norm``). Its update is SAC's, written with two hooks that the fine-tuning methods built on it
+    override: :meth:`bootstrap_values` (the soft value of the next state in the critics' target; IBRL's
+    bootstrap proposal, :mod:`agents.ibrl`) and :meth:`critic_penalty` (a term added to the critics' loss;
+    Cal-QL's, :mod:`agents.calql`). Either may add a number to ``update_metrics``, logged as
+    ``train/<name>``."""
 
     policy_aliases = {"MlpPolicy": RLPDPolicy}
+
+    def bootstrap_values(self, next_observations: th.Tensor, ent_coef: th.Tensor) -> th.Tensor:
+        """SAC's soft value of ``next_observations``: the target critics' minimum at the actor's sample, less the
+        entropy coefficient times its log-probability; one column."""
+        next_actions, next_log_prob = self.actor.action_log_prob(next_observations)
+        next_q_values = th.min(th.cat(self.critic_target(next_observations, next_actions), dim=1), dim=1,
+                               keepdim=True).values
+        return next_q_values - ent_coef * next_log_prob.reshape(-1, 1)
+
+    def critic_penalty(self, replay_data, current_q_values: tuple) -> th.Tensor | None:
+        """A term added to the critics' loss (``None``: SAC's loss alone); ``current_q_values`` are the critics'
+        values of the batch's actions, one tensor per critic."""
+        return None
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        # SB3's SAC.train (stable-baselines3 2.9), the target's next-state value and the critics' loss through
+        # the hooks.
+        self.policy.set_training_mode(True)
+        optimizers = [self.actor.optimizer, self.critic.optimizer]
+        if self.ent_coef_optimizer is not None:
+            optimizers += [self.ent_coef_optimizer]
+        self._update_learning_rate(optimizers)
+        ent_coef_losses, ent_coefs, actor_losses, critic_losses = [], [], [], []
+        self.update_metrics: dict[str, list[float]] = {}
+        for gradient_step in range(gradient_steps):
+            replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            discounts = replay_data.discounts if replay_data.discounts is not None else self.gamma
+            if self.use_sde:
+                self.actor.reset_noise()
+            actions_pi, log_prob = self.actor.action_log_prob(replay_data.observations)
+            log_prob = log_prob.reshape(-1, 1)
+            if self.ent_coef_optimizer is not None and self.log_ent_coef is not None:
+                ent_coef = th.exp(self.log_ent_coef.detach())
+                ent_coef_loss = -(self.log_ent_coef * (log_prob + self.target_entropy).detach()).mean()
+                ent_coef_losses.append(ent_coef_loss.item())
+                self.ent_coef_optimizer.zero_grad()
+                ent_coef_loss.backward()
+                self.ent_coef_optimizer.step()
+            else:
+                ent_coef = self.ent_coef_tensor
+            ent_coefs.append(ent_coef.item())
+
+            with th.no_grad():
+                next_q_values = self.bootstrap_values(replay_data.next_observations, ent_coef)
+                target_q_values = replay_data.rewards + (1 - replay_data.dones) * discounts * next_q_values
+            current_q_values = self.critic(replay_data.observations, replay_data.actions)
+            critic_loss = 0.5 * sum(F.mse_loss(current_q, target_q_values) for current_q in current_q_values)
+            penalty = self.critic_penalty(replay_data, current_q_values)
+            if penalty is not None:
+                critic_loss = critic_loss + penalty
+            critic_losses.append(critic_loss.item())
+            self.critic.optimizer.zero_grad()
+            critic_loss.backward()
+            self.critic.optimizer.step()
+
+            q_values_pi = th.cat(self.critic(replay_data.observations, actions_pi), dim=1)
+            min_qf_pi, _ = th.min(q_values_pi, dim=1, keepdim=True)
+            actor_loss = (ent_coef * log_prob - min_qf_pi).mean()
+            actor_losses.append(actor_loss.item())
+            self.actor.optimizer.zero_grad()
+            actor_loss.backward()
+            self.actor.optimizer.step()
+
+            if gradient_step % self.target_update_interval == 0:
+                polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+                polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/ent_coef", np.mean(ent_coefs))
+        self.logger.record("train/actor_loss", np.mean(actor_losses))
+        self.logger.record("train/critic_loss", np.mean(critic_losses))
+        if ent_coef_losses:
+            self.logger.record("train/ent_coef_loss", np.mean(ent_coef_losses))
+        for name, values in self.update_metrics.items():
+            self.logger.record(f"train/{name}", np.mean(values))
 
 
 def prior_data(transitions) -> tuple:
@@ -92,6 +174,8 @@ class DemonstrationReplayBuffer(NStepReplayBuffer):
     """SB3's n-step replay buffer (``n_steps`` 1: one-step); ``demonstration_fraction`` of every sampled batch comes
     from the transitions given to :meth:`add_demonstrations` (uniformly, with their own n-step returns), the rest
     from the online buffer (all of a batch from the demonstrations while that is empty)."""
+
+    samples_type = ReplayBufferSamples  # a batch's fields, in order; the demonstrations hold one array per field
 
     def __init__(self, *args, demonstration_fraction: float = 0.5, n_steps: int = 1, gamma: float = 0.99, **kwargs):
         super().__init__(*args, n_steps=n_steps, gamma=gamma, **kwargs)
@@ -136,7 +220,7 @@ class DemonstrationReplayBuffer(NStepReplayBuffer):
         online_size = self.buffer_size if self.full else self.pos
         prior = batch_size if online_size == 0 else int(round(batch_size * self.demonstration_fraction))
         index = np.random.randint(0, len(self.demonstrations[0]), size=prior)
-        demonstrated = ReplayBufferSamples(*(self.to_torch(a[index]) for a in self.demonstrations))
+        demonstrated = self.samples_type(*(self.to_torch(a[index]) for a in self.demonstrations))
         if prior == batch_size:
             return demonstrated
         import torch
@@ -144,4 +228,4 @@ class DemonstrationReplayBuffer(NStepReplayBuffer):
         online = super().sample(batch_size - prior, env=env)
         if online.discounts is None:  # one-step: the discount is gamma
             online = online._replace(discounts=torch.full_like(online.rewards, self.gamma))
-        return ReplayBufferSamples(*(torch.cat([a, b]) for a, b in zip(online, demonstrated)))
+        return self.samples_type(*(torch.cat([a, b]) for a, b in zip(online, demonstrated)))

@@ -240,6 +240,10 @@ def train(algo: str, seed: int = 0, n_timesteps: int | None = None, hyperparams_
         from agents.ibrl import IBRLSAC
 
         cls = IBRLSAC
+    elif config.calql_weight:
+        from agents.calql import CalQLSAC
+
+        cls = CalQLSAC
     elif config.critic_layer_norm:
         from agents.rlpd import RLPDSAC
 
@@ -273,13 +277,17 @@ def _run(config: TrainConfig, cls, algo_kwargs: dict, seed: int, run_dir: Path, 
         if eval_env is not None:
             eval_env = VecNormalize(eval_env, **{**norm_kwargs, "training": False, "norm_reward": False})
     if config.demonstration_fraction:  # RLPD's symmetric sampling from the demonstrations' transitions
+        from agents.calql import CalibratedReplayBuffer
         from agents.rlpd import DemonstrationReplayBuffer
 
         # Its n-step returns are the buffer's (SB3 sets them up only for its own buffer).
         buffer_kwargs = {"demonstration_fraction": config.demonstration_fraction,
                          "n_steps": algo_kwargs.get("n_steps", 1), "gamma": algo_kwargs.get("gamma", 0.99)}
+        buffer_class = CalibratedReplayBuffer if config.calql_weight else DemonstrationReplayBuffer
         algo_kwargs = {**{k: v for k, v in algo_kwargs.items() if k != "n_steps"},
-                       "replay_buffer_class": DemonstrationReplayBuffer, "replay_buffer_kwargs": buffer_kwargs}
+                       "replay_buffer_class": buffer_class, "replay_buffer_kwargs": buffer_kwargs}
+    if config.calql_weight:  # Cal-QL's penalty: its weight and sampled actions are the algorithm's arguments
+        algo_kwargs = {**algo_kwargs, "calql_weight": config.calql_weight, "calql_actions": config.calql_actions}
     model = cls(config.policy, env, seed=seed, verbose=verbose, device="cpu", policy_kwargs=config.policy_kwargs,
                 tensorboard_log=str(run_dir / "tb") if tensorboard else None, **algo_kwargs)
     residual = config.residual

@@ -415,6 +415,13 @@ class ProjectSection(BaseModel):
     critic_layer_norm: bool = Field(
         False, description="RLPD's LayerNorm critics (agents.rlpd): a LayerNorm after every hidden layer of SAC's "
                            "critics, true or false (needs sac)")
+    calql_weight: float = Field(
+        0.0, ge=0.0, description="Cal-QL (agents.calql): the weight of its calibrated conservative penalty on SAC's "
+                                 "critics, a number >= 0 (0: none; needs sac and demonstration_fraction, not with "
+                                 "imitation_bootstrap)")
+    calql_actions: int = Field(
+        4, ge=1, description="Cal-QL (agents.calql): uniform actions and as many policy samples per state in its "
+                             "penalty, an integer >= 1")
 
 
 #: The ``towcable:`` keys: meaning and default.
@@ -447,6 +454,8 @@ class TrainConfig:
     demonstration_fraction: float = 0.0  # RLPD's share of each SAC batch from the demonstrations (agents.rlpd)
     imitation_bootstrap: bool = False  # IBRL: the frozen pretrained policy proposes beside SAC's actor (agents.ibrl)
     critic_layer_norm: bool = False  # RLPD's LayerNorm after every hidden layer of SAC's critics (agents.rlpd)
+    calql_weight: float = 0.0  # Cal-QL's penalty on SAC's critics (agents.calql); 0: none
+    calql_actions: int = 4  # Cal-QL's sampled actions per state, uniform and the policy's each
 
     def replace(self, **changes) -> "TrainConfig":
         return dataclasses.replace(self, **changes)
@@ -571,6 +580,11 @@ def validate(data, algo: str, where="hyperparameters") -> TrainConfig:
     if project.critic_layer_norm and algo != "sac":
         problems.append(f"{PROJECT_SECTION}.critic_layer_norm: needs algo sac (agents.rlpd builds SAC's critics; "
                         f"TQC's quantile critics are not covered), got algo {algo}")
+    if project.calql_weight and (algo != "sac" or not project.demonstration_fraction or project.imitation_bootstrap):
+        problems.append(f"{PROJECT_SECTION}.calql_weight: needs algo sac and demonstration_fraction > 0 (the "
+                        f"demonstrations' returns-to-go are its reference values), without imitation_bootstrap (each "
+                        f"changes SAC's update), got algo {algo}, demonstration_fraction "
+                        f"{project.demonstration_fraction} and imitation_bootstrap {project.imitation_bootstrap}")
     if algo in RECURRENT_ALGORITHMS and (demonstrations is not None or project.actor_warmup_steps):
         problems.append(f"{PROJECT_SECTION}: demonstrations and actor_warmup_steps need a feed-forward policy (ppo, "
                         f"sac or tqc; an LSTM is not fitted on single observations), got algo {algo}")
@@ -589,6 +603,7 @@ def validate(data, algo: str, where="hyperparameters") -> TrainConfig:
                        demonstration_fraction=project.demonstration_fraction,
                        imitation_bootstrap=project.imitation_bootstrap,
                        critic_layer_norm=project.critic_layer_norm,
+                       calql_weight=project.calql_weight, calql_actions=project.calql_actions,
                        demonstrations=demonstrations, zoo_block=block,
                        project=dict(data.get(PROJECT_SECTION) or {}), env_id=env_id)
 

@@ -168,3 +168,24 @@ def test_layer_norm_critics_need_sac_and_a_flag(pendulum, tmp_path):
     with pytest.raises(ConfigError, match="critic_layer_norm: needs algo sac .* got algo tqc"):
         load_config(path, "tqc")
     assert load_config(path, "sac").critic_layer_norm is True
+
+
+def test_rlpds_update_with_its_hooks_unset_is_sb3s_sac_to_the_bit():
+    """RLPDSAC writes SAC's update out to give it hooks (IBRL's target, Cal-QL's penalty); left alone, it trains
+    exactly as SB3's SAC from the same seed."""
+    import gymnasium as gym
+    import torch as th
+    from stable_baselines3 import SAC
+
+    from agents.rlpd import RLPDSAC
+
+    def trained(cls):  # built and trained one after the other: the seed sets the global generators at each
+        model = cls("MlpPolicy", gym.make("Pendulum-v1"), policy_kwargs={"net_arch": [16, 16]}, learning_starts=50,
+                    batch_size=32, seed=3, device="cpu")
+        return model.learn(150)
+
+    ours, theirs = trained(RLPDSAC), trained(SAC)
+    assert ours._n_updates == theirs._n_updates == 100
+    for mine, sb3 in zip(ours.policy.state_dict().values(), theirs.policy.state_dict().values()):
+        assert th.equal(mine, sb3)
+    assert th.equal(ours.log_ent_coef, theirs.log_ent_coef)
