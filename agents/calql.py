@@ -33,9 +33,9 @@ from typing import NamedTuple
 import numpy as np
 import torch as th
 
-from agents.rlpd import DemonstrationReplayBuffer, RLPDSAC
+from agents.rlpd import DemonstrationReplayBuffer, RLPDSAC, discounted_returns
 
-__all__ = ["CalibratedSamples", "CalibratedReplayBuffer", "CalQLSAC", "discounted_returns_to_go"]
+__all__ = ["CalibratedSamples", "CalibratedReplayBuffer", "CalQLSAC"]
 
 
 class CalibratedSamples(NamedTuple):
@@ -48,18 +48,6 @@ class CalibratedSamples(NamedTuple):
     rewards: th.Tensor
     discounts: th.Tensor | None
     returns_to_go: th.Tensor
-
-
-def discounted_returns_to_go(rewards, gamma: float) -> np.ndarray:
-    """The discounted return from every step of one complete episode to its end:
-    ``G_t = r_t + gamma * G_{t+1}``, ``G`` after the last step 0."""
-    rewards = np.asarray(rewards, dtype=np.float64)
-    returns = np.zeros(len(rewards))
-    following = 0.0
-    for step in range(len(rewards) - 1, -1, -1):
-        following = rewards[step] + gamma * following
-        returns[step] = following
-    return returns
 
 
 class CalibratedReplayBuffer(DemonstrationReplayBuffer):
@@ -83,17 +71,18 @@ class CalibratedReplayBuffer(DemonstrationReplayBuffer):
             del rows[:-self.buffer_size]  # an episode longer than the buffer keeps the rows it still holds
             if done[env]:
                 if not infos[env].get("TimeLimit.truncated", False):  # cut short, its return is not known
-                    self.returns_to_go[rows, env] = discounted_returns_to_go(self.rewards[rows, env], self.gamma)
+                    self.returns_to_go[rows, env] = discounted_returns(self.rewards[rows, env], np.zeros(len(rows)),
+                                                                       self.gamma)
                 self.open_rows[env] = []
 
     def add_demonstrations(self, observations, actions, rewards, next_observations, dones, episodes) -> None:
         super().add_demonstrations(observations, actions, rewards, next_observations, dones, episodes)
         rewards, dones, episodes = np.asarray(rewards, dtype=np.float64), np.asarray(dones, bool), np.asarray(episodes)
-        references = np.full(len(rewards), -np.inf)
+        references = discounted_returns(rewards, episodes, self.gamma)
         for episode in np.unique(episodes):
             rows = np.flatnonzero(episodes == episode)
-            if dones[rows[-1]]:  # a complete episode
-                references[rows] = discounted_returns_to_go(rewards[rows], self.gamma)
+            if not dones[rows[-1]]:  # an episode cut short: its return is not known
+                references[rows] = -np.inf
         self.demonstrations = (*self.demonstrations, references.astype(np.float32).reshape(-1, 1))
 
     def _get_samples(self, batch_inds: np.ndarray, env=None) -> CalibratedSamples:

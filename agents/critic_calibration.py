@@ -25,7 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["DIAGNOSTIC_SEED", "critic_value", "discounted_returns", "critic_calibration", "main"]
+from agents.rlpd import discounted_returns
+
+__all__ = ["DIAGNOSTIC_SEED", "critic_value", "critic_calibration", "main"]
 
 #: The first episode seed of the check: no training, evaluation (5000..), test (1000-4199) or
 #: demonstration (100000 x (1 + training seed) ..) seed.
@@ -41,19 +43,6 @@ def critic_value(model, observations, actions) -> np.ndarray:
         if isinstance(values, (tuple, list)):
             return th.min(th.cat(values, dim=1), dim=1).values.numpy()
         return values.mean(dim=(1, 2)).numpy()
-
-
-def discounted_returns(rewards, episodes, gamma: float) -> np.ndarray:
-    """Each step's discounted return to the end of its episode; ``episodes`` names each row's episode, rows in
-    time order within each (the order :func:`agents.demonstrations.collect` gives, episodes interleaved)."""
-    rewards, episodes = np.asarray(rewards, dtype=np.float64), np.asarray(episodes)
-    returns = np.zeros(len(rewards))
-    for episode in np.unique(episodes):
-        following = 0.0
-        for row in np.flatnonzero(episodes == episode)[::-1]:
-            following = rewards[row] + gamma * following
-            returns[row] = following
-    return returns
 
 
 def _actions(model, observations) -> np.ndarray:

@@ -33,7 +33,8 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.sac.policies import SACPolicy
 from torch import nn
 
-__all__ = ["DemonstrationReplayBuffer", "prior_data", "LayerNormCritic", "RLPDPolicy", "RLPDSAC"]
+__all__ = ["DemonstrationReplayBuffer", "prior_data", "discounted_returns", "LayerNormCritic", "RLPDPolicy",
+           "RLPDSAC"]
 
 
 class LayerNormCritic(ContinuousCritic):
@@ -168,6 +169,20 @@ def prior_data(transitions) -> tuple:
     offsets = np.cumsum([0] + [int(np.max(seeds)) + 1 for seeds in parts[5][:-1]])
     episodes = np.concatenate([seeds + offset for seeds, offset in zip(parts[5], offsets)])
     return (*(np.concatenate(part) for part in parts[:5]), episodes)
+
+
+def discounted_returns(rewards, episodes, gamma: float) -> np.ndarray:
+    """Each step's discounted return to the end of its episode; ``episodes`` names each row's episode, rows in
+    time order within each (the order :func:`agents.demonstrations.collect` gives, episodes interleaved). Cal-QL's
+    reference values (:mod:`agents.calql`) and the critics' calibration (:mod:`agents.critic_calibration`)."""
+    rewards, episodes = np.asarray(rewards, dtype=np.float64), np.asarray(episodes)
+    returns = np.zeros(len(rewards))
+    for episode in np.unique(episodes):
+        following = 0.0
+        for row in np.flatnonzero(episodes == episode)[::-1]:
+            following = rewards[row] + gamma * following
+            returns[row] = following
+    return returns
 
 
 class DemonstrationReplayBuffer(NStepReplayBuffer):

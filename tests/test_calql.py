@@ -4,7 +4,8 @@ import pytest
 import torch as th
 from gymnasium import spaces
 
-from agents.calql import CalibratedReplayBuffer, CalQLSAC, discounted_returns_to_go
+from agents.calql import CalibratedReplayBuffer, CalQLSAC
+from agents.rlpd import discounted_returns
 
 OBSERVATIONS = spaces.Box(-100.0, 100.0, (2,), np.float32)
 ACTIONS = spaces.Box(-1.0, 1.0, (1,), np.float32)
@@ -16,8 +17,9 @@ def replay(n_envs=2, fraction=0.0):
                                   demonstration_fraction=fraction, n_steps=3, gamma=GAMMA)
 
 
-def test_discounted_returns_to_go():
-    np.testing.assert_allclose(discounted_returns_to_go([1.0, 2.0, 3.0], 0.5), [1 + 0.5 * 2 + 0.25 * 3, 2 + 1.5, 3])
+def discounted_returns_to_go(rewards, gamma):
+    """One complete episode's returns to go."""
+    return discounted_returns(rewards, np.zeros(len(rewards)), gamma)
 
 
 def fly(buffer, lengths, truncated=()):

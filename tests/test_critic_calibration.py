@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from agents.critic_calibration import critic_calibration, discounted_returns
+from agents.critic_calibration import critic_calibration
+from agents.rlpd import discounted_returns
 
 
 def test_returns_are_discounted_within_each_episode_when_episodes_interleave():
