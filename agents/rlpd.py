@@ -238,9 +238,8 @@ class DemonstrationReplayBuffer(NStepReplayBuffer):
         demonstrated = self.samples_type(*(self.to_torch(a[index]) for a in self.demonstrations))
         if prior == batch_size:
             return demonstrated
-        import torch
 
         online = super().sample(batch_size - prior, env=env)
         if online.discounts is None:  # one-step: the discount is gamma
-            online = online._replace(discounts=torch.full_like(online.rewards, self.gamma))
-        return self.samples_type(*(torch.cat([a, b]) for a, b in zip(online, demonstrated)))
+            online = online._replace(discounts=th.full_like(online.rewards, self.gamma))
+        return self.samples_type(*(th.cat([a, b]) for a, b in zip(online, demonstrated)))
