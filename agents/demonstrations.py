@@ -289,13 +289,14 @@ def fit_policy(model, observations: np.ndarray, labels: np.ndarray, epochs: int,
 
 def pretrain(model, config: DemonstrationConfig, seed: int, env_kwargs: dict | None = None, log=print,
              progress: bool = False, env_id: str = "CableRendezvous-v0", history_length: int | None = None,
-             transitions: list | None = None) -> list[dict]:
+             transitions: list | None = None, labelled: list | None = None) -> list[dict]:
     """Behaviour cloning, then ``config.dagger_rounds`` rounds of DAgger, on ``model``, in ``env_id``'s episodes;
     one record per round.
 
     Episodes are seeded from ``seed`` on (``config.episodes`` fresh seeds per round): keep
     them apart from the evaluation and test seeds. ``transitions`` (a list) gets every round's flown
-    transitions (:func:`collect`).
+    transitions (:func:`collect`); ``labelled`` (a list) gets the set the last fit read, ``(observations,
+    expert actions)``, every round's labelled states.
     """
     expert = config.make_expert((env_kwargs or {}).get("control_period", 0.1))
     history = []
@@ -316,6 +317,8 @@ def pretrain(model, config: DemonstrationConfig, seed: int, env_kwargs: dict | N
                                               env_id=env_id, history_length=history_length, transitions=transitions,
                                               label=round_index < config.dagger_rounds)
         data.append((observations, labels))
+        if labelled is not None and round_index == config.dagger_rounds:
+            labelled.append((all_obs, all_labels))
         record = {"round": round_index, "samples": int(len(all_obs)), "loss": loss,
                   "learner_success_rate": flown["success_rate"], "learner_miss_median_m": flown["miss_median_m"],
                   "expert_success_rate": stats["success_rate"] if round_index == 0 else None,

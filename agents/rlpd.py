@@ -76,10 +76,11 @@ class RLPDPolicy(SACPolicy):
 
 class RLPDSAC(SAC):
     """SB3's SAC whose ``MlpPolicy`` is :class:`RLPDPolicy` (so that ``policy_kwargs`` may set
-    ``critic_layer_norm``). Its update is SAC's, written with two hooks that the fine-tuning methods built on it
+    ``critic_layer_norm``). Its update is SAC's, written with hooks that the fine-tuning methods built on it
     override: :meth:`bootstrap_values` (the soft value of the next state in the critics' target; IBRL's
-    bootstrap proposal, :mod:`agents.ibrl`) and :meth:`critic_penalty` (a term added to the critics' loss;
-    Cal-QL's, :mod:`agents.calql`). Either may add a number to ``update_metrics``, logged as
+    bootstrap proposal, :mod:`agents.ibrl`), :meth:`critic_penalty` (a term added to the critics' loss;
+    Cal-QL's, :mod:`agents.calql`) and :meth:`actor_penalty` (a term added to the actor's loss; TD3+BC's
+    behaviour cloning, :mod:`agents.actor_bc`). Each may add a number to ``update_metrics``, logged as
     ``train/<name>``."""
 
     policy_aliases = {"MlpPolicy": RLPDPolicy}
@@ -95,6 +96,11 @@ class RLPDSAC(SAC):
     def critic_penalty(self, replay_data, current_q_values: tuple) -> th.Tensor | None:
         """A term added to the critics' loss (``None``: SAC's loss alone); ``current_q_values`` are the critics'
         values of the batch's actions, one tensor per critic."""
+        return None
+
+    def actor_penalty(self, replay_data, actor_q_values: th.Tensor) -> th.Tensor | None:
+        """A term added to the actor's loss (``None``: SAC's loss alone); ``actor_q_values`` are the critics'
+        minimum at the actor's sampled actions on the batch's states, one column."""
         return None
 
     def train(self, gradient_steps: int, batch_size: int = 64) -> None:
@@ -141,6 +147,9 @@ class RLPDSAC(SAC):
             q_values_pi = th.cat(self.critic(replay_data.observations, actions_pi), dim=1)
             min_qf_pi, _ = th.min(q_values_pi, dim=1, keepdim=True)
             actor_loss = (ent_coef * log_prob - min_qf_pi).mean()
+            penalty = self.actor_penalty(replay_data, min_qf_pi)
+            if penalty is not None:
+                actor_loss = actor_loss + penalty
             actor_losses.append(actor_loss.item())
             self.actor.optimizer.zero_grad()
             actor_loss.backward()
@@ -199,6 +208,7 @@ class DemonstrationReplayBuffer(NStepReplayBuffer):
             raise ValueError(f"demonstration_fraction must be a number from 0 to 1, got {fraction!r}")
         self.demonstration_fraction = float(fraction)
         self.demonstrations: tuple | None = None
+        self.expert_labels: tuple | None = None  # (observations, the expert's actions): what the clone was fitted on
 
     def add_demonstrations(self, observations, actions, rewards, next_observations, dones, episodes) -> None:
         """The prior transitions, one row each, in each episode's order: ``dones`` true at the step that ended the
@@ -228,6 +238,27 @@ class DemonstrationReplayBuffer(NStepReplayBuffer):
         self.demonstrations = (observations, actions, next_observations[last],
                                dones[last].astype(np.float32).reshape(-1, 1), returns.astype(np.float32).reshape(-1, 1),
                                (self.gamma ** steps).astype(np.float32).reshape(-1, 1))
+
+    def add_expert_labels(self, observations, expert_actions) -> None:
+        """The states the demonstrations labelled and the expert's actions there (the set the pretrained policy
+        was fitted on, :func:`agents.demonstrations.pretrain`'s ``labelled``): what an actor's behaviour-cloning
+        term reads (:mod:`agents.actor_bc`)."""
+        observations = np.asarray(observations, dtype=np.float32)
+        expert_actions = np.asarray(expert_actions, dtype=np.float32)
+        if (len(observations) == 0 or len(observations) != len(expert_actions)
+                or observations.shape[1:] != self.obs_shape or expert_actions.shape[1:] != (self.action_dim,)):
+            raise ValueError(f"expert labels must be non-empty arrays of shapes (n, *{self.obs_shape}) and "
+                             f"(n, {self.action_dim}), got {observations.shape} and {expert_actions.shape}")
+        if not (np.isfinite(observations).all() and np.isfinite(expert_actions).all()):
+            raise ValueError("expert labels must be finite: an observation or an expert action is NaN or infinite")
+        self.expert_labels = (observations, expert_actions)
+
+    def sample_expert_labels(self, batch_size: int) -> tuple[th.Tensor, th.Tensor]:
+        """``batch_size`` labelled states drawn uniformly (with replacement) and the expert's actions there."""
+        if self.expert_labels is None:
+            raise ValueError("no expert labels: add_expert_labels() first")
+        index = np.random.randint(0, len(self.expert_labels[0]), size=batch_size)
+        return tuple(self.to_torch(a[index]) for a in self.expert_labels)
 
     def sample(self, batch_size: int, env=None) -> ReplayBufferSamples:
         if self.demonstrations is None or self.demonstration_fraction == 0.0:

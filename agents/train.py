@@ -244,6 +244,10 @@ def train(algo: str, seed: int = 0, n_timesteps: int | None = None, hyperparams_
         from agents.calql import CalQLSAC
 
         cls = CalQLSAC
+    elif config.actor_bc_weight:
+        from agents.actor_bc import BehaviourClonedSAC
+
+        cls = BehaviourClonedSAC
     elif config.critic_layer_norm:
         from agents.rlpd import RLPDSAC
 
@@ -288,6 +292,8 @@ def _run(config: TrainConfig, cls, algo_kwargs: dict, seed: int, run_dir: Path, 
                        "replay_buffer_class": buffer_class, "replay_buffer_kwargs": buffer_kwargs}
     if config.calql_weight:  # Cal-QL's penalty: its weight and sampled actions are the algorithm's arguments
         algo_kwargs = {**algo_kwargs, "calql_weight": config.calql_weight, "calql_actions": config.calql_actions}
+    if config.actor_bc_weight:  # TD3+BC's term on the actor: its weight is the algorithm's argument
+        algo_kwargs = {**algo_kwargs, "actor_bc_weight": config.actor_bc_weight}
     model = cls(config.policy, env, seed=seed, verbose=verbose, device="cpu", policy_kwargs=config.policy_kwargs,
                 tensorboard_log=str(run_dir / "tb") if tensorboard else None, **algo_kwargs)
     residual = config.residual
@@ -311,14 +317,17 @@ def _run(config: TrainConfig, cls, algo_kwargs: dict, seed: int, run_dir: Path, 
             from agents.demonstrations import pretrain
 
             flown = [] if config.demonstration_fraction else None
+            labelled = [] if config.actor_bc_weight else None
             rounds = pretrain(model, config.demonstrations, seed=DEMONSTRATION_SEED * (1 + seed),
                               env_kwargs=config.env_kwargs, progress=progress_bar,
                               log=print if verbose else (lambda *_: None), env_id=config.env_id,
-                              history_length=config.history_length, transitions=flown)
+                              history_length=config.history_length, transitions=flown, labelled=labelled)
             if flown:
                 from agents.rlpd import prior_data
 
                 model.replay_buffer.add_demonstrations(*prior_data(flown))
+            if labelled:  # TD3+BC's term reads the states the clone was fitted on and the expert's actions there
+                model.replay_buffer.add_expert_labels(*labelled[0])
             if config.imitation_bootstrap:  # IBRL: the pretrained actor, frozen, proposes from now on
                 model.policy.freeze_imitation()
             record["demonstrations"] = {**dataclasses.asdict(config.demonstrations), "rounds": rounds,

@@ -422,6 +422,11 @@ class ProjectSection(BaseModel):
     calql_actions: int = Field(
         4, ge=1, description="Cal-QL (agents.calql): uniform actions and as many policy samples per state in its "
                              "penalty, an integer >= 1")
+    actor_bc_weight: float = Field(
+        0.0, ge=0.0, description="TD3+BC's behaviour cloning on SAC's actor (agents.actor_bc): the weight, 1 / alpha "
+                                 "of TD3+BC (0.4: its alpha 2.5), of the squared distance from the expert's actions "
+                                 "on the pretraining's labelled states, a number >= 0 (0: none; needs sac and "
+                                 "demonstration_fraction, not with imitation_bootstrap or calql_weight)")
 
 
 #: The ``towcable:`` keys: meaning and default.
@@ -456,6 +461,7 @@ class TrainConfig:
     critic_layer_norm: bool = False  # RLPD's LayerNorm after every hidden layer of SAC's critics (agents.rlpd)
     calql_weight: float = 0.0  # Cal-QL's penalty on SAC's critics (agents.calql); 0: none
     calql_actions: int = 4  # Cal-QL's sampled actions per state, uniform and the policy's each
+    actor_bc_weight: float = 0.0  # TD3+BC's behaviour-cloning term on SAC's actor (agents.actor_bc); 0: none
 
     def replace(self, **changes) -> "TrainConfig":
         return dataclasses.replace(self, **changes)
@@ -585,6 +591,13 @@ def validate(data, algo: str, where="hyperparameters") -> TrainConfig:
                         f"demonstrations' returns-to-go are its reference values), without imitation_bootstrap (each "
                         f"changes SAC's update), got algo {algo}, demonstration_fraction "
                         f"{project.demonstration_fraction} and imitation_bootstrap {project.imitation_bootstrap}")
+    if project.actor_bc_weight and (algo != "sac" or not project.demonstration_fraction
+                                    or project.imitation_bootstrap or project.calql_weight):
+        problems.append(f"{PROJECT_SECTION}.actor_bc_weight: needs algo sac and demonstration_fraction > 0 (the "
+                        f"buffer that holds the expert's labels), without imitation_bootstrap or calql_weight (each "
+                        f"changes SAC's update), got algo {algo}, demonstration_fraction "
+                        f"{project.demonstration_fraction}, imitation_bootstrap {project.imitation_bootstrap} and "
+                        f"calql_weight {project.calql_weight}")
     if algo in RECURRENT_ALGORITHMS and (demonstrations is not None or project.actor_warmup_steps):
         problems.append(f"{PROJECT_SECTION}: demonstrations and actor_warmup_steps need a feed-forward policy (ppo, "
                         f"sac or tqc; an LSTM is not fitted on single observations), got algo {algo}")
@@ -604,6 +617,7 @@ def validate(data, algo: str, where="hyperparameters") -> TrainConfig:
                        imitation_bootstrap=project.imitation_bootstrap,
                        critic_layer_norm=project.critic_layer_norm,
                        calql_weight=project.calql_weight, calql_actions=project.calql_actions,
+                       actor_bc_weight=project.actor_bc_weight,
                        demonstrations=demonstrations, zoo_block=block,
                        project=dict(data.get(PROJECT_SECTION) or {}), env_id=env_id)
 
