@@ -62,3 +62,25 @@ def assert_vector_env_follows_single_envs(envs, singles, actions, seed: int) -> 
             if "miss_distance" in info:
                 assert infos["_miss_distance"][i] and infos["miss_distance"][i] == info["miss_distance"]
     return ends
+
+
+#: The env block of a tiny SAC run (with sac.yml's keys): 2 envs, 5-s episodes, an update every 4 steps from the first.
+TINY_SAC_BLOCK = {"n_envs": 2, "learning_starts": 0, "batch_size": 32, "buffer_size": 1000, "train_freq": 4,
+                  "gradient_steps": 1, "env_kwargs": {"time_limit": 5.0}, "policy_kwargs": "dict(net_arch=[32, 32])"}
+#: The towcable section of a tiny fine-tuning run: no evaluation or checkpoints, RLPD's sampling, and demonstrations
+#: of two expert (LQR) episodes fitted for one epoch.
+TINY_FINE_TUNING = {"eval_freq": 0, "checkpoint_freq": 0, "actor_warmup_steps": 0, "demonstration_fraction": 0.5,
+                    "demonstrations": {"episodes": 2, "dagger_rounds": 0, "epochs": 1, "batch_size": 256}}
+
+
+def tiny_sac_file(path, **towcable) -> tuple[dict, dict]:
+    """Write a tiny SAC fine-tuning file of CableRendezvous-v0 to ``path``: sac.yml's block with
+    :data:`TINY_SAC_BLOCK`, and :data:`TINY_FINE_TUNING` updated with ``towcable``; returns (block, section)."""
+    import yaml
+
+    from agents.train import load_hyperparams
+
+    block = {**load_hyperparams("agents/hyperparams/sac.yml"), **TINY_SAC_BLOCK}
+    section = {**TINY_FINE_TUNING, **towcable}
+    path.write_text(yaml.safe_dump({"CableRendezvous-v0": block, "towcable": section}))
+    return block, section

@@ -82,17 +82,13 @@ def test_a_tiny_behaviour_cloned_run_reads_the_pretrainings_labels_and_loads_as_
     import yaml
     from stable_baselines3 import SAC
 
-    from agents.train import load_hyperparams, train
+    from agents.train import train
     from agents.zoo_config import ConfigError, load_config
+    from checks import tiny_sac_file
 
-    block = {**load_hyperparams("agents/hyperparams/sac.yml"), "n_envs": 2, "learning_starts": 0, "batch_size": 32,
-             "buffer_size": 1000, "train_freq": 4, "gradient_steps": 1, "env_kwargs": {"time_limit": 5.0},
-             "policy_kwargs": "dict(net_arch=[32, 32])"}
-    project = {"eval_freq": 0, "checkpoint_freq": 0, "actor_warmup_steps": 0, "demonstration_fraction": 0.5,
-               "actor_bc_weight": 0.4, "critic_layer_norm": True,
-               "demonstrations": {"episodes": 2, "dagger_rounds": 1, "epochs": 1, "batch_size": 256}}
     path = tmp_path / "bc.yml"
-    path.write_text(yaml.safe_dump({"CableRendezvous-v0": block, "towcable": project}))
+    block, project = tiny_sac_file(path, actor_bc_weight=0.4, critic_layer_norm=True,
+                                   demonstrations={"episodes": 2, "dagger_rounds": 1, "epochs": 1, "batch_size": 256})
     train("sac", seed=0, n_timesteps=64, hyperparams_path=path, log_dir=tmp_path, progress_bar=False,
           final_eval_episodes=0, tensorboard=False, verbose=0)
     loaded = SAC.load(tmp_path / "sac_seed0" / "model.zip", device="cpu")

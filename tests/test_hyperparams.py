@@ -21,7 +21,7 @@ SHIPPED = {"ppo.yml": "ppo", "sac.yml": "sac", "ppo_residual.yml": "ppo", "sac_r
            "sac_bc_anystart.yml": "sac",
            "sac_ibrl_anystart.yml": "sac", "sac_ibrl_robust.yml": "sac",
            "sac_ibrl_anystart_1s.yml": "sac", "ppo_anystart_1s.yml": "ppo", "ppo_anystart_bc.yml": "ppo",
-           "ppo_anystart_no_history.yml": "ppo"}
+           "ppo_anystart_no_history.yml": "ppo", "ppo_robust_no_history.yml": "ppo"}
 #: Each file's env id, its top-level key (the zoo's layout); the others train on ENV_ID.
 ENV_OF = {"ppo_delivery.yml": "CableDelivery-v0", "sac_delivery.yml": "CableDelivery-v0",
           "ppo_turbulent.yml": "CableRendezvousTurbulent-v0", "sac_turbulent.yml": "CableRendezvousTurbulent-v0",
@@ -32,7 +32,7 @@ ENV_OF = {"ppo_delivery.yml": "CableDelivery-v0", "sac_delivery.yml": "CableDeli
           "sac_ibrl_anystart_1s.yml": "CableRendezvousAnyStart-v0", "ppo_anystart_1s.yml": "CableRendezvousAnyStart-v0",
           "ppo_anystart_bc.yml": "CableRendezvousAnyStart-v0", "ppo_anystart_no_history.yml": "CableRendezvousAnyStart-v0",
           "sac_ibrl_robust.yml": "CableRendezvousRobust-v0",
-          "ppo_robust.yml": "CableRendezvousRobust-v0", "sac_robust.yml": "CableRendezvousRobust-v0"}
+          "ppo_robust.yml": "CableRendezvousRobust-v0", "ppo_robust_no_history.yml": "CableRendezvousRobust-v0", "sac_robust.yml": "CableRendezvousRobust-v0"}
 
 
 def test_the_shipped_files_are_the_ones_we_test():

@@ -81,17 +81,12 @@ def test_off_policy_fine_tunes_with_the_demonstrations_in_its_replay(tmp_path, a
     the saved model loads as the algorithm it was trained with."""
     import yaml
 
-    from agents.train import load_hyperparams, train
+    from agents.train import train
     from agents.zoo_config import ConfigError, load_config
+    from checks import tiny_sac_file
 
-    block = {**load_hyperparams("agents/hyperparams/sac.yml"), "n_envs": 2, "learning_starts": 0, "batch_size": 32,
-             "buffer_size": 1000, "train_freq": 4, "gradient_steps": 1, "env_kwargs": {"time_limit": 5.0},
-             "policy_kwargs": "dict(net_arch=[32, 32])"}
-    project = {"eval_freq": 0, "checkpoint_freq": 0, "actor_warmup_steps": 0, "demonstration_fraction": 0.5,
-               "demonstrations": {"episodes": 2, "dagger_rounds": 0, "epochs": 1, "batch_size": 256},
-               **({"critic_layer_norm": True} if algo == "sac" else {})}
     path = tmp_path / "rlpd.yml"
-    path.write_text(yaml.safe_dump({"CableRendezvous-v0": block, "towcable": project}))
+    block, project = tiny_sac_file(path, **({"critic_layer_norm": True} if algo == "sac" else {}))
     seen = {}
     import agents.rlpd as rlpd
 
