@@ -18,7 +18,7 @@ SHIPPED = {"ppo.yml": "ppo", "sac.yml": "sac", "ppo_residual.yml": "ppo", "sac_r
            "ppo_turbulent.yml": "ppo", "sac_turbulent.yml": "sac", "ppo_anystart.yml": "ppo",
            "ppo_robust.yml": "ppo", "sac_anystart.yml": "sac", "sac_robust.yml": "sac", "tqc_anystart.yml": "tqc",
            "sac_calql_anystart.yml": "sac",
-           "sac_bc_anystart.yml": "sac",
+           "sac_bc_anystart.yml": "sac", "sac_bc_strong_anystart.yml": "sac",
            "sac_ibrl_anystart.yml": "sac", "sac_ibrl_robust.yml": "sac",
            "sac_ibrl_anystart_1s.yml": "sac", "ppo_anystart_1s.yml": "ppo", "ppo_anystart_bc.yml": "ppo",
            "ppo_anystart_no_history.yml": "ppo", "ppo_robust_no_history.yml": "ppo"}
@@ -28,6 +28,7 @@ ENV_OF = {"ppo_delivery.yml": "CableDelivery-v0", "sac_delivery.yml": "CableDeli
           "ppo_anystart.yml": "CableRendezvousAnyStart-v0", "sac_anystart.yml": "CableRendezvousAnyStart-v0",
           "sac_calql_anystart.yml": "CableRendezvousAnyStart-v0",
           "sac_bc_anystart.yml": "CableRendezvousAnyStart-v0",
+          "sac_bc_strong_anystart.yml": "CableRendezvousAnyStart-v0",
           "tqc_anystart.yml": "CableRendezvousAnyStart-v0", "sac_ibrl_anystart.yml": "CableRendezvousAnyStart-v0",
           "sac_ibrl_anystart_1s.yml": "CableRendezvousAnyStart-v0", "ppo_anystart_1s.yml": "CableRendezvousAnyStart-v0",
           "ppo_anystart_bc.yml": "CableRendezvousAnyStart-v0", "ppo_anystart_no_history.yml": "CableRendezvousAnyStart-v0",
