@@ -87,8 +87,7 @@ def test_a_tiny_behaviour_cloned_run_reads_the_pretrainings_labels_and_loads_as_
     from checks import tiny_sac_file
 
     path = tmp_path / "bc.yml"
-    block, project = tiny_sac_file(path, actor_bc_weight=0.4, critic_layer_norm=True,
-                                   demonstrations={"episodes": 2, "dagger_rounds": 1, "epochs": 1, "batch_size": 256})
+    block, project = tiny_sac_file(path, actor_bc_weight=0.4, critic_layer_norm=True)
     train("sac", seed=0, n_timesteps=64, hyperparams_path=path, log_dir=tmp_path, progress_bar=False,
           final_eval_episodes=0, tensorboard=False, verbose=0)
     loaded = SAC.load(tmp_path / "sac_seed0" / "model.zip", device="cpu")
