@@ -42,6 +42,9 @@ class BehaviourClonedSAC(RLPDSAC):
     holding expert labels (:meth:`~agents.rlpd.DemonstrationReplayBuffer.add_expert_labels`) before it trains.
     Logs ``train/actor_bc_distance`` (the mean squared distance) and ``train/actor_bc_penalty`` (the term)."""
 
+    required_replay_buffer = DemonstrationReplayBuffer
+    required_replay_buffer_holds = "the expert's labels"
+
     def __init__(self, *args, actor_bc_weight: float = 0.4, **kwargs):
         if isinstance(actor_bc_weight, bool) or not isinstance(actor_bc_weight, (int, float)) or not (
                 math.isfinite(actor_bc_weight) and actor_bc_weight > 0):
@@ -49,16 +52,7 @@ class BehaviourClonedSAC(RLPDSAC):
         self.actor_bc_weight = float(actor_bc_weight)
         super().__init__(*args, **kwargs)
 
-    def _setup_model(self) -> None:
-        super()._setup_model()
-        if not isinstance(self.replay_buffer, DemonstrationReplayBuffer):
-            raise ValueError("BehaviourClonedSAC needs replay_buffer_class=agents.rlpd.DemonstrationReplayBuffer (the "
-                             f"expert's labels), got {type(self.replay_buffer).__name__}")
-
     def actor_penalty(self, replay_data, actor_q_values: th.Tensor) -> th.Tensor:
-        if self.replay_buffer.expert_labels is None:
-            raise ValueError("BehaviourClonedSAC trains on expert labels: call "
-                             "replay_buffer.add_expert_labels(observations, expert_actions) first")
         observations, expert_actions = self.replay_buffer.sample_expert_labels(len(replay_data.observations))
         distance = F.mse_loss(self.actor(observations, deterministic=True), expert_actions)
         scale = actor_q_values.abs().mean().detach()

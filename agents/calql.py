@@ -107,6 +107,9 @@ class CalQLSAC(RLPDSAC):
     averaged over the critics) and ``train/calql_bound_share`` (the share of policy samples valued below their
     return-to-go, where the calibration acted)."""
 
+    required_replay_buffer = CalibratedReplayBuffer
+    required_replay_buffer_holds = "the rows' returns-to-go"
+
     def __init__(self, *args, calql_weight: float = 1.0, calql_actions: int = 4, **kwargs):
         if isinstance(calql_weight, bool) or not isinstance(calql_weight, (int, float)) or not (
                 math.isfinite(calql_weight) and calql_weight > 0):
@@ -115,12 +118,6 @@ class CalQLSAC(RLPDSAC):
             raise ValueError(f"calql_actions must be an integer >= 1, got {calql_actions!r}")
         self.calql_weight, self.calql_actions = float(calql_weight), calql_actions
         super().__init__(*args, **kwargs)
-
-    def _setup_model(self) -> None:
-        super()._setup_model()
-        if not isinstance(self.replay_buffer, CalibratedReplayBuffer):
-            raise ValueError("CalQLSAC needs replay_buffer_class=agents.calql.CalibratedReplayBuffer (the rows' "
-                             f"returns-to-go), got {type(self.replay_buffer).__name__}")
 
     def critic_penalty(self, replay_data: CalibratedSamples, current_q_values: tuple) -> th.Tensor:
         observations = replay_data.observations

@@ -84,6 +84,17 @@ class RLPDSAC(SAC):
     ``train/<name>``."""
 
     policy_aliases = {"MlpPolicy": RLPDPolicy}
+    #: The replay buffer a subclass's hooks read (None: any), and what they read of it (for the error).
+    required_replay_buffer: type | None = None
+    required_replay_buffer_holds: str = ""
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        required = self.required_replay_buffer
+        if required is not None and not isinstance(self.replay_buffer, required):
+            raise ValueError(f"{type(self).__name__} needs replay_buffer_class={required.__module__}."
+                             f"{required.__qualname__} ({self.required_replay_buffer_holds}), got "
+                             f"{type(self.replay_buffer).__name__}")
 
     def bootstrap_values(self, next_observations: th.Tensor, ent_coef: th.Tensor) -> th.Tensor:
         """SAC's soft value of ``next_observations``: the target critics' minimum at the actor's sample, less the
