@@ -21,7 +21,8 @@ from checks import fly_episode
 # The study's first calm seed without model error; its open loop lands 0.0044 below the paper replay's J.
 CALM_SEED = 3020
 # Moderate turbulence. Not the clairvoyant tests' seed 3002: there the first start of its gusts' own optimum ran
-# about 9 minutes without an optimum before the next start solved it in 9 s (485 s of this test in the CI, against 40 s here).
+# about 9 minutes without an optimum before the next start solved it in 9 s (this test: 485 s in the CI; on seed
+# 3000, 91 s in a fresh-cache run of the whole suite).
 TURBULENT_SEED = 3000
 
 
