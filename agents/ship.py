@@ -15,15 +15,18 @@ refused, never overwritten. ``--ship ALGO`` copies, among the given runs of that
 ``agents/trained/<algo><suffix>.zip`` (:data:`SHIPPED_SUFFIX`: none for the rendezvous,
 ``_anystart``, ``_robust``, ``_delivery``; the runs must share one env id), with ``shipped_from``
 and a ``label`` in its metadata
-(:mod:`agents.loading`). ``agents/trained/learning_curves.png`` is redrawn from every
+(:mod:`agents.loading`), and without its optimizers' moments (:func:`drop_optimizer_moments`: only resuming
+training reads them, and a SAC's Adam moments doubled its file past the 5 MB a shipped agent may weigh; the run
+directory keeps the whole model). ``agents/trained/learning_curves.png`` is redrawn from every
 recorded run, and ``agents/trained/runs/summary.md`` tabulates them.
 """
 from __future__ import annotations
 
 import argparse
+import io
 import json
-import shutil
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -87,6 +90,27 @@ def pair_final_evaluations(run_dir) -> dict:
     return record
 
 
+def drop_optimizer_moments(source, target) -> list[str]:
+    """Copy the SB3 archive ``source`` to ``target`` with each ``*optimizer.pth`` member's per-parameter state
+    (Adam's moments and step counts) emptied and its ``param_groups`` (learning rates, betas) kept; returns the
+    members emptied. The weights are untouched: the copy acts exactly as the source, and a resumed training starts
+    its optimizer afresh, as Adam does on its first step."""
+    import torch
+
+    emptied = []
+    with zipfile.ZipFile(source) as archive, zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as copy:
+        for info in archive.infolist():
+            data = archive.read(info.filename)
+            if info.filename.endswith("optimizer.pth"):
+                state = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
+                buffer = io.BytesIO()
+                torch.save({**state, "state": {}}, buffer)
+                data = buffer.getvalue()
+                emptied.append(info.filename)
+            copy.writestr(info, data)
+    return emptied
+
+
 def ship(run_dirs, algo: str) -> Path:
     """The best ``best_model.zip`` of the ``algo`` runs among ``run_dirs`` as ``agents/trained/<algo>.zip``."""
     candidates = []
@@ -113,8 +137,8 @@ def ship(run_dirs, algo: str) -> Path:
     target = TRAINED_DIR / f"{algo}{SHIPPED_SUFFIX[env_ids[0]]}.zip"
 
     def write(temporary: Path):
-        shutil.copyfile(source, temporary)
-        update_metadata(temporary, changes)
+        emptied = drop_optimizer_moments(source, temporary)
+        update_metadata(temporary, {**changes, "optimizer_moments_dropped": emptied})
 
     write_atomically(target, write)
     return target

@@ -319,7 +319,12 @@ def test_a_pretrained_run_pairs_its_rl_models_against_their_start(tmp_path, monk
 def test_ship_never_overwrites_another_configuration(tmp_path, monkeypatch):
     """towcable train names every run <algo>_seed<S>: an any-start run recorded under a rendezvous run's name is
     refused, and an any-start agent is shipped as <algo>_anystart.zip, never over the rendezvous <algo>.zip."""
+    import io
     import json
+    import zipfile
+
+    import torch
+    from stable_baselines3 import PPO
 
     import agents.ship as ship
     from agents.loading import read_metadata
@@ -342,7 +347,20 @@ def test_ship_never_overwrites_another_configuration(tmp_path, monkeypatch):
     with pytest.raises(FileExistsError, match=r"env_id: kept 'CableRendezvous-v0', new 'CableRendezvousAnyStart-v0'"):
         ship.record_run(runs["anystart"])
     assert ship.ship([runs["anystart"]], "ppo") == tmp_path / "trained" / "ppo_anystart.zip"
-    assert read_metadata(tmp_path / "trained" / "ppo_anystart.zip")["env_id"] == ANY_START_ENV_ID
+    shipped = tmp_path / "trained" / "ppo_anystart.zip"
+    assert read_metadata(shipped)["env_id"] == ANY_START_ENV_ID
+    assert read_metadata(shipped)["optimizer_moments_dropped"] == ["policy.optimizer.pth"]
+    # Shipped copies drop Adam's moments (the run keeps them) and act exactly as the run's model.
+    moments = lambda path: torch.load(io.BytesIO(zipfile.ZipFile(path).read("policy.optimizer.pth")),  # noqa: E731
+                                      weights_only=True)
+    final, copy = runs["anystart"] / "model.zip", tmp_path / "copy.zip"
+    assert ship.drop_optimizer_moments(final, copy) == ["policy.optimizer.pth"]
+    assert moments(final)["state"] and moments(copy)["state"] == {} == moments(shipped)["state"]
+    assert moments(copy)["param_groups"] == moments(final)["param_groups"]
+    copied, trained = PPO.load(copy), PPO.load(final)  # the emptied optimizer loads: resumable
+    observations = np.random.default_rng(0).normal(size=(8, *trained.observation_space.shape)).astype(np.float32)
+    np.testing.assert_array_equal(copied.predict(observations, deterministic=True)[0],
+                                  trained.predict(observations, deterministic=True)[0])
     assert not (tmp_path / "trained" / "ppo.zip").exists()
     with pytest.raises(ValueError, match="different env ids"):
         ship.ship([runs["rendezvous"], runs["anystart"]], "ppo")
