@@ -266,7 +266,13 @@ def test_the_shipped_models_are_the_ones_we_test():
 @pytest.mark.parametrize("path", SHIPPED_MODELS, ids=lambda path: path.name)
 def test_every_shipped_model_loads_without_a_warning(path):
     """SB3 saves the n-step replay buffer class it chose itself; loading must not take it for the user's (and
-    warn that n_steps is ignored): the model comes back with the same n-step buffer, silently."""
+    warn that n_steps is ignored): the model comes back with the same n-step buffer, silently. A buffer of
+    this project's (RLPD's demonstration buffer) comes back as saved."""
+    import json
+    import zipfile
+
+    from stable_baselines3.common.save_util import json_to_data
+
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         policy = load_agent(path)
@@ -274,7 +280,10 @@ def test_every_shipped_model_loads_without_a_warning(path):
     if hasattr(model, "replay_buffer"):  # SAC: the buffer it trained with
         from stable_baselines3.common.buffers import NStepReplayBuffer, ReplayBuffer
 
-        expected = NStepReplayBuffer if model.n_steps > 1 else ReplayBuffer
+        saved = json.loads(zipfile.ZipFile(path).read("data"))["replay_buffer_class"]
+        saved = json_to_data(json.dumps({"replay_buffer_class": saved}))["replay_buffer_class"]
+        sb3_buffer = saved.__module__.startswith("stable_baselines3")
+        expected = (NStepReplayBuffer if model.n_steps > 1 else ReplayBuffer) if sb3_buffer else saved
         assert type(model.replay_buffer) is expected and model.replay_buffer_class is expected
         if model.n_steps > 1:
             assert (model.replay_buffer.n_steps, model.replay_buffer.gamma) == (model.n_steps, model.gamma)
