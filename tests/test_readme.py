@@ -73,10 +73,11 @@ HEADLINE = {
         [_compared(TUNED, "episodes")], [_compared(TUNED)]),
     "random gusts, 200 test seeds: the shipped PPO and SAC agents": (
         [_compared("PPO", "episodes")], [_compared("PPO"), _compared("SAC")]),
-    "any start and target, 200 test seeds: NMPC, the shipped any-start PPO, the tuned tracker": (
+    "any start and target, 200 test seeds: NMPC, the shipped any-start PPO and SAC, the tuned tracker": (
         [(ANY_START, {"policy": NMPC}, "episodes", "text")],
         [(ANY_START, {"policy": NMPC}, "success_rate", "percent0"),
          (ANY_START, {"policy": "ppo_anystart"}, "success_rate", "percent0"),
+         (ANY_START, {"policy": "sac_anystart"}, "success_rate", "percent0"),
          (ANY_START, {"policy": TUNED}, "success_rate", "percent0")]),
     "random gusts, 100 seeds: NMPC's success, and its mean regret J - J* against each episode's clairvoyant "
     "optimum": (
