@@ -103,9 +103,29 @@ def default_policies(models=(), include_shipped=True, include_margin_lqr=None,
         for label, name in SHIPPED:
             if (TRAINED_DIR / name).exists():
                 policies.append((label, load_agent(TRAINED_DIR / name, label=label)))
-    for path in models:
-        policies.append((Path(path).stem, load_agent(path)))
+    for label, path in zip(model_labels(models), models):
+        policies.append((label, load_agent(path)))
     return policies
+
+
+def model_labels(paths) -> list[str]:
+    """A label per model file: its stem, or, where stems repeat, the shortest tail of its path that tells it
+    apart (``seed0/best_model`` beside ``seed1/best_model``); ``ValueError`` for two files it cannot tell apart."""
+    resolved = [Path(path).resolve() for path in paths]
+
+    def tail(path: Path, depth: int) -> str:
+        return "/".join((*path.parts[len(path.parts) - depth:-1], path.stem))
+
+    labels = []
+    for index, path in enumerate(resolved):
+        others = resolved[:index] + resolved[index + 1:]
+        depth = next((depth for depth in range(1, len(path.parts) + 1)
+                      if all(tail(other, depth) != tail(path, depth) for other in others)), None)
+        if depth is None:
+            raise ValueError(f"model file {str(paths[index])!r} cannot be told apart from another by its path (the "
+                             f"same file twice, or paths that differ only in the suffix): {[str(p) for p in paths]}")
+        labels.append(tail(path, depth))
+    return labels
 
 
 def check_seeds(seeds) -> list[int]:

@@ -4,6 +4,7 @@ Usage::
 
     towcable task CableRendezvousAnyStart-v0 [--episodes 200] [--model PATH ...] [--no-nmpc] [--output-dir DIR]
     towcable task --all        # every task, and DIR/tasks.csv: the table of every task's difficulty
+    towcable task CableRendezvousRobust-v0 --no-baselines --model A.zip B.zip --reference A   # agents, paired
 
 ========================================  ===========  ==================================================
 id                                        test seeds   what each episode draws
@@ -17,7 +18,10 @@ A task is its registered env (the ids' keyword arguments, :mod:`towcable_env`) a
 seeds: no training, demonstration or selection of this project uses them, and a new
 algorithm's agent flown on them (``--model``) is set, pair by pair, against the task's
 teacher, the best baseline there: NMPC, and under a wrong model and rough air the adaptive
-NMPC (:mod:`baselines.adaptive_mpc`, terminal penalty). The baselines: the open-loop optimum,
+NMPC (:mod:`baselines.adaptive_mpc`, terminal penalty); ``--reference`` pairs them with another
+policy instead, and ``--no-baselines`` flies the models alone (an ablation against a shipped
+agent). A model is labelled by its file's stem, or, where two stems are the same, by the
+shortest tail of its path that tells them apart (``seed0/best_model``). The baselines: the open-loop optimum,
 the LQR tracker and the tuned tracker, each about the episode's own optimum, NMPC and (the
 robust task) the adaptive NMPC. Every policy flies the task's scenario arguments
 (:data:`agents.episodes.SCENARIO_KWARGS`); an agent keeps its own other arguments (time
@@ -36,7 +40,8 @@ from pathlib import Path
 
 from towcable_env import ANY_START_ENV_ID, ENV_ID, ROBUST_ENV_ID
 from towcable_env.files import write_text_atomically
-from agents.compare import (PAIRED_COLUMNS, markdown_table, paired_comparisons, paired_markdown_table, write_csv)
+from agents.compare import (PAIRED_COLUMNS, markdown_table, model_labels, paired_comparisons, paired_markdown_table,
+                            resolve_reference, write_csv)
 from agents.env_ids import env_spec_kwargs
 from agents.episodes import EPISODE_COLUMNS, SCENARIO_KWARGS, SUMMARY_COLUMNS, run_episodes
 
@@ -96,9 +101,12 @@ def task_baselines(env_id: str, include_nmpc: bool = True) -> list[tuple[str, ob
 
 
 def run_task(env_id: str, policies, episodes: int | None = None, output_dir="outputs/tasks",
-             progress: bool = True) -> list[dict]:
+             progress: bool = True, reference: str | None = None) -> list[dict]:
     """Fly ``policies`` [(label, policy)] on the first ``episodes`` (default all 200) test seeds of ``env_id``'s
     task; write its files to ``<output_dir>/<env_id>/``; return the rows of ``tasks.csv`` (:data:`TASK_COLUMNS`).
+
+    Every policy is paired with ``reference`` (a label or a unique part of one), by default with the task's
+    teacher when it flies (its column ``teacher`` names the reference either way).
     """
     from tqdm.auto import tqdm
 
@@ -112,6 +120,7 @@ def run_task(env_id: str, policies, episodes: int | None = None, output_dir="out
     labels = [label for label, _ in policies]
     if len(set(labels)) != len(labels):
         raise ValueError(f"policy labels must be distinct, got {labels}")
+    reference = resolve_reference(labels, reference)  # a wrong reference fails before any episode
     kwargs, name = task_kwargs(env_id), f"{env_id} ({seeds[0]}-{seeds[-1]})"
     directory = Path(output_dir) / env_id
     directory.mkdir(parents=True, exist_ok=True)
@@ -133,7 +142,7 @@ def run_task(env_id: str, policies, episodes: int | None = None, output_dir="out
             episode_rows.append({**row, "turbulence": "none" if level is None else str(level)})
     write_csv(rows, directory / "comparison.csv", SUMMARY_COLUMNS)
     write_csv(episode_rows, directory / "episodes.csv", (*EPISODE_COLUMNS, "turbulence"))
-    teacher = spec.teacher if spec.teacher in labels else None
+    teacher = reference or (spec.teacher if spec.teacher in labels else None)
     paired = paired_comparisons(results, teacher) if teacher else []
     write_csv(paired, directory / "paired.csv", PAIRED_COLUMNS)
     write_text_atomically(directory / "comparison.md", markdown_table(rows) + "\n")
@@ -146,17 +155,21 @@ def run_task(env_id: str, policies, episodes: int | None = None, output_dir="out
 
 def main(args) -> int:
     """``towcable task``: ``args.env_id`` or ``args.all``, ``args.episodes``, ``args.model``, ``args.no_nmpc``,
-    ``args.output_dir``, ``args.no_progress_bar``."""
+    ``args.no_baselines``, ``args.reference``, ``args.output_dir``, ``args.no_progress_bar``."""
     from agents.loading import load_agent
 
     env_ids = list(TASKS) if args.all else [args.env_id]
-    models = [(Path(path).stem, load_agent(path)) for path in args.model or ()]
+    if args.no_baselines and not args.model:
+        raise ValueError("--no-baselines flies only the --model files, and none was given")
+    paths = args.model or ()
+    models = [(label, load_agent(path)) for label, path in zip(model_labels(paths), paths)]
     rows = []
     for env_id in env_ids:
         task(env_id)  # a wrong id fails before any episode
     for env_id in env_ids:
-        policies = task_baselines(env_id, include_nmpc=not args.no_nmpc) + models
-        task_rows = run_task(env_id, policies, args.episodes, args.output_dir, progress=not args.no_progress_bar)
+        baselines = [] if args.no_baselines else task_baselines(env_id, include_nmpc=not args.no_nmpc)
+        task_rows = run_task(env_id, baselines + models, args.episodes, args.output_dir,
+                             progress=not args.no_progress_bar, reference=args.reference)
         print(f"\n{env_id}:\n{markdown_table(task_rows)}")
         rows += task_rows
     if args.all:

@@ -78,3 +78,47 @@ def test_the_command_line_names_the_tasks(capsys):
         main(["task"])  # an id or --all
     args = build_parser().parse_args(["task", "--all", "--episodes", "3", "--no-nmpc"])
     assert args.all and args.env_id is None and args.episodes == 3 and args.no_nmpc
+
+
+def test_run_task_pairs_with_a_chosen_reference(tmp_path):
+    policies = [("hover", ConstantPolicy([0.0, 0.0, 0.0])), ("dive", ConstantPolicy([0.0, -0.6, 0.0])),
+                ("climb", ConstantPolicy([0.0, 0.6, 0.0]))]
+    with pytest.raises(ValueError, match="reference 'glide' matches none"):  # before any episode
+        tasks.run_task(ENV_ID, policies, episodes=2, output_dir=tmp_path, progress=False, reference="glide")
+    assert not (tmp_path / ENV_ID / "episodes.csv").exists()
+    rows = tasks.run_task(ENV_ID, policies, episodes=2, output_dir=tmp_path, progress=False, reference="hov")
+    with open(tmp_path / ENV_ID / "paired.csv") as file:
+        paired = list(csv.DictReader(file))
+    assert [(row["policy"], row["reference"]) for row in paired] == [("dive", "hover"), ("climb", "hover")]
+    assert [row["teacher"] for row in rows] == ["hover"] * 3 and rows[0]["mcnemar_p"] == ""
+
+
+def test_model_labels_tell_apart_files_of_the_same_name(tmp_path):
+    from agents.compare import model_labels
+
+    paths = [tmp_path / "run0" / "seed0" / "best_model.zip", tmp_path / "run1" / "seed0" / "best_model.zip",
+             tmp_path / "seed1" / "best_model.zip", tmp_path / "ppo.zip"]
+    assert model_labels(paths) == ["run0/seed0/best_model", "run1/seed0/best_model", "seed1/best_model", "ppo"]
+    with pytest.raises(ValueError, match="cannot be told apart"):
+        model_labels([tmp_path / "ppo.zip", tmp_path / "." / "ppo.zip"])
+
+
+def test_the_command_line_flies_models_alone_against_a_reference(monkeypatch, tmp_path, capsys):
+    import agents.loading
+
+    flown = {}
+
+    def fake_run_task(env_id, policies, episodes, output_dir, progress=True, reference=None):
+        flown.update(env_id=env_id, labels=[label for label, _ in policies], reference=reference)
+        return []
+
+    monkeypatch.setattr(agents.loading, "load_agent", lambda path: ConstantPolicy([0.0, 0.0, 0.0]))
+    monkeypatch.setattr(tasks, "run_task", fake_run_task)
+    models = [str(tmp_path / name / "best_model.zip") for name in ("seed0", "seed1")] + [str(tmp_path / "ppo.zip")]
+    assert main(["task", ROBUST_ENV_ID, "--no-baselines", "--model", *models, "--reference", "ppo",
+                 "--no-progress-bar"]) == 0
+    assert flown == {"env_id": ROBUST_ENV_ID, "labels": ["seed0/best_model", "seed1/best_model", "ppo"],
+                     "reference": "ppo"}
+    with pytest.raises(SystemExit):
+        main(["task", ROBUST_ENV_ID, "--no-baselines"])
+    assert "--no-baselines: flies only the --model files" in capsys.readouterr().err

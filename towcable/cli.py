@@ -268,6 +268,8 @@ def task(args) -> int:
 
     if args.env_id is not None and args.env_id not in TASKS:
         args.parser_error(f"argument ENV_ID: {args.env_id!r} is not a task; the tasks: {', '.join(TASKS)}")
+    if args.no_baselines and not args.model:
+        args.parser_error("argument --no-baselines: flies only the --model files; give at least one")
     return task_main(args)
 
 
@@ -475,6 +477,11 @@ def build_parser() -> argparse.ArgumentParser:
                              help="the first this many of the task's 200 test seeds (default: all)")
     task_parser.add_argument("--model", nargs="*", default=[], help="SB3 model files (.zip) to fly beside them")
     task_parser.add_argument("--no-nmpc", action="store_true", help="leave out NMPC (and the adaptive NMPC)")
+    task_parser.add_argument("--no-baselines", action="store_true",
+                             help="fly only the --model files (an ablation: pair them with --reference)")
+    task_parser.add_argument("--reference", default=None, metavar="LABEL",
+                             help="pair every policy with this one (its label or a unique part of it; a model's "
+                                  "label is its file's stem); default: the task's teacher")
     task_parser.add_argument("--output-dir", default="outputs/tasks", help="per task, a directory (default: %(default)s)")
     task_parser.add_argument("--no-progress-bar", action="store_true")
     task_parser.set_defaults(run=task, parser_error=task_parser.error)
