@@ -269,7 +269,8 @@ def _built(models: tuple, include_shipped: bool, include_nmpc: bool, rows: tuple
         repeated = sorted({label for label in labels if labels.count(label) > 1})
         if repeated:
             raise ValueError(f"policy labels must be distinct, repeated: {repeated} (a --model file's label is its "
-                             f"stem: models {list(models)}; rename one)")
+                             f"stem, or the shortest tail of its path that tells two stems apart: models "
+                             f"{list(models)}; rename one)")
         slugs = [_slug(label) for label in labels]
         shared = sorted({label for label, slug in zip(labels, slugs) if slugs.count(slug) > 1})
         if shared:

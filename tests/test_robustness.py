@@ -176,9 +176,13 @@ def test_two_models_with_one_label_are_an_error(tmp_path):
     for folder in ("a", "b"):
         (tmp_path / folder).mkdir()
         shutil.copyfile(TRAINED / "sac.zip", tmp_path / folder / "agent.zip")
-    with pytest.raises(ValueError, match=r"labels must be distinct, repeated: \['agent'\]"):
-        robustness_study(**CALM, models=[tmp_path / "a" / "agent.zip", tmp_path / "b" / "agent.zip"],
-                         output_dir=tmp_path / "study")
+    shutil.copyfile(TRAINED / "sac.zip", tmp_path / "LQR.zip")  # the LQR baseline's label
+    with pytest.raises(ValueError, match=r"labels must be distinct, repeated: \['LQR'\]"):
+        robustness_study(**CALM, models=[tmp_path / "LQR.zip"], output_dir=tmp_path / "study")
+    # Files of one stem are told apart by their folders (agents.compare.model_labels).
+    labels = robustness.policy_labels([tmp_path / "a" / "agent.zip", tmp_path / "b" / "agent.zip"],
+                                      include_nmpc=False)
+    assert labels[-2:] == ["a/agent", "b/agent"]
 
 
 def test_an_agent_of_another_env_is_refused_before_any_episode(tmp_path, monkeypatch):
