@@ -103,9 +103,14 @@ def default_policies(models=(), include_shipped=True, include_margin_lqr=None,
         for label, name in SHIPPED:
             if (TRAINED_DIR / name).exists():
                 policies.append((label, load_agent(TRAINED_DIR / name, label=label)))
-    for label, path in zip(model_labels(models), models):
-        policies.append((label, load_agent(path)))
-    return policies
+    return policies + load_models(models)
+
+
+def load_models(paths) -> list[tuple[str, object]]:
+    """(label, agent) per model file, labelled by :func:`model_labels`."""
+    from agents.loading import load_agent
+
+    return [(label, load_agent(path)) for label, path in zip(model_labels(paths), paths)]
 
 
 def model_labels(paths) -> list[str]:

@@ -40,7 +40,7 @@ from pathlib import Path
 
 from towcable_env import ANY_START_ENV_ID, ENV_ID, ROBUST_ENV_ID
 from towcable_env.files import write_text_atomically
-from agents.compare import (PAIRED_COLUMNS, markdown_table, model_labels, paired_comparisons, paired_markdown_table,
+from agents.compare import (PAIRED_COLUMNS, load_models, markdown_table, paired_comparisons, paired_markdown_table,
                             resolve_reference, write_csv)
 from agents.env_ids import env_spec_kwargs
 from agents.episodes import EPISODE_COLUMNS, SCENARIO_KWARGS, SUMMARY_COLUMNS, run_episodes
@@ -156,13 +156,10 @@ def run_task(env_id: str, policies, episodes: int | None = None, output_dir="out
 def main(args) -> int:
     """``towcable task``: ``args.env_id`` or ``args.all``, ``args.episodes``, ``args.model``, ``args.no_nmpc``,
     ``args.no_baselines``, ``args.reference``, ``args.output_dir``, ``args.no_progress_bar``."""
-    from agents.loading import load_agent
-
     env_ids = list(TASKS) if args.all else [args.env_id]
     if args.no_baselines and not args.model:
         raise ValueError("--no-baselines flies only the --model files, and none was given")
-    paths = args.model or ()
-    models = [(label, load_agent(path)) for label, path in zip(model_labels(paths), paths)]
+    models = load_models(args.model or ())
     rows = []
     for env_id in env_ids:
         task(env_id)  # a wrong id fails before any episode

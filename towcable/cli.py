@@ -481,7 +481,8 @@ def build_parser() -> argparse.ArgumentParser:
                              help="fly only the --model files (an ablation: pair them with --reference)")
     task_parser.add_argument("--reference", default=None, metavar="LABEL",
                              help="pair every policy with this one (its label or a unique part of it; a model's "
-                                  "label is its file's stem); default: the task's teacher")
+                                  "label is its file's stem, or where stems repeat the tail of its path that tells them apart); "
+                                  "default: the task's teacher")
     task_parser.add_argument("--output-dir", default="outputs/tasks", help="per task, a directory (default: %(default)s)")
     task_parser.add_argument("--no-progress-bar", action="store_true")
     task_parser.set_defaults(run=task, parser_error=task_parser.error)
