@@ -48,8 +48,8 @@ as the study's own kept jobs committed under ``docs/results/robustness_cells/``)
 the ``.json`` of the same name): the label, the cell, the seeds, the env id and keyword
 arguments flown, the policy's settings (an agent: its model file's SHA-256; a baseline: its
 class and ``repr``), towcable's version, the SHA-256 of the sources that determine an
-episode (:func:`source_sha256`: ``towcable_env/``, the episode runner, the policy's own module,
-for an agent also its loading (:data:`AGENT_SOURCE_MODULES`), and every project module those
+episode (:func:`agents.study_keys.source_sha256`: ``towcable_env/``, the episode runner, the policy's own module,
+for an agent also its loading (:data:`agents.study_keys.AGENT_SOURCE_MODULES`), and every project module those
 import, closed over the imports, and the shipped optima: a change to another baseline's module,
 or to how agents are loaded, keeps a baseline's rows) and the versions of Python and of the numerical
 packages. A run reuses a kept file only under the same key, so a retrained model, a changed
@@ -81,16 +81,11 @@ from __future__ import annotations
 import concurrent.futures
 import csv
 import dataclasses
-import ast
 import functools
-import hashlib
-import json
 import math
 import multiprocessing
 import os
-import platform
 import re
-from importlib import metadata as package_metadata
 from pathlib import Path
 
 import numpy as np
@@ -98,12 +93,13 @@ import numpy as np
 from agents.env_ids import DEFAULT_ENV_ID
 from agents.episodes import SCENARIO_KWARGS, episode_env, run_episodes
 from agents.statistics import finite_percentile, paired_columns, wilson_interval
+from agents.study_keys import key_digest, key_json, key_versions, policy_settings, policy_source_modules, source_sha256
 from towcable_env.chain import check_env_links
 from towcable_env.files import save_figure_atomically, write_rows_atomically, write_text_atomically
 
 __all__ = ["kept_rows", "LEVELS", "PHYSICS", "DEFAULT_EPISODES", "DEFAULT_SEED", "EPISODE_COLUMNS", "PAIRED_COLUMNS",
            "CEILING_COLUMNS", "BOUND_TOLERANCE", "SUMMARY_COLUMNS", "OPTIONAL_ROWS", "CEILING_ROWS", "RAY_MISSING", "policy_row", "check_rows", "cell_name",
-           "cell_kwargs", "policy_labels", "policy_settings", "policy_source_modules", "source_files", "source_sha256", "code_bytes", "job_key", "key_digest",
+           "cell_kwargs", "policy_labels", "job_key",
            "study_reference", "study_ceiling", "run_job", "robustness_study", "gap_closed", "summarize",
            "markdown_table", "gap_markdown_table", "bound_markdown_table", "paired_markdown_table", "plot_success", "main"]
 
@@ -132,20 +128,6 @@ SUMMARY_COLUMNS = ("policy", "turbulence", "physics", "episodes", "successes", "
                    "success_ci_high", "miss_median_m", "miss_p95_m", "touchdown_speed_median_m_s",
                    "touchdown_speed_p95_m_s", "cost_J_mean", "touchdowns", *PAIRED_COLUMNS, *CEILING_COLUMNS)
 
-_ROOT = Path(__file__).resolve().parent.parent
-#: What determines an episode besides the key's other entries: every module of these packages, these files of
-#: agents/ (the runner and the env ids) and the shipped optima it tracks.
-SOURCE_PACKAGES = ("towcable_env",)
-#: The project's packages, whose modules an episode's sources are followed into (:func:`source_files`).
-PROJECT_PACKAGES = ("towcable_env", "baselines", "agents", "towcable")
-SOURCE_FILES = ("agents/episodes.py", "agents/env_ids.py")
-#: What an agent's episodes depend on besides the runner: how its file is loaded and acts on raw observations. In
-#: an agent's key only: a baseline's episodes never run this code, so a new learner (say, another algorithm class
-#: to load) leaves the baselines' kept rows as they are.
-AGENT_SOURCE_MODULES = ("agents.loading", "agents.residual")
-SOURCE_GLOBS = ("agents/trained/solution*.npz",)
-#: The packages whose versions go into the key (the numerics of the dynamics, the solver, the agents).
-KEY_PACKAGES = ("numpy", "scipy", "numba", "casadi", "gymnasium", "torch", "stable-baselines3")
 
 
 def cell_name(level: str, physics: str, cable_links: int = 2) -> str:
@@ -321,117 +303,6 @@ def study_ceiling(ceiling: str | None = None, models=(), include_shipped: bool =
     return next((labels[name] for name in CEILING_ROWS if name in labels), None)
 
 
-def policy_settings(policy) -> dict:
-    """What identifies a policy in a kept cell's key: an agent's class and model file's SHA-256, a baseline's
-    class and ``repr`` (its constructor's settings)."""
-    kind = f"{type(policy).__module__}.{type(policy).__qualname__}"
-    digest = getattr(policy, "model_sha256", None)
-    if digest is not None:
-        return {"class": kind, "model_sha256": digest}
-    text = repr(policy)
-    if re.search(r" at 0x[0-9a-fA-F]+", text):
-        raise ValueError(f"{kind}'s repr {text!r} holds a memory address, not its settings: a policy of the study "
-                         "needs a __repr__ of its constructor's settings (its kept files' key)")
-    return {"class": kind, "repr": text}
-
-
-def _module_file(name: str) -> Path | None:
-    """The project's file of module ``name`` (a module or a package's ``__init__``), None outside the project."""
-    if name.split(".")[0] not in PROJECT_PACKAGES:
-        return None
-    base = _ROOT.joinpath(*name.split("."))
-    for path in (base.with_suffix(".py"), base / "__init__.py"):
-        if path.is_file():
-            return path
-    return None
-
-
-def _imports(path: Path) -> set[str]:
-    """Every project module ``path`` imports anywhere (at its top or inside a function: the lazy imports too),
-    and every package above each; but not what a package's ``__getattr__`` (PEP 562) imports for a name the
-    package exports lazily (``agents.load_agent``): that runs only when the name is asked of the package, which
-    importing one of its modules does not do, so it is a source of the rows of the policies that ask for it
-    (:data:`AGENT_SOURCE_MODULES`), not of every policy whose module is in the package."""
-    parts = path.relative_to(_ROOT).with_suffix("").parts
-    package = parts[:-1]  # a module's package; an __init__'s own
-    tree = ast.parse(path.read_bytes())
-    if path.name == "__init__.py":
-        tree.body = [node for node in tree.body if not (isinstance(node, ast.FunctionDef) and node.name == "__getattr__")]
-    names = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            names |= {alias.name for alias in node.names}
-        elif isinstance(node, ast.ImportFrom):
-            base = list(package[:len(package) - node.level + 1]) if node.level else []
-            module = ".".join([*base, *(node.module.split(".") if node.module else [])])
-            names.add(module)
-            names |= {f"{module}.{alias.name}" for alias in node.names}  # `from baselines import lgl`
-    found = set()
-    for name in names:
-        pieces = name.split(".")
-        found |= {".".join(pieces[:k]) for k in range(1, len(pieces) + 1)}
-    return {name for name in found if _module_file(name) is not None}
-
-
-def source_files(roots) -> list[Path]:
-    """The sources that determine an episode flown by a policy of module(s) ``roots``: every module of
-    :data:`SOURCE_PACKAGES` (the env), :data:`SOURCE_FILES` (the runner), ``roots``, and every project module
-    any of them imports (closed over imports, lazy ones too: an import anywhere in a file), and the files of
-    :data:`SOURCE_GLOBS`; in path order."""
-    paths = {path for package in SOURCE_PACKAGES for path in (_ROOT / package).rglob("*.py")}
-    paths |= {_ROOT / name for name in SOURCE_FILES}
-    paths |= {path for path in map(_module_file, roots) if path is not None}
-    pending = sorted(paths)
-    while pending:
-        for name in _imports(pending.pop()):
-            path = _module_file(name)
-            if path not in paths:
-                paths.add(path)
-                pending.append(path)
-    paths |= {path for pattern in SOURCE_GLOBS for path in _ROOT.glob(pattern)}
-    return sorted(paths)
-
-
-@functools.lru_cache(maxsize=None)
-def source_sha256(roots: tuple = ()) -> str:
-    """The SHA-256 of :func:`source_files` of ``roots`` (module names): each file's path and its code
-    (:func:`code_bytes`), in path order. Once per process and roots. A change to a module no policy of
-    ``roots`` imports (another baseline's), or to a docstring or comment, leaves it, and so the kept rows of
-    those policies, as they were."""
-    paths = source_files(tuple(roots))
-    digest = hashlib.sha256()
-    for path in sorted(paths):
-        digest.update(path.relative_to(_ROOT).as_posix().encode() + b"\0")
-        digest.update(hashlib.sha256(code_bytes(path)).digest())
-    return digest.hexdigest()
-
-
-def code_bytes(path: Path) -> bytes:
-    """What of a file determines an episode: a Python module's syntax tree without its docstrings (comments
-    are not in it), any other file's bytes (the shipped optima)."""
-    if path.suffix != ".py":
-        return path.read_bytes()
-    tree = ast.parse(path.read_bytes())
-    for node in ast.walk(tree):
-        body = getattr(node, "body", None)
-        if (isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and body
-                and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant)
-                and isinstance(body[0].value.value, str)):
-            node.body = body[1:] or [ast.Pass()]
-    return ast.dump(tree, include_attributes=False).encode()
-
-
-@functools.lru_cache(maxsize=None)
-def _versions() -> dict:
-    def version(name):
-        try:
-            return package_metadata.version(name)
-        except package_metadata.PackageNotFoundError:
-            return "not installed"  # towcable run from a checkout: the sources' hash still tells the code apart
-
-    return {"towcable": version("towcable"), "python": platform.python_version(),
-            **{name: version(name) for name in KEY_PACKAGES}}
-
 
 def job_key(label: str, policy, level: str, physics: str, seeds, row: str | None = None, cable_links: int = 2) -> dict:
     """Everything that determines a job's rows (see the module's docstring), with ``row``, the name of the
@@ -440,28 +311,13 @@ def job_key(label: str, policy, level: str, physics: str, seeds, row: str | None
     env_id, env_kwargs = episode_env(policy, DEFAULT_ENV_ID, cell_kwargs(level, physics, cable_links))
     key = {"format": CELLS_FORMAT, "label": label, "turbulence": level, "physics": physics,
            "seeds": [int(s) for s in seeds], "env_id": env_id, "env_kwargs": env_kwargs,
-           "policy": policy_settings(policy), "versions": _versions(),
+           "policy": policy_settings(policy), "versions": key_versions(),
            "sources_sha256": source_sha256(policy_source_modules(policy))}
     if row is not None:  # absent for the default policies, whose kept files keep their keys
         key["row"] = row
     return key
 
 
-def policy_source_modules(policy) -> tuple[str, ...]:
-    """The modules whose sources (closed over their imports, :func:`source_files`) determine ``policy``'s episodes
-    besides the env and the runner: its own class's, and for an agent (a policy with a model file's SHA-256)
-    :data:`AGENT_SOURCE_MODULES` too."""
-    own = (type(policy).__module__,)
-    return own + AGENT_SOURCE_MODULES if getattr(policy, "model_sha256", None) is not None else own
-
-
-def _key_json(key: dict) -> str:
-    return json.dumps(key, sort_keys=True, indent=1, default=repr)
-
-
-def key_digest(key: dict) -> str:
-    """16 hex digits of the SHA-256 of ``key``'s canonical JSON: the kept file's name's last part."""
-    return hashlib.sha256(_key_json(key).encode()).hexdigest()[:16]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -495,7 +351,7 @@ def run_job(label: str, level: str, physics: str, seeds, models=(), include_ship
             include_nmpc=True, digest: str | None = None, extra_policies=(), cable_links: int = 2) -> list[dict]:
     """One policy on one cell (on a cable of ``cable_links`` links): a row per episode (``EPISODE_COLUMNS``).
 
-    ``digest``: the study's :func:`key_digest` of this job; ``ValueError`` if this process's policy gives
+    ``digest``: the study's :func:`~agents.study_keys.key_digest` of this job; ``ValueError`` if this process's policy gives
     another (its model file or the code changed since the study keyed it).
     """
     policies, row_names = _built(tuple(models), include_shipped, include_nmpc, check_rows(extra_policies))
@@ -703,7 +559,7 @@ def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPI
 
     def keep(job, job_rows):
         # The key beside, then the rows (floats by repr: the resumed run reads them exactly); the CSV marks it done.
-        write_text_atomically(job.path.with_suffix(".json"), _key_json(job.key) + "\n")
+        write_text_atomically(job.path.with_suffix(".json"), key_json(job.key) + "\n")
         write_rows_atomically(job.path, job_rows, EPISODE_COLUMNS)
         for stale in [*cells_dir.glob(f"{job.stem}__*.*"), cells_dir / f"{job.stem}.csv"]:
             if stale.suffix in (".csv", ".json") and stale.stem != job.path.stem:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from agents import robustness
+from agents import robustness, study_keys
 from agents.loading import model_sha256, update_metadata
 from agents.robustness import markdown_table, robustness_study, summarize
 from agents.statistics import mcnemar_exact
@@ -58,11 +58,11 @@ def test_study_flies_every_policy_and_resumes_from_its_kept_cells(tmp_path, monk
         "lqr__moderate_physics-off__3000-3002__KEY.csv", "lqr__moderate_physics-off__3000-3002__KEY.json",
         "open-loop__moderate_physics-off__3000-3002__KEY.csv", "open-loop__moderate_physics-off__3000-3002__KEY.json"]
     key = json.loads((tmp_path / "cells" / kept[1]).read_text())  # the key beside each kept CSV, its digest its name
-    assert kept[1] == f"lqr__moderate_physics-off__3000-3002__{robustness.key_digest(key)}.json"
+    assert kept[1] == f"lqr__moderate_physics-off__3000-3002__{study_keys.key_digest(key)}.json"
     assert (key["label"], key["seeds"], key["env_id"]) == ("LQR", [3000, 3001], "CableRendezvous-v0")
     assert key["env_kwargs"]["turbulence"] == "moderate" and key["env_kwargs"]["randomize_physics"] is False
     assert key["policy"]["repr"].startswith("ScenarioPolicy(kind='lqr'")
-    assert key["sources_sha256"] == robustness.source_sha256(("baselines.scenario_policies",))
+    assert key["sources_sha256"] == study_keys.source_sha256(("baselines.scenario_policies",))
     assert key["versions"]["towcable"]
 
     def must_not_run(*args, **kwargs):
@@ -350,7 +350,7 @@ def test_an_optional_row_is_flown_after_the_others_and_keyed_by_its_name(tmp_pat
     assert keys["LQR (5 m margin)"]["row"] == "margin" and "row" not in keys["LQR"]
     assert keys["LQR (5 m margin)"]["policy"]["repr"].startswith("ScenarioPolicy(kind='lqr', safety_margin=5")
     # The job checks its key with the row's name in it: a worker that built it under no row would refuse.
-    digest = robustness.key_digest(keys["LQR (5 m margin)"])
+    digest = study_keys.key_digest(keys["LQR (5 m margin)"])
     assert len(robustness.run_job("LQR (5 m margin)", "none", "off", range(3000, 3002), (), False, False, digest,
                                   ["margin"])) == 2
     flown.clear()
@@ -403,45 +403,3 @@ def test_robustness_cli_writes_the_gap_closed(tmp_path, monkeypatch):
         assert (row["gap_closed"] == "nan") if math.isnan(expected) else float(row["gap_closed"]) == expected
     text = (tmp_path / "robustness.md").read_text()
     assert "Fraction of the gap in success from open loop to the ceiling, LQR (5 m margin), closed" in text
-
-
-def test_sources_of_a_policy_are_its_import_closure():
-    """A policy's key hashes the env, the runner and the project modules its own module imports (lazily too),
-    so that adding another baseline does not make its kept rows stale; and nothing it imports is left out."""
-    names = lambda roots: {p.relative_to(robustness._ROOT).as_posix() for p in robustness.source_files(roots)}  # noqa: E731
-    nmpc, adaptive = names(("baselines.mpc",)), names(("baselines.adaptive_mpc",))
-    assert {"baselines/mpc.py", "baselines/transcription.py", "baselines/lgl.py", "towcable_env/kernel.py",
-            "agents/episodes.py"} <= nmpc
-    assert "baselines/adaptive_mpc.py" not in nmpc and "baselines/estimation.py" not in nmpc
-    assert {"baselines/adaptive_mpc.py", "baselines/estimation.py", "baselines/mpc.py"} - adaptive == {"baselines/mpc.py"}
-    assert robustness.source_sha256(("baselines.mpc",)) != robustness.source_sha256(("baselines.adaptive_mpc",))
-    # Closed: every project module any listed file imports is listed.
-    for path in robustness.source_files(("baselines.adaptive_mpc",)):
-        if path.suffix == ".py":
-            assert {robustness._module_file(name) for name in robustness._imports(path)} <= set(
-                robustness.source_files(("baselines.adaptive_mpc",)))
-
-
-def test_an_agents_loading_is_in_its_own_key_not_a_baselines():
-    """A new learner to load (agents/loading.py) changes the keys of the agents' rows, never a baseline's."""
-    from agents.loading import load_agent
-    from baselines.mpc import NMPCPolicy
-
-    names = lambda policy: {p.relative_to(robustness._ROOT).as_posix()  # noqa: E731
-                            for p in robustness.source_files(robustness.policy_source_modules(policy))}
-    agent, baseline = load_agent(TRAINED / "ppo.zip"), NMPCPolicy()
-    assert {"agents/loading.py", "agents/residual.py", "agents/episodes.py"} <= names(agent)
-    assert "agents/loading.py" not in names(baseline) and "agents/episodes.py" in names(baseline)
-    assert robustness.job_key("NMPC", baseline, "none", "off", [3000])["sources_sha256"] == robustness.source_sha256(
-        ("baselines.mpc",))
-
-
-def test_code_bytes_ignore_docstrings_and_comments(tmp_path):
-    """A kept row survives a docstring or a comment edited, not a changed line of code."""
-    path = tmp_path / "module.py"
-    path.write_text('"""Module doc."""\ndef f(x):\n    """Doc."""\n    return x + 1  # why\n')
-    before = robustness.code_bytes(path)
-    path.write_text('"""Another doc."""\ndef f(x):\n    """Other."""\n    # a comment\n    return x + 1\n')
-    assert robustness.code_bytes(path) == before
-    path.write_text('"""Module doc."""\ndef f(x):\n    """Doc."""\n    return x + 2\n')
-    assert robustness.code_bytes(path) != before
