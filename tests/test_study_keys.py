@@ -53,7 +53,8 @@ def test_every_committed_cell_is_named_by_its_keys_digest():
     each is its name: a change to the key's canonical JSON would make every one of them stale."""
     import json
 
-    cells = sorted((study_keys.PROJECT_ROOT / "docs" / "results" / "robustness_cells").glob("*.json"))
+    cells = sorted(path for path in (study_keys.PROJECT_ROOT / "docs" / "results" / "robustness_cells").glob("*.json")
+                   if not path.name.startswith("."))  # not a running study's temporary file
     assert len(cells) > 100
     for path in cells:
         key = json.loads(path.read_text())
