@@ -129,7 +129,6 @@ SUMMARY_COLUMNS = ("policy", "turbulence", "physics", "episodes", "successes", "
                    "touchdown_speed_p95_m_s", "cost_J_mean", "touchdowns", *PAIRED_COLUMNS, *CEILING_COLUMNS)
 
 
-
 def cell_name(level: str, physics: str, cable_links: int = 2) -> str:
     """``<level>_physics-<on|off>``, and ``_links-<N>`` on a cable of ``N != 2`` links."""
     return f"{level}_physics-{physics}" + ("" if cable_links == 2 else f"_links-{cable_links}")
@@ -303,7 +302,6 @@ def study_ceiling(ceiling: str | None = None, models=(), include_shipped: bool =
     return next((labels[name] for name in CEILING_ROWS if name in labels), None)
 
 
-
 def job_key(label: str, policy, level: str, physics: str, seeds, row: str | None = None, cable_links: int = 2) -> dict:
     """Everything that determines a job's rows (see the module's docstring), with ``row``, the name of the
     optional row (:data:`OPTIONAL_ROWS`) that built the policy, if one did; ``ValueError`` if ``policy`` is an
@@ -316,8 +314,6 @@ def job_key(label: str, policy, level: str, physics: str, seeds, row: str | None
     if row is not None:  # absent for the default policies, whose kept files keep their keys
         key["row"] = row
     return key
-
-
 
 
 @dataclasses.dataclass(frozen=True)
@@ -351,8 +347,8 @@ def run_job(label: str, level: str, physics: str, seeds, models=(), include_ship
             include_nmpc=True, digest: str | None = None, extra_policies=(), cable_links: int = 2) -> list[dict]:
     """One policy on one cell (on a cable of ``cable_links`` links): a row per episode (``EPISODE_COLUMNS``).
 
-    ``digest``: the study's :func:`~agents.study_keys.key_digest` of this job; ``ValueError`` if this process's policy gives
-    another (its model file or the code changed since the study keyed it).
+    ``digest``: the study's :func:`~agents.study_keys.key_digest` of this job; ``ValueError`` if this process's
+    policy gives another (its model file or the code changed since the study keyed it).
     """
     policies, row_names = _built(tuple(models), include_shipped, include_nmpc, check_rows(extra_policies))
     policy = policies[label]

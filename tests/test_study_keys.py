@@ -1,4 +1,5 @@
 """The robustness study's keys (agents.study_keys): what a kept cell's key hashes, and what it leaves out."""
+import json
 from pathlib import Path
 
 from agents import robustness, study_keys
@@ -51,8 +52,6 @@ def test_code_bytes_ignore_docstrings_and_comments(tmp_path):
 def test_every_committed_cell_is_named_by_its_keys_digest():
     """The study's kept cells (docs/results/robustness_cells) are found again only if the digest of the key beside
     each is its name: a change to the key's canonical JSON would make every one of them stale."""
-    import json
-
     cells = sorted(path for path in (study_keys.PROJECT_ROOT / "docs" / "results" / "robustness_cells").glob("*.json")
                    if not path.name.startswith("."))  # not a running study's temporary file
     assert len(cells) > 100
