@@ -56,6 +56,7 @@ def test_every_committed_cell_is_named_by_its_keys_digest():
                    if not path.name.startswith("."))  # not a running study's temporary file
     assert len(cells) > 100
     for path in cells:
-        key = json.loads(path.read_text())
+        text = path.read_text()
+        key = json.loads(text)
         assert path.stem.rsplit("__", 1)[1] == study_keys.key_digest(key), path.name
-        assert path.read_text() == study_keys.key_json(key) + "\n", path.name
+        assert text == study_keys.key_json(key) + "\n", path.name
