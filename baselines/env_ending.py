@@ -21,7 +21,11 @@ turbulence (48 IPOPT iterations against 117 from the paper's, to the same J, in 
 An optimum counts only if it re-integrates
 (:func:`~baselines.clairvoyant.reintegration_check`, the check the paper's optimum now passes
 too). Where the paper has no sound optimum the next start is warm from the default start's
-calm-air optimum; warm from the paper's unsound optimum of seed 3096 (calm, model error: it
+calm-air optimum. With turbulence a last start, tried only where those three fail, is the first one
+again with :data:`TURBULENT_FALLBACK_ITERATIONS` IPOPT iterations instead of 300: on seed 3094 of
+severe air (no model error) every start ran out of its 300 and the episode flew zero control;
+warm from the gusts' own optimum with 1500 the flown plan converged (J 2.7003) and re-integrates
+to 0.28 % and 0.011 m. Warm from the paper's unsound optimum of seed 3096 (calm, model error: it
 whips the upper link round between nodes), this ending did not re-integrate either (85 %),
 and from the default start's optimum it re-integrates to 0.0009 % and lands.
 On calm seeds 3000-3003 and 3020 it is 0.104-0.117 cheaper than the
@@ -65,11 +69,12 @@ from baselines.known_wind import KnownWind
 from baselines.nlp_solve import SolverError
 from baselines.optimum_cache import kept_optimum, nominal_key, nominal_optimum, solution_key, solve_key
 from baselines.solution import RendezvousSolution
+from baselines.solver_defaults import BUDGET_OPTION
 from towcable_env.scenario import Scenario
 from towcable_env.validation import integer, real_number
 
 __all__ = ["env_ending_optimum", "env_ending_key", "env_ending_plan", "EnvEndingClairvoyantPolicy", "ENV_ENDING",
-           "KIND", "PAPER_SLACK", "NO_ACCEPTED_OPTIMUM"]
+           "KIND", "PAPER_SLACK", "NO_ACCEPTED_OPTIMUM", "TURBULENT_FALLBACK_ITERATIONS"]
 
 #: The ending the environment checks: the tip on the target at t_f, the rates and the tip's speed free.
 ENV_ENDING = {"touchdown": "soft", "max_touchdown_speed": math.inf, "speed_margin": 0.0}
@@ -81,6 +86,9 @@ PAPER_SLACK = 0.01
 #: The status of the :class:`~baselines.nlp_solve.SolverError` raised where no start gave an optimum that both
 #: re-integrates and costs at most the paper's J* + :data:`PAPER_SLACK`.
 NO_ACCEPTED_OPTIMUM = "No_Accepted_Optimum"
+#: IPOPT's iterations in the last start of a turbulent scenario, tried only where the others fail (the solver's
+#: default budget is 300: :data:`baselines.solver_defaults.BASE_IPOPT_OPTIONS`).
+TURBULENT_FALLBACK_ITERATIONS = 1500
 
 
 def _checked(scenario, node_count, safety_margin, segment_spacing) -> tuple:
@@ -92,8 +100,9 @@ def _request(scenario: Scenario, node_count: int, safety_margin: float, segment_
     """The starts, in the order tried, and the common arguments, each start at ``node_count`` nodes on the
     clairvoyant mesh. With turbulence, first warm from this ending's optimum of the scenario's gusts alone (the
     calm cell's episode of the same seed, at the same margin). Then warm from the paper's optimum (margin 0),
-    and last from the default start's calm-air optimum with the model's own parameters
-    (:func:`~baselines.optimum_cache.nominal_optimum`, margin 0)."""
+    then from the default start's calm-air optimum with the model's own parameters
+    (:func:`~baselines.optimum_cache.nominal_optimum`, margin 0). With turbulence, last, the first start again
+    with :data:`TURBULENT_FALLBACK_ITERATIONS` IPOPT iterations."""
     wind = scenario.gusts if scenario.turbulence is None else KnownWind.of(scenario, segment_spacing)
     paper = clairvoyant_key(scenario, node_count=node_count, segment_spacing=segment_spacing)
     shipped = nominal_key(safety_margin=0.0)
@@ -112,6 +121,11 @@ def _request(scenario: Scenario, node_count: int, safety_margin: float, segment_
         guesses[calm] = functools.partial(env_ending_optimum, gusts_only, node_count=node_count,
                                           safety_margin=safety_margin, segment_spacing=segment_spacing)
         starts.insert(0, dict(guess=calm, node_counts=(node_count,), **options))
+        # Last, only where the three fail: the first start with a longer budget. A turbulent solve that ran out of
+        # its 300 iterations from every start converged in more (seed 3094, severe); a start appended keeps the
+        # others' keys, and so their kept optima.
+        starts.append(dict(guess=calm, node_counts=(node_count,),
+                           ipopt_options={**TURBULENT_IPOPT_OPTIONS, BUDGET_OPTION: TURBULENT_FALLBACK_ITERATIONS}))
     common = dict(initial_state=scenario.initial_state, target=scenario.target, params=scenario.params, wind=wind,
                   progress=False, safety_margin=safety_margin, **ENV_ENDING)
     return starts, guesses, common

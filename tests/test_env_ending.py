@@ -151,3 +151,41 @@ def test_without_a_sound_paper_optimum_there_is_no_cost_check(calm, monkeypatch)
     monkeypatch.setattr(env_ending, "clairvoyant_optimum", unsound)
     monkeypatch.setattr(env_ending, "PAPER_SLACK", -1.0)  # would reject every optimum, had the paper one
     assert env_ending_optimum(scenario).cost == best.cost  # kept: the paper's start is not solved again
+
+
+def test_a_turbulent_optimum_that_runs_out_of_iterations_everywhere_gets_a_longer_budget(monkeypatch):
+    """Where every start runs out of IPOPT's 300 iterations (seed 3094 of severe air, once), a last start, the
+    first one with TURBULENT_FALLBACK_ITERATIONS, is tried; calm air has no such start. The solves are stubbed."""
+    from types import SimpleNamespace
+
+    from baselines import env_ending
+    from baselines.solver_defaults import TIMEOUT_STATUS
+
+    tried = []
+
+    def stubbed(kind, starts, **kwargs):
+        (start,) = starts
+        tried.append(start)
+        if start.get("ipopt_options", {}).get("max_iter") == env_ending.TURBULENT_FALLBACK_ITERATIONS:
+            return SimpleNamespace(cost=2.7)
+        raise SolverError("stubbed", status=TIMEOUT_STATUS)
+
+    def no_paper_optimum(*args, **kwargs):
+        raise SolverError("stubbed", status=TIMEOUT_STATUS)
+
+    monkeypatch.setattr(env_ending, "kept_optimum", stubbed)
+    monkeypatch.setattr(env_ending, "clairvoyant_optimum", no_paper_optimum)
+    monkeypatch.setattr(env_ending, "reintegration_check", lambda solution: {"passed": True})
+    env = gym.make("CableRendezvous-v0", **cell_kwargs("severe", "off"))
+    env.reset(seed=3094)
+    turbulent = env.unwrapped.scenario
+    assert env_ending_plan(turbulent).cost == 2.7
+    assert len(tried) == 4
+    assert tried[-1]["guess"] == tried[0]["guess"] and tried[-1]["node_counts"] == tried[0]["node_counts"]
+    assert tried[-1]["ipopt_options"] == {**TURBULENT_IPOPT_OPTIONS, "max_iter": 1500}
+    assert all("max_iter" not in start["ipopt_options"] for start in tried[:-1])
+    tried.clear()
+    with pytest.raises(SolverError) as error:
+        env_ending_plan(dataclasses.replace(turbulent, turbulence=None))
+    assert error.value.status == NO_ACCEPTED_OPTIMUM and "Maximum_Iterations_Exceeded" in str(error.value)
+    assert len(tried) == 2 and all("max_iter" not in start.get("ipopt_options", {}) for start in tried)
