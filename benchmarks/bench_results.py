@@ -28,17 +28,22 @@ def machine() -> str:
             f"Python {platform.python_version()}")
 
 
-def timing_arguments(description: str, seconds: float):
+def timing_arguments(description: str, seconds: float, runs: bool = False):
     """The arguments of a benchmark that times each measurement for ``--seconds`` (default ``seconds``) and may
-    write ``--csv PATH``; ``--seconds`` not above 0 is the parser's error naming it."""
+    write ``--csv PATH``; with ``runs``, also ``--runs N`` (default 1: how many times to measure every case).
+    ``--seconds`` not above 0 or ``--runs`` below 1 is the parser's error naming it."""
     import argparse
 
     parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--seconds", type=float, default=seconds, help="time per measurement")
+    if runs:
+        parser.add_argument("--runs", type=int, default=1, help="measure every case this many times (median)")
     parser.add_argument("--csv", default=None, metavar="PATH", help="also write the rows there (CSV)")
     args = parser.parse_args()
     if not args.seconds > 0:
         parser.error(f"--seconds must be a time > 0 s, got {args.seconds}")
+    if runs and args.runs < 1:
+        parser.error(f"--runs must be a whole number of runs >= 1, got {args.runs}")
     return args
 
 

@@ -185,11 +185,21 @@ def test_bench_row_builders(benchmarks):
 
 def test_bench_env_csv(tmp_path, benchmarks):
     printed, rows = run_benchmark("bench_env", "--seconds", "0.02", tmp_path=tmp_path)
-    assert "x Pendulum-v1" in printed
+    assert "Pendulum-v1 (peer)" in printed and "runs=1 (median)" in rows[0]["settings"]
     cases = [row["case"] for row in rows]
-    assert cases[0] == "Pendulum-v1" and "CableRendezvous-v0 vector x4096" in cases
-    assert rows[-1]["peer"] == "CableRendezvous-v0 vector x4096"  # the turbulent one against the calm one
+    assert cases[0] == "Pendulum-v1" and "CableRendezvous-v0 vector x4096" in cases and len(rows) == 7
+    assert rows[-1]["peer"] == "CableRendezvous-v0 vector x4096"  # the 8-link one against the calm one
     assert len(check_ratios(rows)) == len(rows)
+
+
+def test_bench_env_runs_give_the_median_and_the_range(tmp_path, benchmarks):
+    """``--runs 3``: each case's median (against its peer's median), its slowest and its fastest run."""
+    printed, rows = run_benchmark("bench_env", "--seconds", "0.02", "--runs", "3", tmp_path=tmp_path)
+    assert "runs=3 (median)" in rows[0]["settings"] and len(rows) == 21
+    by = {(row["case"], row["measure"]): float(row["value"]) for row in rows}
+    for case in {row["case"] for row in rows}:
+        assert by[case, "steps/s, slowest run"] <= by[case, "steps/s"] <= by[case, "steps/s, fastest run"]
+    assert len(check_ratios(rows)) == 7  # the medians; the range has no peer
 
 
 def test_bench_pseudospectral_csv(tmp_path, benchmarks):
