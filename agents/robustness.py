@@ -99,7 +99,7 @@ from towcable_env.files import save_figure_atomically, write_rows_atomically, wr
 
 __all__ = ["kept_rows", "LEVELS", "PHYSICS", "DEFAULT_EPISODES", "DEFAULT_SEED", "EPISODE_COLUMNS", "PAIRED_COLUMNS",
            "CEILING_COLUMNS", "BOUND_TOLERANCE", "SUMMARY_COLUMNS", "OPTIONAL_ROWS", "CEILING_ROWS", "RAY_MISSING", "policy_row", "check_rows", "cell_name",
-           "cell_kwargs", "policy_labels", "job_key",
+           "cell_kwargs", "policy_labels", "job_key", "replaced_cell_report",
            "study_reference", "study_ceiling", "run_job", "robustness_study", "gap_closed", "summarize",
            "markdown_table", "gap_markdown_table", "bound_markdown_table", "paired_markdown_table", "plot_success", "main"]
 
@@ -442,6 +442,32 @@ def _read_cell(path: Path) -> list[dict]:
     return rows
 
 
+def replaced_cell_report(job, replaced: list[dict], flown: list[dict]) -> str:
+    """One line on a job flown again under a new key: how its rows compare, seed by seed, with those of the cell
+    it replaces (the same policy, cell and seeds under another key), every column of :data:`EPISODE_COLUMNS`
+    exactly. A code change that moved no episode reads "25 of 25 episodes as before"; one that did names each
+    seed moved and what moved (the first five)."""
+    before = {row["seed"]: row for row in replaced}
+    moved = []
+    for row in flown:
+        old = before.get(row["seed"])
+        columns = [name for name in EPISODE_COLUMNS if old is None or old.get(name) != row[name]]
+        if columns:
+            moved.append((row, old, columns))
+    text = f"{job} flown again under a new key: {len(flown) - len(moved)} of {len(flown)} episodes as before"
+    if not moved:
+        return text
+
+    def shown(value):
+        return f"{value:.8g}" if isinstance(value, float) else str(value)
+
+    described = [f"seed {row['seed']} " + ("(not in it)" if old is None else "(" + ", ".join(
+        f"{name} {shown(old[name])} -> {shown(row[name])}" for name in columns) + ")")
+        for row, old, columns in moved[:5]]
+    more = f" and {len(moved) - 5} more" if len(moved) > 5 else ""
+    return f"{text}; moved: {'; '.join(described)}{more}"
+
+
 def _cells_dir(output_dir, cells_dir) -> Path:
     """Where a study keeps its finished jobs: ``cells_dir``, by default ``output_dir/cells``."""
     return Path(output_dir) / "cells" if cells_dir is None else Path(cells_dir)
@@ -559,6 +585,12 @@ def robustness_study(levels=LEVELS, physics=PHYSICS, episodes: int = DEFAULT_EPI
         write_rows_atomically(job.path, job_rows, EPISODE_COLUMNS)
         for stale in [*cells_dir.glob(f"{job.stem}__*.*"), cells_dir / f"{job.stem}.csv"]:
             if stale.suffix in (".csv", ".json") and stale.stem != job.path.stem:
+                if stale.suffix == ".csv" and stale.exists():  # say what the new key moved before it goes
+                    try:
+                        bar.write(replaced_cell_report(job, _read_cell(stale), job_rows))
+                    except (OSError, ValueError, KeyError) as error:
+                        bar.write(f"{job} flown again under a new key; the cell it replaces ({stale.name}) "
+                                  f"could not be read: {error!r}")
                 stale.unlink(missing_ok=True)  # the same label, cell and seeds under another key
         rows.extend(job_rows)
         bar.update(len(job.seeds))

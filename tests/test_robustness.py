@@ -151,6 +151,32 @@ def test_a_retrained_model_at_the_same_path_is_flown_again(tmp_path, monkeypatch
     assert json.loads(again[0].with_suffix(".json").read_text())["policy"]["model_sha256"] == model_sha256(model)
 
 
+def test_a_cell_flown_again_says_what_its_new_key_moved(tmp_path, monkeypatch, capsys):
+    """A job flown again under a new key compares its rows with the cell it replaces, seed by seed, before that
+    cell is removed: none moved for a retrained file that acts the same; a moved episode is named."""
+    model = tmp_path / "agent.zip"
+    shutil.copyfile(TRAINED / "sac.zip", model)
+    study = dict(CALM, models=[model], output_dir=tmp_path / "study")
+    robustness_study(**study)
+    assert "flown again" not in capsys.readouterr().out
+    update_metadata(model, {"retrained": True})  # a new key, the same weights
+    robustness_study(**study)
+    assert ("'agent' on none_physics-off, seeds 3000..3001 flown again under a new key: 2 of 2 episodes as before"
+            in capsys.readouterr().out)
+
+    def one_moved(label, level, physics, seeds, *args, **kwargs):
+        rows = RUN_JOB(label, level, physics, seeds, *args, **kwargs)
+        rows[1] = {**rows[1], "miss_m": rows[1]["miss_m"] + 1.0}
+        return rows
+
+    update_metadata(model, {"retrained": "twice"})
+    monkeypatch.setattr(robustness, "run_job", one_moved)
+    robustness_study(**study)
+    printed = capsys.readouterr().out
+    assert "1 of 2 episodes as before; moved: seed 3001 (miss_m " in printed and "cost_J" not in printed
+    assert len(sorted((tmp_path / "study" / "cells").glob("agent__*.csv"))) == 1
+
+
 def test_a_failing_job_is_named_and_the_finished_jobs_are_kept(tmp_path, monkeypatch):
     real = RUN_JOB
 
