@@ -192,6 +192,8 @@ OPTIONAL_ROWS: dict = {
                                          "baselines.chain_policies:ChainOptimumPolicy", kind="open-loop"),
     "chain-lqr": functools.partial(policy_row, "LQR (N-link optimum)", "baselines.chain_policies:ChainOptimumPolicy",
                                    kind="lqr"),
+    "chain-nmpc": functools.partial(policy_row, "NMPC (N-link model, N = 30, every 1 s)",
+                                    "baselines.chain_mpc:ChainNMPCPolicy"),
 }
 #: The optional rows whose label is the default ceiling (:func:`study_ceiling`), the first of them flown: the
 #: optimum of the environment's own ending, else the paper's.

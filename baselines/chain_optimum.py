@@ -211,11 +211,13 @@ def chain_dynamics_nd(links: int, params: model.CableParams) -> casadi.Function:
 
 @functools.lru_cache(maxsize=None)
 def transcribe_chain(links: int, mesh: tuple, params: model.CableParams = model.DEFAULT_PARAMS,
-                     warm: bool = False, ending: str = "acceptable") -> ChainTranscription:
+                     warm: bool = False, ending: str = "acceptable", ipopt_options: tuple = ()) -> ChainTranscription:
     """The N-link rendezvous NLP on the LGL segments of ``mesh``, ``((fraction of t_f, N_k), ...)`` (built once
     per process and arguments), IPOPT's options :data:`~baselines.solver_defaults.BASE_IPOPT_OPTIONS` and
     ``ending``'s :data:`CHAIN_IPOPT_OPTIONS`, with ``warm`` also
-    :data:`~baselines.solver_defaults.WARM_IPOPT_OPTIONS` (a start near the optimum)."""
+    :data:`~baselines.solver_defaults.WARM_IPOPT_OPTIONS` (a start near the optimum), and last
+    ``ipopt_options``, ``(name, value)`` pairs (hashable: the NLP is kept per arguments), e.g. a re-solve's
+    iteration budget."""
     links = integer(links, "links", minimum=2)
     ending_options = _ending_options(ending)
     fractions, counts = check_mesh(mesh)
@@ -259,7 +261,7 @@ def transcribe_chain(links: int, mesh: tuple, params: model.CableParams = model.
     p = casadi.MX.sym("p", 0)
     options = {"print_time": False, "jac_g": casadi.Function("jac_g", [z, p], [constraints, jacobian],
                                                              ["x", "p"], ["g", "jac_g_x"])}
-    ipopt = {**BASE_IPOPT_OPTIONS, **ending_options, **(WARM_IPOPT_OPTIONS if warm else {})}
+    ipopt = {**BASE_IPOPT_OPTIONS, **ending_options, **(WARM_IPOPT_OPTIONS if warm else {}), **dict(ipopt_options)}
     options.update({f"ipopt.{k}": v for k, v in ipopt.items()})
     solver = casadi.nlpsol(f"chain_{links}_{len(counts)}_segments_{sum(counts)}", "ipopt",
                            {"x": z, "f": objective, "g": constraints}, options)
