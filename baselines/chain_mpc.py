@@ -27,14 +27,14 @@ import time as clock
 import numpy as np
 
 from baselines.chain_optimum import ChainSolution, chain_state_scale, solve_chain_rendezvous, transcribe_chain
-from baselines.chain_policies import chain_optimum
+from baselines.chain_policies import chain_optimum, full_observation_batch
 from baselines.episodic import EpisodeRows
 from baselines.policies import held_control
 from baselines.solver_defaults import BUDGET_OPTION, DEFAULT_RESOLVE_ITERATIONS, DEFAULT_SAFETY_MARGIN, \
     SUCCESS_STATUSES, TIMEOUT_STATUS
 from towcable_env import model
 from towcable_env.chain import chain_state_from_two_link
-from towcable_env.observation import OBSERVATION_DIM, state_from_observation
+from towcable_env.observation import state_from_observation
 from towcable_env.validation import integer, real_number
 
 __all__ = ["ChainNMPCPolicy", "ChainNMPCController"]
@@ -158,12 +158,7 @@ class ChainNMPCPolicy:
         """Action(s) for full observation(s) ``(17 + 2 N,)`` or ``(n, 17 + 2 N)``; returns ``(action, state)``,
         ``state`` the controller ids (SB3's recurrent convention, :class:`~baselines.episodic.EpisodeRows`)."""
         observation = np.asarray(observation, dtype=float)
-        width = observation.shape[-1] if observation.ndim else 0
-        links = (width - OBSERVATION_DIM) // 2
-        if observation.ndim not in (1, 2) or links < 2 or width != OBSERVATION_DIM + 2 * links:
-            raise ValueError(f"{self!r} flies the full observation (observation='full'), 17 + 2 N entries for N >= 2 "
-                             f"links, one or a batch; got shape {observation.shape}")
-        batch = np.atleast_2d(observation)
+        batch, links = full_observation_batch(observation, self)
         states, times, targets = state_from_observation(batch, links=links)
         ids, new, ended = self.rows.assign(times, state, episode_start)
         for identifier in ended:

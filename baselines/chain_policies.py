@@ -29,12 +29,23 @@ from towcable_env.chain import chain_state_dim
 from towcable_env.observation import OBSERVATION_DIM, state_from_observation
 from towcable_env.validation import real_number
 
-__all__ = ["ChainTracker", "ChainOptimumPolicy", "chain_optimum", "KINDS"]
+__all__ = ["ChainTracker", "ChainOptimumPolicy", "chain_optimum", "full_observation_batch", "KINDS"]
 
 #: What :class:`ChainOptimumPolicy` does with the optimum.
 KINDS = ("open-loop", "lqr")
 #: The paper's LQR weights (non-dimensional), per state and per control.
 STATE_WEIGHT, CONTROL_WEIGHT = 10.0, 1.0
+
+
+def full_observation_batch(observation: np.ndarray, policy) -> tuple[np.ndarray, int]:
+    """``(batch (n, 17 + 2 N), N)`` of full observation(s) (``observation="full"``: every link's angle and rate),
+    one or a batch; ``ValueError`` naming ``policy`` and the shape otherwise."""
+    width = observation.shape[-1] if observation.ndim else 0
+    links = (width - OBSERVATION_DIM) // 2
+    if observation.ndim not in (1, 2) or links < 2 or width != OBSERVATION_DIM + 2 * links:
+        raise ValueError(f"{policy!r} flies the full observation (observation='full'), 17 + 2 N entries for N >= 2 "
+                         f"links, one or a batch; got shape {observation.shape}")
+    return np.atleast_2d(observation), links
 
 
 @functools.lru_cache(maxsize=None)
@@ -117,12 +128,7 @@ class ChainOptimumPolicy:
         """Action(s) for full observation(s) ``(17 + 2 N,)`` or ``(n, 17 + 2 N)``; returns ``(action, state)``,
         ``state`` unchanged (the policy is memoryless: the time is in the observation)."""
         observation = np.asarray(observation, dtype=float)
-        width = observation.shape[-1] if observation.ndim else 0
-        links = (width - OBSERVATION_DIM) // 2
-        if observation.ndim not in (1, 2) or links < 2 or width != OBSERVATION_DIM + 2 * links:
-            raise ValueError(f"{self!r} flies the full observation (observation='full'), 17 + 2 N entries for N >= 2 "
-                             f"links, one or a batch; got shape {observation.shape}")
-        batch = np.atleast_2d(observation)
+        batch, links = full_observation_batch(observation, self)
         states, times, _ = state_from_observation(batch, links=links)
         if self.kind == "open-loop":
             control = held_control(chain_optimum(links), times, self.control_period)
