@@ -26,7 +26,7 @@ import time as clock
 
 import numpy as np
 
-from baselines.chain_optimum import ChainSolution, chain_state_scale, solve_chain_rendezvous, transcribe_chain
+from baselines.chain_optimum import ChainSolution, guess_point, solve_chain_rendezvous, transcribe_chain
 from baselines.chain_policies import chain_optimum, full_observation_batch
 from baselines.episodic import EpisodeRows
 from baselines.policies import held_control
@@ -112,15 +112,8 @@ class ChainNMPCPolicy:
     def _resolve(self, plan: ChainSolution, state, time: float, target) -> ChainSolution:
         """The plan from ``state`` at ``time``, warm from ``plan`` shifted there; None where IPOPT fails (its
         status counted)."""
-        links = plan.links
-        transcription = self.problem(links)
-        scale = chain_state_scale(links)
-        duration = plan.final_time - time
-        times = time + transcription.local_times(duration)
-        states = plan.state_at(times)
-        states[0] = state
-        z0 = transcription.pack(states / scale, plan.control_at(times) / model.ACCELERATION_SCALE,
-                                duration / model.TIME_SCALE)
+        transcription = self.problem(plan.links)
+        z0 = guess_point(transcription, plan, state, start_time=time)
         began = clock.perf_counter()
         result = transcription.solver(x0=z0, **transcription.bounds(state, target, self.safety_margin))
         stats = transcription.solver.stats()
@@ -129,16 +122,8 @@ class ChainNMPCPolicy:
         if stats["return_status"] not in SUCCESS_STATUSES:
             self.failed.append(stats["return_status"])
             return None
-        states_nd, controls_nd, duration_nd = transcription.unpack(result["x"])
-        cost_time, cost_effort = transcription.costs(controls_nd, duration_nd)
-        duration = duration_nd * model.TIME_SCALE
-        return ChainSolution(
-            nodes=transcription.nodes.copy(), times=time + transcription.local_times(duration),
-            states=states_nd * scale, controls=controls_nd * model.ACCELERATION_SCALE, final_time=time + duration,
-            cost=float(result["f"]), cost_time=cost_time, cost_effort=cost_effort,
-            stages=[{"status": stats["return_status"], "iterations": int(stats["iter_count"])}], starts=[],
-            constraints="operational", target=np.asarray(target, dtype=float), initial_state=np.array(state),
-            params=transcription.params, initial_time=time, segment_starts=transcription.segment_starts, links=links)
+        stage = {"status": stats["return_status"], "iterations": int(stats["iter_count"])}
+        return transcription.solution(result, state, target, [stage], initial_time=time)
 
     def act(self, controller: ChainNMPCController, state, time: float) -> np.ndarray:
         """The control (m/s^2, (3,)) held from ``time``: re-solved first where due."""

@@ -47,7 +47,7 @@ from towcable_env.chain import (chain_state_derivative, chain_state_dim, chain_s
 from towcable_env.validation import integer, real_number
 
 __all__ = ["chain_state_scale", "chain_dynamics_nd", "refine_links", "ChainTranscription", "transcribe_chain", "ChainSolution",
-           "solve_chain_rendezvous", "check_mesh", "chain_mesh", "fly_controls",
+           "solve_chain_rendezvous", "check_mesh", "chain_mesh", "fly_controls", "guess_point",
            "START_LAYER", "SEGMENT_NODES", "CHAIN_IPOPT_OPTIONS", "optimum_table", "TABLE_COLUMNS"]
 
 #: The part of the flight (a fraction of t_f) where the hanging start's transient rings the lower links' zigzag.
@@ -175,6 +175,20 @@ class ChainTranscription:
         halves = np.repeat(duration_nd * np.array(self.segment_fractions) / 2.0,
                            np.array(self.segment_node_counts) + 1)
         return duration_nd, 0.5 * float((halves * self.weights) @ np.sum(np.square(controls_nd), axis=1))
+
+    def solution(self, result, initial_state, target, stages: list, initial_time: float = 0.0) -> "ChainSolution":
+        """The :class:`ChainSolution` (SI) of IPOPT's ``result`` (``x``, ``f``), flown from ``initial_state`` at
+        ``initial_time`` (s)."""
+        states_nd, controls_nd, duration_nd = self.unpack(result["x"])
+        cost_time, cost_effort = self.costs(controls_nd, duration_nd)
+        duration = duration_nd * model.TIME_SCALE
+        return ChainSolution(
+            nodes=self.nodes.copy(), times=initial_time + self.local_times(duration),
+            states=states_nd * chain_state_scale(self.links), controls=controls_nd * model.ACCELERATION_SCALE,
+            final_time=initial_time + duration, cost=float(result["f"]), cost_time=cost_time,
+            cost_effort=cost_effort, stages=list(stages), starts=[], constraints="operational",
+            target=np.array(target, dtype=float), initial_state=np.array(initial_state, dtype=float),
+            params=self.params, initial_time=initial_time, segment_starts=self.segment_starts, links=self.links)
 
 
 def chain_mesh(links, refinement: float = 1.0) -> tuple:
@@ -308,13 +322,15 @@ class ChainSolution(RendezvousSolution):
                 "tip_miss": float(np.linalg.norm(tip - self.target)), "states": integrated}
 
 
-def _guess_point(transcription: ChainTranscription, guess: RendezvousSolution, initial_state,
-                 fly: bool) -> np.ndarray:
-    """``guess`` at the transcription's nodes: its controls, and its states refined to the transcription's links
-    (:func:`refine_links`), or with ``fly`` the states of the N-link flight from ``initial_state`` under its
+def guess_point(transcription: ChainTranscription, guess: RendezvousSolution, initial_state, fly: bool = False,
+                start_time: float | None = None) -> np.ndarray:
+    """``guess`` at the transcription's nodes, from ``start_time`` (s; default its own start) to its end: its
+    controls, and its states refined to the transcription's links (:func:`refine_links`), the first
+    ``initial_state``, or with ``fly`` the states of the N-link flight from ``initial_state`` under its
     controls (a point that meets the dynamics, so that the solve only mends the ending)."""
-    duration = guess.final_time - guess.initial_time
-    times = guess.initial_time + transcription.local_times(duration)
+    start_time = guess.initial_time if start_time is None else start_time
+    duration = guess.final_time - start_time
+    times = start_time + transcription.local_times(duration)
     links = transcription.links
     if fly:
         states = fly_controls(guess, links, transcription.params, initial_state, times, 1e-10,
@@ -374,7 +390,7 @@ def solve_chain_rendezvous(cable_links: int, *, meshes=None, target=model.TARGET
     for k, mesh in enumerate(tqdm(meshes, desc=f"{links}-link optimum stages", disable=not progress)):
         transcription = transcribe_chain(links, mesh, params, warm=True, ending=ending)
         # A guess on fewer links is flown (its states do not meet this cable's dynamics); one on as many is read.
-        z0 = _guess_point(transcription, previous, start, fly=links_of_state(previous.states) < links)
+        z0 = guess_point(transcription, previous, start, fly=links_of_state(previous.states) < links)
         began = time.perf_counter()
         result = transcription.solver(x0=z0, **transcription.bounds(start, target, safety_margin))
         stats = transcription.solver.stats()
@@ -384,15 +400,7 @@ def solve_chain_rendezvous(cable_links: int, *, meshes=None, target=model.TARGET
             raise SolverError(f"the {links}-link rendezvous on segments {mesh} failed: {stats['return_status']} "
                               f"after {stats['iter_count']} iterations", status=stats["return_status"],
                               stage=sum(c for _, c in mesh))
-        states_nd, controls_nd, duration_nd = transcription.unpack(result["x"])
-        cost_time, cost_effort = transcription.costs(controls_nd, duration_nd)
-        duration = duration_nd * model.TIME_SCALE
-        previous = ChainSolution(
-            nodes=transcription.nodes.copy(), times=transcription.local_times(duration),
-            states=states_nd * chain_state_scale(links), controls=controls_nd * model.ACCELERATION_SCALE,
-            final_time=duration, cost=float(result["f"]), cost_time=cost_time, cost_effort=cost_effort,
-            stages=list(stages), starts=[], constraints="operational", target=target.copy(),
-            initial_state=start.copy(), params=params, segment_starts=transcription.segment_starts, links=links)
+        previous = transcription.solution(result, start, target, stages)
     return previous
 
 
