@@ -176,6 +176,7 @@ def summarize(rows, reference_links: int = REFERENCE_LINKS) -> list[dict]:
 #: The rows re-planned on the cable flown, each against the policy of the same design on two links (its
 #: counterpart), paired on every N both flew (:func:`counterpart_rows`).
 COUNTERPARTS = {"open loop (N-link optimum)": "open loop", "LQR (N-link optimum)": "LQR",
+                "LQR (N-link optimum, 30 m margin, tip weight 1e+06)": "LQR (30 m margin, tip weight 1e+06)",
                 "NMPC (N-link model, N = 30, every 1 s)": "NMPC (N = 30, every 1 s)"}
 #: :func:`counterpart_rows`' columns.
 COUNTERPART_COLUMNS = ("policy", "counterpart", "cable_links", "success_rate", "counterpart_success_rate",

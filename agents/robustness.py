@@ -192,6 +192,10 @@ OPTIONAL_ROWS: dict = {
                                          "baselines.chain_policies:ChainOptimumPolicy", kind="open-loop"),
     "chain-lqr": functools.partial(policy_row, "LQR (N-link optimum)", "baselines.chain_policies:ChainOptimumPolicy",
                                    kind="lqr"),
+    # The two-link study's tuned tracker (agents.compare's 30 m margin and tip weight), designed on N links.
+    "chain-lqr-tuned": functools.partial(policy_row, "LQR (N-link optimum, 30 m margin, tip weight 1e+06)",
+                                         "baselines.chain_policies:ChainOptimumPolicy", kind="lqr",
+                                         safety_margin=30.0, terminal_tip_weight=1e6),
     "chain-nmpc": functools.partial(policy_row, "NMPC (N-link model, N = 30, every 1 s)",
                                     "baselines.chain_mpc:ChainNMPCPolicy"),
 }

@@ -11,7 +11,10 @@ The tracker (:class:`ChainTracker`) is the paper's LQR (``Q = 10 I``, ``R = I`` 
 N-link model: the dynamics linearized at the optimum's state and held control of each control period,
 discretized exactly for the held control (the matrix exponential; the second-order series that
 :class:`baselines.adaptive_mpc.PlanTracker` uses on two links is wrong for the faster links of a longer chain),
-and the discrete Riccati recursion from ``P = Q`` at the end.
+and the discrete Riccati recursion from ``P = Q`` at the end. The tuned tracker of the two-link study
+(``safety_margin=30``, ``terminal_tip_weight=1e6``, :class:`baselines.lqr.LQRTracker`) is the same tracker about the
+N-link optimum solved with that margin, its terminal weight ``Q + w C^T C``, ``C`` the Jacobian of the
+non-dimensional tip position at the optimum's end.
 """
 from __future__ import annotations
 
@@ -24,12 +27,13 @@ import scipy.linalg
 
 from baselines.chain_optimum import ChainSolution, chain_dynamics_nd, chain_state_scale, solve_chain_rendezvous
 from baselines.policies import held_control
+from baselines.solver_defaults import DEFAULT_SAFETY_MARGIN
 from towcable_env import model
-from towcable_env.chain import chain_state_dim
+from towcable_env.chain import chain_state_dim, make_chain_kinematics
 from towcable_env.observation import OBSERVATION_DIM, state_from_observation
 from towcable_env.validation import real_number
 
-__all__ = ["ChainTracker", "ChainOptimumPolicy", "chain_optimum", "full_observation_batch", "KINDS"]
+__all__ = ["ChainTracker", "ChainOptimumPolicy", "chain_optimum", "tip_jacobian", "full_observation_batch", "KINDS"]
 
 #: What :class:`ChainOptimumPolicy` does with the optimum.
 KINDS = ("open-loop", "lqr")
@@ -49,9 +53,10 @@ def full_observation_batch(observation: np.ndarray, policy) -> tuple[np.ndarray,
 
 
 @functools.lru_cache(maxsize=None)
-def chain_optimum(links: int) -> ChainSolution:
-    """The calm-air optimum on ``links`` links from the paper's start, solved once per process."""
-    return solve_chain_rendezvous(links, progress=False)
+def chain_optimum(links: int, safety_margin: float = DEFAULT_SAFETY_MARGIN) -> ChainSolution:
+    """The calm-air optimum on ``links`` links from the paper's start (floors ``safety_margin`` m inside the
+    bounds), solved once per process."""
+    return solve_chain_rendezvous(links, safety_margin=safety_margin, progress=False)
 
 
 @functools.lru_cache(maxsize=None)
@@ -62,13 +67,27 @@ def _jacobians(links: int, params: model.CableParams) -> casadi.Function:
     return casadi.Function("chain_jacobians", [x, u], [casadi.jacobian(f, x), casadi.jacobian(f, u)])
 
 
+@functools.lru_cache(maxsize=None)
+def tip_jacobian(links: int, params: model.CableParams) -> casadi.Function:
+    """``d tip_nd / d x_nd`` (2 x (2 N + 6)) in docs/model.md's units, from the same kinematics as the env's."""
+    x_nd = casadi.SX.sym("x", chain_state_dim(links))
+    xs, ys, _, _ = make_chain_kinematics(casadi.sin, casadi.cos)(x_nd * chain_state_scale(links), links,
+                                                                 params.lower_link_length)
+    tip_nd = casadi.vertcat(xs[-1], ys[-1]) / model.LENGTH_SCALE
+    return casadi.Function("chain_tip_jacobian", [x_nd], [casadi.jacobian(tip_nd, x_nd)])
+
+
 class ChainTracker:
     """Discrete time-varying LQR about an N-link optimum ``solution``, at every ``control_period`` (s) from 0 to
-    its end; :meth:`control` is ``u_k - K_k (x - x_k)`` (SI), after the end the last gain and control."""
+    its end; :meth:`control` is ``u_k - K_k (x - x_k)`` (SI), after the end the last gain and control.
+    ``terminal_tip_weight`` ``w`` (default 0, the paper's ``P = Q``) adds ``w C^T C`` to the terminal weight, ``C``
+    the Jacobian of the non-dimensional tip position at the optimum's end: the tracker aims the tip at the target
+    rather than the whole state at the optimum's (:class:`baselines.lqr.LQRTracker`'s option of that name)."""
 
     def __init__(self, solution: ChainSolution, control_period: float = 0.1, state_weight: float = STATE_WEIGHT,
-                 control_weight: float = CONTROL_WEIGHT):
+                 control_weight: float = CONTROL_WEIGHT, terminal_tip_weight: float = 0.0):
         dt = real_number(control_period, "control_period (s)", above=0.0)
+        tip_weight = real_number(terminal_tip_weight, "terminal_tip_weight", minimum=0.0)
         links, d = solution.links, chain_state_dim(solution.links)
         steps = max(int(math.ceil((solution.final_time - solution.initial_time) / dt - 1e-9)), 1)
         times = solution.initial_time + dt * np.arange(steps)
@@ -87,14 +106,16 @@ class ChainTracker:
         hold = scipy.linalg.expm(block)
         a_d, b_d = hold[:, :d, :d], hold[:, :d, d:]
         q, r = state_weight * np.eye(d), control_weight * np.eye(3)
-        gains, p = np.empty((steps, 3, d)), q.copy()
+        final_nd = solution.state_at(np.array([solution.final_time]))[0] / scale
+        tip = np.asarray(tip_jacobian(links, solution.params)(final_nd))
+        gains, p = np.empty((steps, 3, d)), q + tip_weight * tip.T @ tip
         for k in range(steps - 1, -1, -1):
             bp = b_d[k].T @ p
             gains[k] = np.linalg.solve(r + bp @ b_d[k], bp @ a_d[k])
             p = q + a_d[k].T @ p @ (a_d[k] - b_d[k] @ gains[k])
         if not np.all(np.isfinite(gains)):
             raise np.linalg.LinAlgError(f"the {links}-link tracker's Riccati recursion diverged")
-        self.solution, self.control_period, self.scale = solution, dt, scale
+        self.solution, self.control_period, self.scale, self.terminal_tip_weight = solution, dt, scale, tip_weight
         self.times, self.states, self.controls, self.gains = times, states, controls, gains
 
     def control(self, states, times) -> np.ndarray:
@@ -114,15 +135,22 @@ class ChainOptimumPolicy:
     env_id = "CableRendezvous-v0"
     env_kwargs = {"observation": "full"}
 
-    def __init__(self, kind: str = "lqr", control_period: float = 0.1):
+    def __init__(self, kind: str = "lqr", control_period: float = 0.1, *,
+                 safety_margin: float = DEFAULT_SAFETY_MARGIN, terminal_tip_weight: float = 0.0):
         if kind not in KINDS:
             raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
         self.kind, self.control_period = kind, real_number(control_period, "control_period (s)", above=0.0)
+        self.safety_margin = real_number(safety_margin, "safety_margin (m)", minimum=0.0)
+        self.terminal_tip_weight = real_number(terminal_tip_weight, "terminal_tip_weight", minimum=0.0)
+        if kind != "lqr" and self.terminal_tip_weight:
+            raise ValueError(f"terminal_tip_weight ({self.terminal_tip_weight:g}) is the tracker's: it needs "
+                             f"kind 'lqr', got {kind!r}")
 
     @functools.lru_cache(maxsize=None)
     def tracker(self, links: int) -> ChainTracker:
         """The tracker about :func:`chain_optimum` of ``links`` links, built once per policy."""
-        return ChainTracker(chain_optimum(links), self.control_period)
+        return ChainTracker(chain_optimum(links, self.safety_margin), self.control_period,
+                            terminal_tip_weight=self.terminal_tip_weight)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """Action(s) for full observation(s) ``(17 + 2 N,)`` or ``(n, 17 + 2 N)``; returns ``(action, state)``,
@@ -131,11 +159,13 @@ class ChainOptimumPolicy:
         batch, links = full_observation_batch(observation, self)
         states, times, _ = state_from_observation(batch, links=links)
         if self.kind == "open-loop":
-            control = held_control(chain_optimum(links), times, self.control_period)
+            control = held_control(chain_optimum(links, self.safety_margin), times, self.control_period)
         else:
             control = self.tracker(links).control(states, times)
         action = np.clip(control / model.CONTROL_BOUNDS, -1.0, 1.0).astype(np.float32)
         return (action if observation.ndim == 2 else action[0]), state
 
     def __repr__(self) -> str:
-        return f"ChainOptimumPolicy(kind={self.kind!r}, control_period={self.control_period:g})"
+        extra = "" if self.safety_margin == DEFAULT_SAFETY_MARGIN else f", safety_margin={self.safety_margin:g}"
+        extra += f", terminal_tip_weight={self.terminal_tip_weight:g}" if self.terminal_tip_weight else ""
+        return f"ChainOptimumPolicy(kind={self.kind!r}, control_period={self.control_period:g}{extra})"

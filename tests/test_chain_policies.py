@@ -3,10 +3,14 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import towcable_env  # noqa: F401  (registers the envs)
-from baselines.chain_policies import ChainOptimumPolicy, ChainTracker, chain_optimum
+from agents.compare import MARGIN_LQR, TIP_WEIGHT_LQR
+from agents.fidelity import COUNTERPARTS
+from agents.robustness import OPTIONAL_ROWS
+from baselines.chain_optimum import chain_state_scale
+from baselines.chain_policies import ChainOptimumPolicy, ChainTracker, chain_optimum, tip_jacobian
 from checks import fly_episode
-
+from towcable_env import model
+from towcable_env.chain import chain_tip_position
 
 
 
@@ -15,6 +19,36 @@ def test_the_three_link_optimum_replayed_on_three_links_lands_on_the_target():
     assert info["is_success"] and info["miss_distance"] < 0.03  # 8 mm reached (0.1 s holds of the optimum)
     info = fly_episode(ChainOptimumPolicy("lqr"), 0, cable_links=3, observation="full", gusts="none")
     assert info["is_success"] and info["miss_distance"] < 0.1  # 23 mm reached
+
+
+def test_the_tip_weighted_tracker_aims_the_tip_at_the_target():
+    # The two-link study's tuned tracker on three links, about the three-link optimum with its 30 m margin.
+    policy = ChainOptimumPolicy("lqr", safety_margin=MARGIN_LQR, terminal_tip_weight=TIP_WEIGHT_LQR)
+    info = fly_episode(policy, 0, cable_links=3, observation="full", gusts="none")
+    assert info["is_success"] and info["miss_distance"] < 5e-4  # 0.1 mm reached (23.6 mm without the tip weight)
+
+
+def test_the_tip_jacobian_is_the_tip_positions_derivative():
+    solution = chain_optimum(3)
+    scale = chain_state_scale(3)
+    state_nd = solution.state_at(np.array([30.0]))[0] / scale
+    jacobian = np.asarray(tip_jacobian(3, solution.params)(state_nd))
+    step = 1e-6
+    columns = [(chain_tip_position((state_nd + step * e) * scale, 3, solution.params)
+                - chain_tip_position((state_nd - step * e) * scale, 3, solution.params)) / (2 * step * model.LENGTH_SCALE)
+               for e in np.eye(state_nd.size)]
+    np.testing.assert_allclose(jacobian, np.stack(columns, axis=1), atol=1e-8)  # 1e-10 reached (central differences)
+
+
+def test_the_tuned_rows_label_and_settings_are_the_two_link_tuned_trackers():
+    label, policy = OPTIONAL_ROWS["chain-lqr-tuned"]()
+    assert COUNTERPARTS[label] == f"LQR ({MARGIN_LQR:g} m margin, tip weight {TIP_WEIGHT_LQR:g})"
+    assert (policy.safety_margin, policy.terminal_tip_weight) == (MARGIN_LQR, TIP_WEIGHT_LQR)
+    assert repr(policy) == "ChainOptimumPolicy(kind='lqr', control_period=0.1, safety_margin=30, terminal_tip_weight=1e+06)"
+    with pytest.raises(ValueError, match="terminal_tip_weight .* needs kind 'lqr'"):
+        ChainOptimumPolicy("open-loop", terminal_tip_weight=1.0)
+    with pytest.raises(ValueError, match="terminal_tip_weight"):
+        ChainTracker(chain_optimum(3), terminal_tip_weight=-1.0)
 
 
 def test_the_tracker_has_no_feedback_on_the_plan_and_corrects_a_deviation():
