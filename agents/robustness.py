@@ -452,12 +452,16 @@ def replaced_cell_report(job, replaced: list[dict], flown: list[dict]) -> str:
     """One line on a job flown again under a new key: how its rows compare, seed by seed, with those of the cell
     it replaces (the same policy, cell and seeds under another key), every column of :data:`EPISODE_COLUMNS`
     exactly. A code change that moved no episode reads "25 of 25 episodes as before"; one that did names each
-    seed moved and what moved (the first five)."""
+    seed moved and what moved (the first five); NaN (no touchdown) in both is as before."""
     before = {row["seed"]: row for row in replaced}
+
+    def same(a, b) -> bool:  # an episode without touchdown has NaN speed and J in both, as before
+        return a == b or (isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b))
+
     moved = []
     for row in flown:
         old = before.get(row["seed"])
-        columns = [name for name in EPISODE_COLUMNS if old is None or old.get(name) != row[name]]
+        columns = [name for name in EPISODE_COLUMNS if old is None or not same(old.get(name), row[name])]
         if columns:
             moved.append((row, old, columns))
     text = f"{job} flown again under a new key: {len(flown) - len(moved)} of {len(flown)} episodes as before"

@@ -177,6 +177,14 @@ def test_a_cell_flown_again_says_what_its_new_key_moved(tmp_path, monkeypatch, c
     assert len(sorted((tmp_path / "study" / "cells").glob("agent__*.csv"))) == 1
 
 
+def test_an_episode_without_touchdown_in_both_keys_is_as_before():
+    row = {name: 0.0 for name in robustness.EPISODE_COLUMNS}
+    row.update(seed=3039, success=False, touchdown_speed_m_s=float("nan"), cost_J_touchdown=float("nan"))
+    assert robustness.replaced_cell_report("'x'", [row], [dict(row)]).endswith("1 of 1 episodes as before")
+    moved = robustness.replaced_cell_report("'x'", [row], [dict(row, cost_J_touchdown=2.5)])
+    assert moved.endswith("moved: seed 3039 (cost_J_touchdown nan -> 2.5)")
+
+
 def test_a_failing_job_is_named_and_the_finished_jobs_are_kept(tmp_path, monkeypatch):
     real = RUN_JOB
 
