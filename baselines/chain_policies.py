@@ -11,10 +11,15 @@ The tracker (:class:`ChainTracker`) is the paper's LQR (``Q = 10 I``, ``R = I`` 
 N-link model: the dynamics linearized at the optimum's state and held control of each control period,
 discretized exactly for the held control (the matrix exponential; the second-order series that
 :class:`baselines.adaptive_mpc.PlanTracker` uses on two links is wrong for the faster links of a longer chain),
-and the discrete Riccati recursion from ``P = Q`` at the end. The tuned tracker of the two-link study
-(``safety_margin=30``, ``terminal_tip_weight=1e6``, :class:`baselines.lqr.LQRTracker`) is the same tracker about the
-N-link optimum solved with that margin, its terminal weight ``Q + w C^T C``, ``C`` the Jacobian of the
-non-dimensional tip position at the optimum's end.
+and the discrete Riccati recursion, the discretization of the paper's continuous tracker: its cost
+``int (x'Q x + u'R u) dt + x_f' S x_f`` over steps of ``h`` (non-dimensional) is ``h`` times
+``sum (x'Q x + u'R u) + x_N' (S / h) x_N``, so the recursion weighs each step by ``Q`` and ``R`` and starts from
+``P = S / h`` (the paper's ``S = Q``). Started from ``P = S`` instead, its terminal weight was ``1 / h`` = 154
+times weaker than the continuous tracker's at 0.1 s (its gains off by up to 98 % at the end; on two links
+28 and 44 of 50 seeds landed where the continuous paper and tuned trackers land 25 and 49; now 25 and 49).
+The tuned tracker of the two-link study (``safety_margin=30``, ``terminal_tip_weight=1e6``,
+:class:`baselines.lqr.LQRTracker`) is the same tracker about the N-link optimum solved with that margin,
+``S = Q + w C^T C``, ``C`` the Jacobian of the non-dimensional tip position at the optimum's end.
 """
 from __future__ import annotations
 
@@ -80,7 +85,7 @@ def tip_jacobian(links: int, params: model.CableParams) -> casadi.Function:
 class ChainTracker:
     """Discrete time-varying LQR about an N-link optimum ``solution``, at every ``control_period`` (s) from 0 to
     its end; :meth:`control` is ``u_k - K_k (x - x_k)`` (SI), after the end the last gain and control.
-    ``terminal_tip_weight`` ``w`` (default 0, the paper's ``P = Q``) adds ``w C^T C`` to the terminal weight, ``C``
+    ``terminal_tip_weight`` ``w`` (default 0, the paper's ``S = Q``) adds ``w C^T C`` to the terminal weight, ``C``
     the Jacobian of the non-dimensional tip position at the optimum's end: the tracker aims the tip at the target
     rather than the whole state at the optimum's (:class:`baselines.lqr.LQRTracker`'s option of that name)."""
 
@@ -108,7 +113,8 @@ class ChainTracker:
         q, r = state_weight * np.eye(d), control_weight * np.eye(3)
         final_nd = solution.state_at(np.array([solution.final_time]))[0] / scale
         tip = np.asarray(tip_jacobian(links, solution.params)(final_nd))
-        gains, p = np.empty((steps, 3, d)), q + tip_weight * tip.T @ tip
+        # The continuous tracker's terminal weight over the step (the module's docstring): the steps weigh Q and R.
+        gains, p = np.empty((steps, 3, d)), (q + tip_weight * tip.T @ tip) / h
         for k in range(steps - 1, -1, -1):
             bp = b_d[k].T @ p
             gains[k] = np.linalg.solve(r + bp @ b_d[k], bp @ a_d[k])

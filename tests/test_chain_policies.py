@@ -1,4 +1,6 @@
 """The baselines re-planned on N links: the N-link optimum replayed and tracked on the full observation."""
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -6,8 +8,10 @@ import pytest
 from agents.compare import MARGIN_LQR, TIP_WEIGHT_LQR
 from agents.fidelity import COUNTERPARTS
 from agents.robustness import OPTIONAL_ROWS
-from baselines.chain_optimum import chain_state_scale
+from baselines.chain_optimum import ChainSolution, chain_state_scale
 from baselines.chain_policies import ChainOptimumPolicy, ChainTracker, chain_optimum, tip_jacobian
+from baselines.lqr import LQRTracker
+from baselines.optimum_cache import nominal_optimum
 from checks import fly_episode
 from towcable_env import model
 from towcable_env.chain import chain_tip_position
@@ -16,16 +20,29 @@ from towcable_env.chain import chain_tip_position
 
 def test_the_three_link_optimum_replayed_on_three_links_lands_on_the_target():
     info = fly_episode(ChainOptimumPolicy("open-loop"), 0, cable_links=3, observation="full", gusts="none")
-    assert info["is_success"] and info["miss_distance"] < 0.03  # 8 mm reached (0.1 s holds of the optimum)
+    assert info["is_success"] and info["miss_distance"] < 0.03  # 26 mm reached (0.1 s holds of the optimum)
     info = fly_episode(ChainOptimumPolicy("lqr"), 0, cable_links=3, observation="full", gusts="none")
-    assert info["is_success"] and info["miss_distance"] < 0.1  # 23 mm reached
+    assert info["is_success"] and info["miss_distance"] < 0.05  # 19 mm reached
 
 
 def test_the_tip_weighted_tracker_aims_the_tip_at_the_target():
     # The two-link study's tuned tracker on three links, about the three-link optimum with its 30 m margin.
     policy = ChainOptimumPolicy("lqr", safety_margin=MARGIN_LQR, terminal_tip_weight=TIP_WEIGHT_LQR)
     info = fly_episode(policy, 0, cable_links=3, observation="full", gusts="none")
-    assert info["is_success"] and info["miss_distance"] < 5e-4  # 0.1 mm reached (23.6 mm without the tip weight)
+    assert info["is_success"] and info["miss_distance"] < 2e-3  # 0.8 mm reached (19 mm without the tip weight)
+
+
+def test_on_two_links_the_discrete_tracker_is_the_continuous_one_discretized():
+    # About the kept two-link optimum the gains every 0.1 s are the continuous tracker's (baselines.lqr) to the
+    # zero-order hold's O(h) difference; its terminal weight started at S instead of S / h was off by 98 % at the end.
+    kept = nominal_optimum(safety_margin=MARGIN_LQR)
+    solution = ChainSolution(**{f.name: getattr(kept, f.name) for f in dataclasses.fields(kept)}, links=2)
+    for weight in (0.0, TIP_WEIGHT_LQR):
+        discrete = ChainTracker(solution, 0.1, terminal_tip_weight=weight)
+        continuous = LQRTracker(kept, terminal_tip_weight=weight)
+        for t in (0.0, 10.0, 20.0, 30.0, 38.0, 40.0, 41.0):
+            gain = np.asarray(continuous.gain(t))
+            assert np.linalg.norm(discrete.gains[round(t / 0.1)] - gain) < 0.3 * np.linalg.norm(gain)  # 0.21 reached
 
 
 def test_the_tip_jacobian_is_the_tip_positions_derivative():
